@@ -1,0 +1,55 @@
+# The experiment of section 4 of Kuc et al., "Intelligent Control for Robot Manipulators by
+# Learning" (../shared/paper/): the first two joints of a SCARA tracking
+# q_d1 = (π/6) sin 2πt, q_d2 = −(π/6) sin 2πt with period δ = 1 s, sampled at 2.5 ms.
+#
+# The paper does not describe its arm. The true plant below is the direct-drive two-link arm of
+# Kelly, Santibáñez and Loría, "Control of Robot Manipulators in Joint Space", Springer 2005
+# (the CICESE arm), used horizontally: no gravity term.
+
+sample_period: 0.0025        # s: the paper's 2.5 ms (400 Hz)
+trials: 25                   # one trial = one period of the repetitive motion
+
+robot:                       # the true plant
+  link1: {mass: 23.902, length: 0.45, com: 0.091, inertia: 1.266, viscous: 2.288, coulomb: 7.17}
+  link2: {mass: 3.880, length: 0.45, com: 0.048, inertia: 0.093, viscous: 0.175, coulomb: 1.734}
+  torque_limit: [400.0, 200.0]   # N·m, the paper's actuator limits
+
+nominal:                     # what the controller believes: every mass, inertia and friction 30 % low
+  scale: 0.7
+
+disturbance:                 # d = d1 + d2 (eq. 1); not given in the paper, chosen here
+  periodic:                  # d1, period δ: N·m per joint, per harmonic of 1 Hz
+    cos: [[1.0, 0.0], [0.2, 0.0]]
+    sin: [[3.0, 0.5], [0.5, 0.1]]
+  bound: 0.1                 # d0: |d2| ≤ 0.1 N·m, a new random value each sample
+  seed: 1
+
+trajectory:
+  kind: sinusoid
+  period: 1.0                # δ, s
+  amplitude: [0.5235987755982988, -0.5235987755982988]   # ±π/6 rad
+
+controller:
+  kind: learning             # pd | learning (Proposition 1) | adaptive (Proposition 2)
+  a: 3.0                     # z = ė + a e
+  L: [40.0, 20.0]            # diag(40, 20)
+  beta: 0.6                  # Γ = β (I + L) = diag(24.6, 12.6)
+  lambda: 0.0                # α = e^(−λδ) = 1 (figures 5 and 6)
+  sigma0: 80.0               # N·m, ≥ |τ_d| + d0; only used when λ > 0
+  d0_initial: 0.0            # d̄, the nominal disturbance bound
+  initial_feedforward: nominal   # τ_o on the first period: the nominal model's τ_d (or zero)
+  error_in_rules: delayed    # z(t − δ) as in eqs. (8)-(10), or current: z(t)
+  learning_lead: 1           # slot j learns from z(j+1), the first sample its held torque reaches
+  boundary_layer: 0.0        # ε of sat(z/ε) instead of sgn(z); 0 = the paper's sgn
+  S: [20, 20, 200, 20, 20, 200, 20, 200, 20, 200]   # eq. (10): θ̂ learns with β̄ S⁻¹ Y_eᵀ z
+  bounds:                    # the projection (·)⁺
+    feedforward: [400.0, 200.0]   # |τ_o| ≤, N·m
+    d0: 5.0                       # 0 ≤ d̂0 ≤, N·m
+    theta: [0.25, 4.0]            # θ̂ between these multiples of the nominal θ
+  adaptation_check:          # where Proposition 2's L̄ > 0 is checked
+    error: 0.2               # |e| ≤, rad
+    error_rate: 2.0          # |ė| ≤, rad/s
+
+simulation:
+  integration_substeps: 4    # RK4 steps per control period
+  start_at_rest: false       # start on the trajectory (q_d(0), q̇_d(0))

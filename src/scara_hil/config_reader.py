@@ -1,0 +1,152 @@
+"""Typed, path-aware reading of YAML mappings: every error names the file and the key.
+
+Configuration is validated once at the edge (DESIGN.md); nothing deeper reads dicts. Each
+reader method either returns a clean Python/numpy value or raises ConfigError with the dotted
+key path, so a user sees `configs/paper.yaml: controller.L: not positive definite`.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+
+class ConfigError(ValueError):
+    """A configuration that cannot be run, with the file and key it came from."""
+
+    def __init__(self, source: str, key: str, message: str):
+        self.source, self.key = source, key
+        super().__init__(f"{source}: {key}: {message}" if key else f"{source}: {message}")
+
+
+def load_yaml(path: str | Path) -> "Section":
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(str(path), "", f"cannot read: {exc.strerror}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(str(path), "", f"not valid YAML: {exc}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(str(path), "", "the top level must be a mapping")
+    return Section(data, str(path), "")
+
+
+class Section:
+    """One mapping of the configuration, with the path that leads to it."""
+
+    def __init__(self, data: dict, source: str, prefix: str):
+        self._data, self.source, self.prefix = data, source, prefix
+        self._used: set[str] = set()
+
+    def key(self, name: str) -> str:
+        return f"{self.prefix}.{name}" if self.prefix else name
+
+    def error(self, name: str, message: str) -> ConfigError:
+        return ConfigError(self.source, self.key(name), message)
+
+    def has(self, name: str) -> bool:
+        return name in self._data
+
+    def raw(self, name: str, default=...):
+        if name not in self._data:
+            if default is ...:
+                raise self.error(name, "missing (required)")
+            return default
+        self._used.add(name)
+        return self._data[name]
+
+    def section(self, name: str, default=...) -> "Section":
+        value = self.raw(name, {} if default is not ... else ...)
+        if not isinstance(value, dict):
+            raise self.error(name, f"must be a mapping, got {type(value).__name__}")
+        return Section(value, self.source, self.key(name))
+
+    def number(self, name: str, default=..., *, positive=False, nonnegative=False,
+               minimum=None, maximum=None) -> float:
+        value = self.raw(name, default)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.error(name, f"must be a number, got {type(value).__name__} {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise self.error(name, f"must be finite, got {value}")
+        if positive and value <= 0:
+            raise self.error(name, f"must be positive, got {value:g}")
+        if nonnegative and value < 0:
+            raise self.error(name, f"must not be negative, got {value:g}")
+        if minimum is not None and value < minimum:
+            raise self.error(name, f"must be at least {minimum:g}, got {value:g}")
+        if maximum is not None and value > maximum:
+            raise self.error(name, f"must be at most {maximum:g}, got {value:g}")
+        return value
+
+    def integer(self, name: str, default=..., *, minimum=None) -> int:
+        value = self.raw(name, default)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.error(name, f"must be an integer, got {type(value).__name__} {value!r}")
+        if minimum is not None and value < minimum:
+            raise self.error(name, f"must be at least {minimum}, got {value}")
+        return value
+
+    def boolean(self, name: str, default=...) -> bool:
+        value = self.raw(name, default)
+        if not isinstance(value, bool):
+            raise self.error(name, f"must be true or false, got {value!r}")
+        return value
+
+    def choice(self, name: str, options: tuple[str, ...], default=...) -> str:
+        value = self.raw(name, default)
+        if value not in options:
+            raise self.error(name, f"must be one of {', '.join(map(str, options))}; got {value!r}")
+        return value
+
+    def string(self, name: str, default=...) -> str:
+        value = self.raw(name, default)
+        if not isinstance(value, str):
+            raise self.error(name, f"must be a string, got {type(value).__name__}")
+        return value
+
+    def array(self, name: str, shape: tuple[int, ...], default=..., *, positive=False,
+              nonnegative=False) -> np.ndarray:
+        value = self.raw(name, default)
+        try:
+            arr = np.array(value, dtype=float)
+        except (TypeError, ValueError):
+            raise self.error(name, f"must be numbers of shape {shape}, got {value!r}") from None
+        if arr.shape != shape:
+            raise self.error(name, f"must have shape {shape}, got {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise self.error(name, "must be finite")
+        if positive and np.any(arr <= 0):
+            raise self.error(name, f"must be positive, got {value!r}")
+        if nonnegative and np.any(arr < 0):
+            raise self.error(name, f"must not be negative, got {value!r}")
+        return arr
+
+    def gain_matrix(self, name: str, n: int, default=...) -> np.ndarray:
+        """A symmetric positive definite n×n gain, given as a diagonal (n numbers) or a matrix."""
+        value = self.raw(name, default)
+        try:
+            arr = np.array(value, dtype=float)
+        except (TypeError, ValueError):
+            raise self.error(name, f"must be {n} numbers or an {n}x{n} matrix, got {value!r}") from None
+        if arr.shape == (n,):
+            arr = np.diag(arr)
+        if arr.shape != (n, n) or not np.all(np.isfinite(arr)):
+            raise self.error(name, f"must be {n} diagonal entries or an {n}x{n} matrix")
+        if not np.allclose(arr, arr.T):
+            raise self.error(name, "must be symmetric")
+        smallest = np.linalg.eigvalsh(arr).min()
+        if smallest <= 0:
+            raise self.error(name, f"must be positive definite (smallest eigenvalue {smallest:g})")
+        return arr
+
+    def finish(self) -> None:
+        """Refuse keys nobody read: a misspelt key must not be silently ignored."""
+        unknown = sorted(set(self._data) - self._used)
+        if unknown:
+            raise self.error(unknown[0], "unknown key (misspelt?)")

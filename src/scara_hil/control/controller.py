@@ -1,0 +1,77 @@
+"""The controllers of the paper as pure objects: numbers in, torques out; no I/O, no clock."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..experiment import Experiment
+from ..model import kernels as model_kernels
+from . import kernels
+from .kernels import Gains
+
+MODES = {"pd": kernels.PD, "learning": kernels.LEARNING, "adaptive": kernels.ADAPTIVE}
+
+
+@dataclass(frozen=True)
+class TorqueComponents:
+    """τ = τ_fb + τ_ce + τ_o⁺ (eq. 2), before any actuator limit; z for the record."""
+    tau_fb: np.ndarray
+    tau_ce: np.ndarray
+    tau_o: np.ndarray
+    total: np.ndarray
+    z: np.ndarray
+
+
+def gains_for(experiment: Experiment) -> Gains:
+    spec = experiment.controller
+    period = experiment.trajectory.period
+    alpha = spec.alpha(period)
+    beta_bar = alpha * spec.beta
+    theta_nominal = experiment.nominal.theta()
+    lower, upper = (m * theta_nominal for m in spec.theta_range)
+    return Gains(
+        mode=MODES[spec.kind], current_error=spec.current_error, lead=spec.learning_lead, a=spec.a,
+        Gamma=np.ascontiguousarray(spec.Gamma), alpha=alpha, lam=spec.lam, period=period,
+        beta_bar_L=beta_bar * spec.L, beta_bar=beta_bar, beta_bar_S_inv=beta_bar * np.linalg.inv(spec.S),
+        sigma0=spec.sigma0, theta_norm=float(np.linalg.norm(np.maximum(abs(lower), abs(upper)))),
+        epsilon=spec.boundary_layer, tau_o_bound=np.array(spec.feedforward_bound, dtype=float),
+        d0_bound=spec.d0_bound, theta_lower=lower, theta_upper=upper,
+    )
+
+
+class LearningMemory:
+    """τ_o⁺, d̂0⁺ and θ̂⁺ as functions of time over one period: one row per sample."""
+
+    def __init__(self, experiment: Experiment, gains: Gains):
+        spec = experiment.controller
+        table = experiment.trajectory.sampled(experiment.sample_period)
+        theta_nominal = experiment.nominal.theta()
+        if spec.initial_feedforward == "nominal":
+            # The paper starts from τ_d − d1; the nominal model's inverse dynamics is what we know of it.
+            tau_o = np.array([model_kernels.inverse_dynamics(theta_nominal, *row) for row in table])
+        else:
+            tau_o = np.zeros((len(table), 2))
+        self.tau_o = np.clip(tau_o, -gains.tau_o_bound, gains.tau_o_bound)
+        self.d0_hat = np.full(len(table), spec.d0_initial)
+        self.theta_hat = np.tile(theta_nominal, (len(table), 1))
+        self.ye_last = np.zeros((2, 10))   # Y_e of the previous sample (lead = 1)
+
+
+class Controller:
+    """PD, nonadaptive (Proposition 1) or adaptive (Proposition 2) learning controller."""
+
+    def __init__(self, experiment: Experiment):
+        self.kind = experiment.controller.kind
+        self.gains = gains_for(experiment)
+        self.memory = LearningMemory(experiment, self.gains)
+        self._out = np.zeros((4, 2))
+
+    def step(self, k: int, q, qd, q_des, qd_des, qdd_des) -> TorqueComponents:
+        """Torque for sample k from the measured state (q, q̇) and the desired (q_d, q̇_d, q̈_d)."""
+        m = self.memory
+        z = kernels.controller_step(self.gains, k, np.asarray(q, float), np.asarray(qd, float),
+                                    np.asarray(q_des, float), np.asarray(qd_des, float),
+                                    np.asarray(qdd_des, float), m.tau_o, m.d0_hat, m.theta_hat, m.ye_last, self._out)
+        out = self._out.copy()
+        return TorqueComponents(out[0], out[1], out[2], out[3], z)

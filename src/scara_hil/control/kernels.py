@@ -1,0 +1,105 @@
+"""The paper's control law and learning rules as one compiled step (eqs. 2, 3, 8, 9, 10).
+
+`controller_step` is pure: it reads the measured and desired state and the learning memories
+and returns the torque components; the only state it changes is the memories it is handed.
+Each learning memory holds one value per sample of the period (index j = k mod M).
+"""
+from collections import namedtuple
+
+import numpy as np
+from numba import njit
+
+from ..model.kernels import N_THETA, error_regressor
+
+PD, LEARNING, ADAPTIVE = 0, 1, 2
+
+# Everything fixed at configuration time, in the form the step uses it.
+Gains = namedtuple("Gains", [
+    "mode",            # PD | LEARNING | ADAPTIVE
+    "current_error",   # True: rules use z(t); False: z(t − δ) as in eqs. (8)-(10)
+    "lead",            # 1: slot j learns from z(j + 1), the first z its held torque reaches; 0: from z(j)
+    "a",               # z = ė + a e
+    "Gamma",           # (2, 2) feedback gain
+    "alpha",           # forgetting factor e^{−λδ}
+    "lam",             # λ, for the ramp of γ
+    "period",          # δ
+    "beta_bar_L",      # (2, 2) β̄ L
+    "beta_bar",        # β̄ = α β
+    "beta_bar_S_inv",  # (10, 10) β̄ S⁻¹
+    "sigma0",          # robust-term bound
+    "theta_norm",      # max |θ| over the projection box: σ(e, ė) = |Y_e|_F · theta_norm
+    "epsilon",         # boundary layer of sgn(z); 0 = exact sgn
+    "tau_o_bound",     # (2,) |τ_o⁺| ≤ bound
+    "d0_bound",        # 0 ≤ d̂0⁺ ≤ bound
+    "theta_lower",     # (10,) θ̂⁺ box
+    "theta_upper",     # (10,)
+])
+
+# Rows of the components array returned by a step.
+TAU_FB, TAU_CE, TAU_O, TAU_TOTAL = 0, 1, 2, 3
+
+
+@njit(cache=True)
+def vector_sign(z, epsilon):
+    """sgn(z) = z/|z| (0 at z = 0); with ε > 0 the boundary layer z / max(|z|, ε)."""
+    norm = np.sqrt(z[0] * z[0] + z[1] * z[1])
+    if epsilon > 0.0:
+        return z / max(norm, epsilon)
+    if norm == 0.0:
+        return np.zeros(2)
+    return z / norm
+
+
+@njit(cache=True)
+def _learn(g, j, z, ye, tau_o, d0_hat, theta_hat):
+    """One step of eqs. (8), (9) and, when adaptive, (10); the memories keep projected values."""
+    tau_o[j] = np.minimum(np.maximum(g.alpha * tau_o[j] + g.beta_bar_L @ z, -g.tau_o_bound), g.tau_o_bound)
+    norm_z = np.sqrt(z[0] * z[0] + z[1] * z[1])
+    d0_hat[j] = min(max(g.alpha * d0_hat[j] + g.beta_bar * norm_z, 0.0), g.d0_bound)
+    if g.mode == ADAPTIVE:
+        step = g.beta_bar_S_inv @ (ye.T @ z)
+        theta_hat[j] = np.minimum(np.maximum(g.alpha * theta_hat[j] + step, g.theta_lower), g.theta_upper)
+
+
+@njit(cache=True)
+def controller_step(g, k, q, qd, q_des, qd_des, qdd_des, tau_o, d0_hat, theta_hat, ye_last, out):
+    """τ at sample k into out (rows TAU_FB, TAU_CE, TAU_O, TAU_TOTAL); returns z.
+
+    Delayed rules (the paper): the value used now was learned one period ago from z(t − δ);
+    after use, a slot learns from z(t) for the next period. Current rules: learn first, use after.
+
+    Sampling (our interpretation, see README): the torque of slot j is held over [jT, (j+1)T),
+    so the first z it affects is z(j+1). In continuous time τ and z meet at the same instant;
+    the sampled-data equivalent pairs slot j with z(j+1) (lead = 1). Pairing it with z(j)
+    (lead = 0, the literal index) lets high-frequency error build up trial after trial.
+    ye_last keeps Y_e of the previous sample, so slot j's θ̂ learns with its own Y_e(j).
+    """
+    e = q_des - q
+    z = (qd_des - qd) + g.a * e
+    out[TAU_FB] = g.Gamma @ z
+    if g.mode == PD:
+        out[TAU_CE] = 0.0
+        out[TAU_O] = 0.0
+        out[TAU_TOTAL] = out[TAU_FB]
+        return z
+    j = k % tau_o.shape[0]
+    ye = error_regressor(q, qd, q_des, qd_des, qdd_des, g.a)
+    if g.current_error:
+        _learn(g, j, z, ye, tau_o, d0_hat, theta_hat)
+    s = vector_sign(z, g.epsilon)
+    # γ ramps in after the first period: (1 − e^{−λ(t−δ)}), taken as 0 for t < δ.
+    ramp = max(0.0, 1.0 - np.exp(-g.lam * (k * g.period / tau_o.shape[0] - g.period)))
+    sigma = g.sigma0
+    if g.mode == ADAPTIVE:
+        sigma += np.sqrt(np.sum(ye * ye)) * g.theta_norm
+    out[TAU_FB] += (d0_hat[j] + ramp * sigma) * s
+    out[TAU_CE] = ye @ theta_hat[j]
+    out[TAU_O] = tau_o[j]
+    out[TAU_TOTAL] = out[TAU_FB] + out[TAU_CE] + out[TAU_O]
+    if not g.current_error:
+        if g.lead == 0:
+            _learn(g, j, z, ye, tau_o, d0_hat, theta_hat)
+        elif k > 0:
+            _learn(g, (k - 1) % tau_o.shape[0], z, ye_last, tau_o, d0_hat, theta_hat)
+        ye_last[:] = ye
+    return z

@@ -1,0 +1,230 @@
+"""The experiment configuration (YAML) parsed once into typed objects.
+
+Everything a run needs — true plant, the controller's nominal model, disturbance, trajectory,
+gains — is read and validated here, before anything runs; deeper code never sees YAML.
+"""
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from .config_reader import ConfigError, Section, load_yaml
+from .model.parameters import Arm, read_arm
+from .model.trajectory import Trajectory, TrajectoryError
+
+CONTROLLERS = ("pd", "learning", "adaptive")
+ALPHA_MIN = 0.95   # paper, remark 4: in practice 0.95 ≤ α = e^{−λδ} ≤ 1
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """d = d1 + d2: d1 a Fourier series with the trajectory's period, |d2| ≤ bound (seeded)."""
+    cos: np.ndarray      # (2, H) N·m
+    sin: np.ndarray      # (2, H) N·m
+    bound: float         # d0, N·m
+    seed: int
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    kind: str                    # pd | learning | adaptive
+    a: float                     # z = ė + a e
+    L: np.ndarray                # (2, 2) learning gain
+    beta: float
+    lam: float                   # λ ≥ 0; α = e^{−λδ}
+    Gamma: np.ndarray            # (2, 2) feedback gain, β (I + L) unless overridden
+    S: np.ndarray                # (10, 10) adaptation weight of eq. (10)
+    sigma0: float                # robust-term bound, σ0 ≥ |τ_d| + d0
+    initial_feedforward: str     # nominal | zero
+    d0_initial: float            # d̄
+    current_error: bool          # z(t) instead of z(t − δ) in the rules
+    learning_lead: int           # 1: slot j learns from z(j + 1) (sampled-data form); 0: from z(j)
+    boundary_layer: float        # ε of sat(z/ε); 0 = the paper's sgn
+    feedforward_bound: np.ndarray  # (2,) |τ_o| ≤ bound
+    d0_bound: float              # 0 ≤ d̂0 ≤ d0_bound
+    theta_range: tuple[float, float]  # θ̂ within these multiples of the nominal θ
+    check_error: float           # |e| region (rad) where Proposition 2's L̄ is checked
+    check_error_rate: float      # |ė| region (rad/s)
+
+    def alpha(self, period: float) -> float:
+        return math.exp(-self.lam * period)
+
+
+@dataclass(frozen=True)
+class Experiment:
+    source: str
+    sample_period: float
+    trials: int
+    robot: Arm
+    nominal: Arm
+    torque_limit: np.ndarray
+    disturbance: Disturbance
+    trajectory: Trajectory
+    controller: ControllerSpec
+    substeps: int
+    start_at_rest: bool
+
+    @property
+    def samples_per_trial(self) -> int:
+        return self.trajectory.samples_per_period(self.sample_period)
+
+    def with_controller(self, kind: str | None = None, lam: float | None = None) -> "Experiment":
+        """The same experiment with another controller or λ, validated like the file itself."""
+        spec = self.controller
+        if kind is not None:
+            if kind not in CONTROLLERS:
+                raise ConfigError(self.source, "controller.kind", f"must be one of {', '.join(CONTROLLERS)}")
+            spec = replace(spec, kind=kind)
+        if lam is not None:
+            _check_lambda(self.source, lam, self.trajectory.period)
+            spec = replace(spec, lam=float(lam))
+        experiment = replace(self, controller=spec)
+        _check_conditions(experiment)
+        return experiment
+
+
+def load_experiment(path: str | Path) -> Experiment:
+    root = load_yaml(path)
+    sample_period = root.number("sample_period", positive=True)
+    trials = root.integer("trials", minimum=1)
+
+    robot_section = root.section("robot")
+    torque_limit = robot_section.array("torque_limit", (2,), positive=True)
+    robot = read_arm(robot_section)
+
+    nominal_section = root.section("nominal")
+    if nominal_section.has("scale"):
+        nominal = robot.scaled(nominal_section.number("scale", positive=True))
+    else:
+        nominal = read_arm(nominal_section)
+    nominal_section.finish()
+
+    trajectory = _read_trajectory(root.section("trajectory"), Path(root.source).parent)
+    disturbance = _read_disturbance(root.section("disturbance"))
+    simulation = root.section("simulation", default={})
+    substeps = simulation.integer("integration_substeps", 4, minimum=1)
+    start_at_rest = simulation.boolean("start_at_rest", False)
+    simulation.finish()
+
+    controller = _read_controller(root.section("controller"), trajectory.period, torque_limit)
+    root.finish()
+    experiment = Experiment(root.source, sample_period, trials, robot, nominal, torque_limit,
+                            disturbance, trajectory, controller, substeps, start_at_rest)
+    try:
+        experiment.samples_per_trial
+    except TrajectoryError as exc:
+        raise ConfigError(root.source, "sample_period", str(exc)) from None
+    _check_conditions(experiment)
+    return experiment
+
+
+def _read_trajectory(section: Section, base: Path) -> Trajectory:
+    kind = section.choice("kind", ("sinusoid", "fourier", "samples"))
+    period = section.number("period", positive=True)
+    try:
+        if kind == "sinusoid":
+            traj = Trajectory.sinusoid(
+                period, section.array("amplitude", (2,)), section.array("offset", (2,), (0.0, 0.0)),
+                section.array("phase", (2,), (0.0, 0.0)),
+                section.number("frequency", None, positive=True) if section.has("frequency") else None)
+        elif kind == "fourier":
+            cos = np.array(section.raw("cos"), dtype=float, ndmin=2)
+            harmonics = cos.shape[1] if cos.ndim == 2 else 0
+            traj = Trajectory.fourier(
+                period, section.array("offset", (2,), (0.0, 0.0)), section.array("cos", (2, harmonics)),
+                section.array("sin", (2, harmonics)),
+                section.number("frequency", None, positive=True) if section.has("frequency") else None)
+        else:
+            traj = _read_samples(section, base, period)
+    except TrajectoryError as exc:
+        raise section.error("kind", f"{kind} trajectory refused: {exc}") from None
+    section.finish()
+    return traj
+
+
+def _read_samples(section: Section, base: Path, period: float) -> Trajectory:
+    """CSV with a header: t, q1, q2 and optionally qd1, qd2 (checked against the spline)."""
+    path = base / section.string("file")
+    try:
+        with open(path, newline="") as f:
+            rows = list(csv.DictReader(f))
+        t = np.array([float(r["t"]) for r in rows])
+        q = np.array([[float(r["q1"]), float(r["q2"])] for r in rows])
+        qd = (np.array([[float(r["qd1"]), float(r["qd2"])] for r in rows])
+              if rows and "qd1" in rows[0] else None)
+    except OSError as exc:
+        raise section.error("file", f"cannot read {path}: {exc.strerror}") from None
+    except (KeyError, ValueError, TypeError) as exc:
+        raise section.error("file", f"{path}: needs numeric columns t, q1, q2 ({exc})") from None
+    return Trajectory.from_samples(period, t, q, qd)
+
+
+def _read_disturbance(section: Section) -> Disturbance:
+    periodic = section.section("periodic", default={})
+    cos = np.array(periodic.raw("cos", [[0.0], [0.0]]), dtype=float, ndmin=2)
+    harmonics = cos.shape[1] if cos.ndim == 2 else 0
+    disturbance = Disturbance(periodic.array("cos", (2, harmonics)),
+                              periodic.array("sin", (2, harmonics), np.zeros((2, harmonics))),
+                              section.number("bound", 0.0, nonnegative=True),
+                              section.integer("seed", 0, minimum=0))
+    periodic.finish()
+    section.finish()
+    return disturbance
+
+
+def _check_lambda(source: str, lam: float, period: float) -> None:
+    if not math.isfinite(lam) or lam < 0:
+        raise ConfigError(source, "controller.lambda", f"must be a number ≥ 0, got {lam}")
+    alpha = math.exp(-lam * period)
+    if alpha < ALPHA_MIN:
+        raise ConfigError(source, "controller.lambda",
+                          f"λ = {lam:g} gives α = e^(−λδ) = {alpha:.4f}, outside [{ALPHA_MIN}, 1] "
+                          f"(paper, remark 4); the largest λ allowed is {-math.log(ALPHA_MIN) / period:.4f}")
+
+
+def _read_controller(section: Section, period: float, torque_limit: np.ndarray) -> ControllerSpec:
+    kind = section.choice("kind", CONTROLLERS, "learning")
+    L = section.gain_matrix("L", 2)
+    beta = section.number("beta", positive=True)
+    lam = section.number("lambda", 0.0)
+    _check_lambda(section.source, lam, period)
+    Gamma = section.gain_matrix("Gamma", 2, beta * (np.eye(2) + L))
+    bounds = section.section("bounds", default={})
+    theta_range = bounds.array("theta", (2,), (0.25, 4.0), positive=True)
+    if theta_range[0] >= theta_range[1]:
+        raise bounds.error("theta", f"lower multiple {theta_range[0]:g} must be below upper {theta_range[1]:g}")
+    check = section.section("adaptation_check", default={})
+    spec = ControllerSpec(
+        kind=kind, a=section.number("a", positive=True), L=L, beta=beta, lam=lam, Gamma=Gamma,
+        S=section.gain_matrix("S", 10, np.ones(10)),
+        sigma0=section.number("sigma0", 0.0, nonnegative=True),
+        initial_feedforward=section.choice("initial_feedforward", ("nominal", "zero"), "nominal"),
+        d0_initial=section.number("d0_initial", 0.0, nonnegative=True),
+        current_error=section.choice("error_in_rules", ("delayed", "current"), "delayed") == "current",
+        learning_lead=section.choice("learning_lead", (0, 1), 1),
+        boundary_layer=section.number("boundary_layer", 0.0, nonnegative=True),
+        feedforward_bound=bounds.array("feedforward", (2,), torque_limit, positive=True),
+        d0_bound=bounds.number("d0", 50.0, nonnegative=True),
+        theta_range=(float(theta_range[0]), float(theta_range[1])),
+        check_error=check.number("error", 0.2, positive=True),
+        check_error_rate=check.number("error_rate", 2.0, positive=True),
+    )
+    if spec.d0_initial > spec.d0_bound:
+        raise section.error("d0_initial", f"{spec.d0_initial:g} exceeds bounds.d0 = {spec.d0_bound:g}")
+    bounds.finish()
+    check.finish()
+    section.finish()
+    return spec
+
+
+def _check_conditions(experiment: Experiment) -> None:
+    """Propositions 1 and 2 need L̄ > 0; say which one fails and where."""
+    from .control.conditions import condition_failure
+
+    failure = condition_failure(experiment)
+    if failure:
+        raise ConfigError(experiment.source, *failure)

@@ -1,0 +1,111 @@
+"""Compiled two-joint SCARA dynamics in the paper's θ1..θ10 parameterization.
+
+These are the only implementation of the physics: ScaraModel wraps them for scripts, and the
+controller and simulated plant call them inside their own compiled loops. They are written
+out element by element because a 2x2 system solved by hand costs a few nanoseconds, where
+a numpy call costs a microsecond.
+
+θ = (m1 lc1², m2 l1², m2 lc2², m2 l1 lc2, I1, I2, k1, k2, p1, p2)   (paper, section 4)
+"""
+import numpy as np
+from numba import njit
+
+N_THETA = 10
+
+
+@njit(cache=True)
+def inertia(theta, q):
+    """D(q). Depends on q2 only."""
+    c2 = np.cos(q[1])
+    d22 = theta[2] + theta[5]
+    d12 = d22 + theta[3] * c2
+    d11 = theta[0] + theta[1] + theta[4] + d22 + 2.0 * theta[3] * c2
+    out = np.empty((2, 2))
+    out[0, 0] = d11
+    out[0, 1] = d12
+    out[1, 0] = d12
+    out[1, 1] = d22
+    return out
+
+
+@njit(cache=True)
+def coriolis(theta, q, qd):
+    """B(q, q̇), with the minus sign on b12 that the paper drops (NOTES.md): it makes Ḋ − 2B skew."""
+    h = theta[3] * np.sin(q[1])
+    out = np.empty((2, 2))
+    out[0, 0] = -h * qd[1]
+    out[0, 1] = -h * (qd[0] + qd[1])
+    out[1, 0] = h * qd[0]
+    out[1, 1] = 0.0
+    return out
+
+
+@njit(cache=True)
+def friction(theta, qd):
+    """g(q̇): viscous plus Coulomb. A horizontal SCARA has no gravity term."""
+    out = np.empty(2)
+    out[0] = theta[6] * qd[0] + theta[8] * np.sign(qd[0])
+    out[1] = theta[7] * qd[1] + theta[9] * np.sign(qd[1])
+    return out
+
+
+@njit(cache=True)
+def inverse_dynamics(theta, q, qd, qdd):
+    """τ = D(q) q̈ + B(q, q̇) q̇ + g(q̇)."""
+    return inertia(theta, q) @ qdd + coriolis(theta, q, qd) @ qd + friction(theta, qd)
+
+
+@njit(cache=True)
+def forward_dynamics(theta, q, qd, tau):
+    """q̈ = D(q)⁻¹ (τ − B(q, q̇) q̇ − g(q̇)), the 2x2 solve written out."""
+    d = inertia(theta, q)
+    rhs = tau - coriolis(theta, q, qd) @ qd - friction(theta, qd)
+    det = d[0, 0] * d[1, 1] - d[0, 1] * d[1, 0]
+    out = np.empty(2)
+    out[0] = (d[1, 1] * rhs[0] - d[0, 1] * rhs[1]) / det
+    out[1] = (d[0, 0] * rhs[1] - d[1, 0] * rhs[0]) / det
+    return out
+
+
+@njit(cache=True)
+def regressor_into(out, q, qd, v, a):
+    """Write Y(q, q̇, v, a) into out (2x10) so that Y θ = D(q) a + B(q, q̇) v + g(q̇)."""
+    c2 = np.cos(q[1])
+    s2 = np.sin(q[1])
+    a12 = a[0] + a[1]
+    out[0, 0] = a[0]
+    out[0, 1] = a[0]
+    out[0, 2] = a12
+    out[0, 3] = (2.0 * a[0] + a[1]) * c2 - s2 * (qd[1] * v[0] + (qd[0] + qd[1]) * v[1])
+    out[0, 4] = a[0]
+    out[0, 5] = a12
+    out[0, 6] = qd[0]
+    out[0, 7] = 0.0
+    out[0, 8] = np.sign(qd[0])
+    out[0, 9] = 0.0
+    out[1, 0] = 0.0
+    out[1, 1] = 0.0
+    out[1, 2] = a12
+    out[1, 3] = a[0] * c2 + s2 * qd[0] * v[0]
+    out[1, 4] = 0.0
+    out[1, 5] = a12
+    out[1, 6] = 0.0
+    out[1, 7] = qd[1]
+    out[1, 8] = 0.0
+    out[1, 9] = np.sign(qd[1])
+
+
+@njit(cache=True)
+def regressor(q, qd, v, a):
+    out = np.empty((2, N_THETA))
+    regressor_into(out, q, qd, v, a)
+    return out
+
+
+@njit(cache=True)
+def error_regressor(q, qd, q_des, qd_des, qdd_des, a_gain):
+    """Y_e = Y(q, q̇, q̇_d + a e, q̈_d + a ė) − Y(q_d, q̇_d, q̇_d, q̈_d)  (NOTES.md, computed error)."""
+    e = q_des - q
+    ed = qd_des - qd
+    out = regressor(q, qd, qd_des + a_gain * e, qdd_des + a_gain * ed)
+    return out - regressor(q_des, qd_des, qd_des, qdd_des)

@@ -1,0 +1,60 @@
+"""ScaraModel: the two-joint SCARA's dynamics as a small public API for scripts and notebooks."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from . import kernels
+from .parameters import Arm
+
+
+def _vec(x) -> np.ndarray:
+    arr = np.ascontiguousarray(x, dtype=float)
+    if arr.shape != (2,):
+        raise ValueError(f"expected a joint vector of shape (2,), got {arr.shape}")
+    return arr
+
+
+class ScaraModel:
+    """D(q) q̈ + B(q, q̇) q̇ + g(q̇) = τ with θ1..θ10 (paper, eq. 1 and section 4)."""
+
+    def __init__(self, theta):
+        theta = np.ascontiguousarray(theta, dtype=float)
+        if theta.shape != (kernels.N_THETA,):
+            raise ValueError(f"theta must have shape (10,), got {theta.shape}")
+        self.theta = theta
+
+    @classmethod
+    def from_arm(cls, arm: Arm) -> "ScaraModel":
+        return cls(arm.theta())
+
+    @classmethod
+    def from_yaml(cls, path: str | Path) -> "ScaraModel":
+        """The true plant of an experiment configuration (its `robot` section)."""
+        from ..experiment import load_experiment
+        return cls.from_arm(load_experiment(path).robot)
+
+    def inertia(self, q) -> np.ndarray:
+        return kernels.inertia(self.theta, _vec(q))
+
+    def coriolis(self, q, qd) -> np.ndarray:
+        return kernels.coriolis(self.theta, _vec(q), _vec(qd))
+
+    def friction(self, qd) -> np.ndarray:
+        return kernels.friction(self.theta, _vec(qd))
+
+    def inverse_dynamics(self, q, qd, qdd) -> np.ndarray:
+        return kernels.inverse_dynamics(self.theta, _vec(q), _vec(qd), _vec(qdd))
+
+    def forward_dynamics(self, q, qd, tau) -> np.ndarray:
+        return kernels.forward_dynamics(self.theta, _vec(q), _vec(qd), _vec(tau))
+
+    def regressor(self, q, qd, v, a) -> np.ndarray:
+        """Y (2x10) with Y θ = D(q) a + B(q, q̇) v + g(q̇)."""
+        return kernels.regressor(_vec(q), _vec(qd), _vec(v), _vec(a))
+
+    def error_regressor(self, q, qd, q_des, qd_des, qdd_des, a_gain: float) -> np.ndarray:
+        """Y_e (2x10), the computed-error regressor of τ_ce = Y_e θ̂."""
+        return kernels.error_regressor(_vec(q), _vec(qd), _vec(q_des), _vec(qd_des),
+                                       _vec(qdd_des), float(a_gain))

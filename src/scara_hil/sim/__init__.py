@@ -1,0 +1,4 @@
+"""Direct simulation: no bus, as fast as the machine allows."""
+from .simulate import SimulationResult, simulate, simulate_batch
+
+__all__ = ["SimulationResult", "simulate", "simulate_batch"]

@@ -1,0 +1,99 @@
+"""Run an experiment in simulation: one plant (with logs and progress) or a batch of plants."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from tqdm import tqdm
+
+from ..control.controller import LearningMemory, gains_for
+from ..experiment import Experiment
+from . import engine
+from .plant import random_disturbance
+
+
+@dataclass
+class SimulationLog:
+    """Per-sample record: t, q_d (n, 3, 2), state [q, q̇] (n, 4), z (n, 2),
+    torques (n, 5, 2) rows τ_fb, τ_ce, τ_o, commanded total, applied; saturated (n,)."""
+    t: np.ndarray
+    desired: np.ndarray
+    state: np.ndarray
+    z: np.ndarray
+    torques: np.ndarray
+    saturated: np.ndarray
+
+    @property
+    def error(self) -> np.ndarray:
+        return self.desired[:, 0] - self.state[:, :2]
+
+
+@dataclass
+class SimulationResult:
+    metrics: np.ndarray        # (trials, N_METRICS), columns as in engine
+    log: SimulationLog | None
+
+
+class _Setup:
+    """Arrays the compiled kernels need, built once from the experiment."""
+
+    def __init__(self, experiment: Experiment, trials: int):
+        self.experiment = experiment
+        self.gains = gains_for(experiment)
+        self.table = experiment.trajectory.sampled(experiment.sample_period)
+        self.m = len(self.table)
+        self.n = trials * self.m
+        dist = experiment.disturbance
+        self.omega = 2 * np.pi / experiment.trajectory.period
+        self.d_cos, self.d_sin = np.ascontiguousarray(dist.cos), np.ascontiguousarray(dist.sin)
+        self.d2 = random_disturbance(dist.bound, self.n, dist.seed)
+        self.state0 = np.concatenate([self.table[0, 0], np.zeros(2) if experiment.start_at_rest
+                                      else self.table[0, 1]])
+
+    def kernel_args(self, theta):
+        e = self.experiment
+        return (self.gains, theta, e.torque_limit, self.table, self.omega, self.d_cos, self.d_sin,
+                self.d2, e.sample_period, e.substeps)
+
+
+def simulate(experiment: Experiment, trials: int | None = None, *, record: bool = True,
+             progress: bool = False) -> SimulationResult:
+    """Consecutive trials of one continuous repetitive motion (the robot is never reset)."""
+    trials = experiment.trials if trials is None else trials
+    s = _Setup(experiment, trials)
+    memory = LearningMemory(experiment, s.gains)
+    state = s.state0.copy()
+    metrics = np.zeros((trials, engine.N_METRICS))
+    n_log = s.n if record else 0
+    log_state, log_z = np.zeros((n_log, 4)), np.zeros((n_log, 2))
+    log_tau, log_sat = np.zeros((n_log, 5, 2)), np.zeros(n_log, dtype=np.bool_)
+    args = s.kernel_args(experiment.robot.theta())
+    for trial in tqdm(range(trials), desc=f"simulate {experiment.controller.kind}", unit="trial",
+                      disable=not progress, leave=False):
+        engine.run_samples(*args, trial * s.m, (trial + 1) * s.m, state, memory.tau_o, memory.d0_hat,
+                           memory.theta_hat, memory.ye_last, metrics, record, log_state, log_z, log_tau, log_sat)
+    log = None
+    if record:
+        k = np.arange(s.n)
+        log = SimulationLog(k * experiment.sample_period, s.table[k % s.m], log_state, log_z,
+                            log_tau, log_sat)
+    return SimulationResult(metrics, log)
+
+
+def simulate_batch(experiment: Experiment, thetas: np.ndarray, trials: int | None = None) -> np.ndarray:
+    """Per-trial metrics (B, trials, N_METRICS) for B true plants (rows of thetas) at once."""
+    trials = experiment.trials if trials is None else trials
+    thetas = np.ascontiguousarray(thetas, dtype=float)
+    if thetas.ndim != 2 or thetas.shape[1] != 10:
+        raise ValueError(f"thetas must have shape (B, 10), got {thetas.shape}")
+    s = _Setup(experiment, trials)
+    b = len(thetas)
+    memory = LearningMemory(experiment, s.gains)
+    tau_o = np.repeat(memory.tau_o[None], b, axis=0)
+    d0_hat = np.repeat(memory.d0_hat[None], b, axis=0)
+    theta_hat = np.repeat(memory.theta_hat[None], b, axis=0)
+    ye_last = np.zeros((b, 2, 10))
+    states = np.repeat(s.state0[None], b, axis=0)
+    metrics = np.zeros((b, trials, engine.N_METRICS))
+    engine.run_batch(*s.kernel_args(thetas), s.n, states, tau_o, d0_hat, theta_hat, ye_last, metrics)
+    return metrics
