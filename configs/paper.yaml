@@ -40,11 +40,14 @@ controller:
   initial_feedforward: nominal   # τ_o on the first period: the nominal model's τ_d (or zero)
   error_in_rules: delayed    # z(t − δ) as in eqs. (8)-(10), or current: z(t)
   learning_lead: 1           # slot j learns from z(j+1), the first sample its held torque reaches
-  boundary_layer: 0.0        # ε of sat(z/ε) instead of sgn(z); 0 = the paper's sgn
+  # ε of sat(z/ε) in place of sgn(z) (0 = the paper's sgn). With the exact sgn, d̂0 sgn(z)
+  # switches ~1 N·m every 2.5 ms; joint 2 (0.1 kg·m²) then drifts up slowly after trial ~60
+  # (RMS 5e-5 -> 1e-3 rad by trial 200). ε = 0.03 rad/s keeps it falling over 200 trials.
+  boundary_layer: 0.03
   S: [20, 20, 200, 20, 20, 200, 20, 200, 20, 200]   # eq. (10): θ̂ learns with β̄ S⁻¹ Y_eᵀ z
   bounds:                    # the projection (·)⁺
     feedforward: [400.0, 200.0]   # |τ_o| ≤, N·m
-    d0: 5.0                       # 0 ≤ d̂0 ≤, N·m
+    d0: 1.0                       # 0 ≤ d̂0 ≤, N·m (10× the true d0)
     theta: [0.25, 4.0]            # θ̂ between these multiples of the nominal θ
   adaptation_check:          # where Proposition 2's L̄ > 0 is checked
     error: 0.2               # |e| ≤, rad
@@ -53,3 +56,13 @@ controller:
 simulation:
   integration_substeps: 4    # RK4 steps per control period
   start_at_rest: false       # start on the trajectory (q_d(0), q̇_d(0))
+
+runs:                        # what `scara-hil experiment` runs: the paper's figures 4–7
+  - {name: pd, controller: pd}                      # figure 4
+  - {name: learning, controller: learning}          # figures 5 and 6, λ = 0
+  - {name: adaptive, controller: adaptive}          # Proposition 2, λ = 0
+  # Figure 7: λ > 0. Then γ → σ0 sgn(z) is 80 N·m of switching that 2.5 ms sampling cannot
+  # follow (joint 2's inertia is 0.1 kg·m²): it chatters. sat(z/ε) with ε = 3 rad/s keeps its
+  # gain σ0/ε inside what the sampled loop can hold.
+  - {name: alpha-0.98, controller: learning, alpha: 0.98, boundary_layer: 3.0}
+  - {name: alpha-0.95, controller: learning, alpha: 0.95, boundary_layer: 3.0}

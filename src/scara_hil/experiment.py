@@ -55,6 +55,15 @@ class ControllerSpec:
 
 
 @dataclass(frozen=True)
+class RunSpec:
+    """One run of `scara-hil experiment`: a controller, a λ and a boundary layer."""
+    name: str
+    kind: str
+    lam: float
+    boundary_layer: float
+
+
+@dataclass(frozen=True)
 class Experiment:
     source: str
     sample_period: float
@@ -67,13 +76,15 @@ class Experiment:
     controller: ControllerSpec
     substeps: int
     start_at_rest: bool
+    runs: tuple[RunSpec, ...]
 
     @property
     def samples_per_trial(self) -> int:
         return self.trajectory.samples_per_period(self.sample_period)
 
-    def with_controller(self, kind: str | None = None, lam: float | None = None) -> "Experiment":
-        """The same experiment with another controller or λ, validated like the file itself."""
+    def with_controller(self, kind: str | None = None, lam: float | None = None,
+                        boundary_layer: float | None = None) -> "Experiment":
+        """The same experiment with another controller, λ or boundary layer, validated like the file."""
         spec = self.controller
         if kind is not None:
             if kind not in CONTROLLERS:
@@ -82,6 +93,10 @@ class Experiment:
         if lam is not None:
             _check_lambda(self.source, lam, self.trajectory.period)
             spec = replace(spec, lam=float(lam))
+        if boundary_layer is not None:
+            if not boundary_layer >= 0:
+                raise ConfigError(self.source, "controller.boundary_layer", "must not be negative")
+            spec = replace(spec, boundary_layer=float(boundary_layer))
         experiment = replace(self, controller=spec)
         _check_conditions(experiment)
         return experiment
@@ -111,15 +126,42 @@ def load_experiment(path: str | Path) -> Experiment:
     simulation.finish()
 
     controller = _read_controller(root.section("controller"), trajectory.period, torque_limit)
+    runs = _read_runs(root, controller, trajectory.period)
     root.finish()
     experiment = Experiment(root.source, sample_period, trials, robot, nominal, torque_limit,
-                            disturbance, trajectory, controller, substeps, start_at_rest)
+                            disturbance, trajectory, controller, substeps, start_at_rest, runs)
     try:
         experiment.samples_per_trial
     except TrajectoryError as exc:
         raise ConfigError(root.source, "sample_period", str(exc)) from None
     _check_conditions(experiment)
+    for run in runs:
+        experiment.with_controller(run.kind, run.lam, run.boundary_layer)
     return experiment
+
+
+def _read_runs(root: Section, controller: ControllerSpec, period: float) -> tuple[RunSpec, ...]:
+    """`runs:` a list of {name, controller, alpha or lambda, boundary_layer}; default: one run."""
+    items = root.raw("runs", [{"name": controller.kind, "controller": controller.kind}])
+    if not isinstance(items, list) or not items:
+        raise root.error("runs", "must be a non-empty list of runs")
+    runs = []
+    for i, item in enumerate(items):
+        if not isinstance(item, dict):
+            raise root.error(f"runs[{i}]", "must be a mapping")
+        run = Section(item, root.source, root.key(f"runs[{i}]"))
+        kind = run.choice("controller", CONTROLLERS)
+        if run.has("alpha"):
+            lam = -math.log(run.number("alpha", minimum=ALPHA_MIN, maximum=1.0)) / period
+        else:
+            lam = run.number("lambda", controller.lam)
+        runs.append(RunSpec(run.string("name", kind), kind, lam,
+                            run.number("boundary_layer", controller.boundary_layer, nonnegative=True)))
+        run.finish()
+    names = [r.name for r in runs]
+    if len(set(names)) != len(names):
+        raise root.error("runs", f"run names must be unique, got {names}")
+    return tuple(runs)
 
 
 def _read_trajectory(section: Section, base: Path) -> Trajectory:

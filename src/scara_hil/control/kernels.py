@@ -51,8 +51,8 @@ def vector_sign(z, epsilon):
 
 
 @njit(cache=True)
-def _learn(g, j, z, ye, tau_o, d0_hat, theta_hat):
-    """One step of eqs. (8), (9) and, when adaptive, (10); the memories keep projected values."""
+def _learn_into(g, j, z, ye, tau_o, d0_hat, theta_hat):
+    """Slot j ← one step of eqs. (8), (9) and, when adaptive, (10); memories keep projected values."""
     tau_o[j] = np.minimum(np.maximum(g.alpha * tau_o[j] + g.beta_bar_L @ z, -g.tau_o_bound), g.tau_o_bound)
     norm_z = np.sqrt(z[0] * z[0] + z[1] * z[1])
     d0_hat[j] = min(max(g.alpha * d0_hat[j] + g.beta_bar * norm_z, 0.0), g.d0_bound)
@@ -65,8 +65,8 @@ def _learn(g, j, z, ye, tau_o, d0_hat, theta_hat):
 def controller_step(g, k, q, qd, q_des, qd_des, qdd_des, tau_o, d0_hat, theta_hat, ye_last, out):
     """τ at sample k into out (rows TAU_FB, TAU_CE, TAU_O, TAU_TOTAL); returns z.
 
-    Delayed rules (the paper): the value used now was learned one period ago from z(t − δ);
-    after use, a slot learns from z(t) for the next period. Current rules: learn first, use after.
+    Delayed rules (eqs. 8-10): the value used now was learned one period ago from z(t − δ).
+    Current rules: the value used now also holds this sample's z(t) term.
 
     Sampling (our interpretation, see README): the torque of slot j is held over [jT, (j+1)T),
     so the first z it affects is z(j+1). In continuous time τ and z meet at the same instant;
@@ -82,24 +82,31 @@ def controller_step(g, k, q, qd, q_des, qd_des, qdd_des, tau_o, d0_hat, theta_ha
         out[TAU_O] = 0.0
         out[TAU_TOTAL] = out[TAU_FB]
         return z
-    j = k % tau_o.shape[0]
+    m = tau_o.shape[0]
+    j = k % m
     ye = error_regressor(q, qd, q_des, qd_des, qdd_des, g.a)
-    if g.current_error:
-        _learn(g, j, z, ye, tau_o, d0_hat, theta_hat)
+    if g.lead == 1:
+        if k > 0:
+            _learn_into(g, (k - 1) % m, z, ye_last, tau_o, d0_hat, theta_hat)
+        ye_last[:] = ye
+    elif g.current_error:
+        _learn_into(g, j, z, ye, tau_o, d0_hat, theta_hat)
+    # The values applied now: slot j, plus this sample's z in the current-error form (lead 1).
+    tau_o_now, d0_now, theta_now = tau_o[j], d0_hat[j], theta_hat[j]
+    if g.current_error and g.lead == 1:
+        tau_o_now, d0_now, theta_now = tau_o[j:j + 1].copy(), d0_hat[j:j + 1].copy(), theta_hat[j:j + 1].copy()
+        _learn_into(g, 0, z, ye, tau_o_now, d0_now, theta_now)
+        tau_o_now, d0_now, theta_now = tau_o_now[0], d0_now[0], theta_now[0]
     s = vector_sign(z, g.epsilon)
     # γ ramps in after the first period: (1 − e^{−λ(t−δ)}), taken as 0 for t < δ.
-    ramp = max(0.0, 1.0 - np.exp(-g.lam * (k * g.period / tau_o.shape[0] - g.period)))
+    ramp = max(0.0, 1.0 - np.exp(-g.lam * (k * g.period / m - g.period)))
     sigma = g.sigma0
     if g.mode == ADAPTIVE:
         sigma += np.sqrt(np.sum(ye * ye)) * g.theta_norm
-    out[TAU_FB] += (d0_hat[j] + ramp * sigma) * s
-    out[TAU_CE] = ye @ theta_hat[j]
-    out[TAU_O] = tau_o[j]
+    out[TAU_FB] += (d0_now + ramp * sigma) * s
+    out[TAU_CE] = ye @ theta_now
+    out[TAU_O] = tau_o_now
     out[TAU_TOTAL] = out[TAU_FB] + out[TAU_CE] + out[TAU_O]
-    if not g.current_error:
-        if g.lead == 0:
-            _learn(g, j, z, ye, tau_o, d0_hat, theta_hat)
-        elif k > 0:
-            _learn(g, (k - 1) % tau_o.shape[0], z, ye_last, tau_o, d0_hat, theta_hat)
-        ye_last[:] = ye
+    if g.lead == 0 and not g.current_error:
+        _learn_into(g, j, z, ye, tau_o, d0_hat, theta_hat)
     return z

@@ -56,14 +56,25 @@ def inverse_dynamics(theta, q, qd, qdd):
 
 
 @njit(cache=True)
+def acceleration(theta, q2, v1, v2, tau1, tau2):
+    """q̈ = D(q)⁻¹ (τ − B(q, q̇) q̇ − g(q̇)) on scalars: the plant's inner loop allocates nothing."""
+    c2, s2 = np.cos(q2), np.sin(q2)
+    d22 = theta[2] + theta[5]
+    d12 = d22 + theta[3] * c2
+    d11 = theta[0] + theta[1] + theta[4] + d22 + 2.0 * theta[3] * c2
+    h = theta[3] * s2
+    r1 = tau1 + h * v2 * (2.0 * v1 + v2) - theta[6] * v1 - theta[8] * np.sign(v1)
+    r2 = tau2 - h * v1 * v1 - theta[7] * v2 - theta[9] * np.sign(v2)
+    det = d11 * d22 - d12 * d12
+    return (d22 * r1 - d12 * r2) / det, (d11 * r2 - d12 * r1) / det
+
+
+@njit(cache=True)
 def forward_dynamics(theta, q, qd, tau):
-    """q̈ = D(q)⁻¹ (τ − B(q, q̇) q̇ − g(q̇)), the 2x2 solve written out."""
-    d = inertia(theta, q)
-    rhs = tau - coriolis(theta, q, qd) @ qd - friction(theta, qd)
-    det = d[0, 0] * d[1, 1] - d[0, 1] * d[1, 0]
+    """q̈ = D(q)⁻¹ (τ − B(q, q̇) q̇ − g(q̇))."""
+    a1, a2 = acceleration(theta, q[1], qd[0], qd[1], tau[0], tau[1])
     out = np.empty(2)
-    out[0] = (d[1, 1] * rhs[0] - d[0, 1] * rhs[1]) / det
-    out[1] = (d[0, 0] * rhs[1] - d[1, 0] * rhs[0]) / det
+    out[0], out[1] = a1, a2
     return out
 
 

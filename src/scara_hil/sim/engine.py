@@ -16,7 +16,7 @@ N_METRICS = 9
 
 
 @njit(cache=True)
-def run_samples(g, theta_true, torque_limit, table, omega, d_cos, d_sin, d2, dt, substeps,
+def run_samples(g, theta_true, torque_limit, table, d1_table, d2, dt, substeps,
                 k0, k1, state, tau_o, d0_hat, theta_hat, ye_last, metrics, record, log_q, log_z, log_tau, log_sat):
     """Run samples k0 ≤ k < k1; state = [q1, q2, q̇1, q̇2] is updated in place.
 
@@ -49,7 +49,7 @@ def run_samples(g, theta_true, torque_limit, table, omega, d_cos, d_sin, d2, dt,
             log_tau[k, :4] = comps
             log_tau[k, 4] = tau
             log_sat[k] = saturated
-        q, qd = advance(theta_true, q, qd, tau - d2[k], k * dt, dt, substeps, omega, d_cos, d_sin)
+        q, qd = advance(theta_true, q, qd, tau - d2[k], d1_table[j], dt, substeps)
         if (k + 1) % m == 0:
             row[0] = np.sqrt(row[0] / m)
             row[1] = np.sqrt(row[1] / m)
@@ -58,7 +58,7 @@ def run_samples(g, theta_true, torque_limit, table, omega, d_cos, d_sin, d2, dt,
 
 
 @njit(cache=True, parallel=True)
-def run_batch(g, thetas, torque_limit, table, omega, d_cos, d_sin, d2, dt, substeps, n_samples,
+def run_batch(g, thetas, torque_limit, table, d1_table, d2, dt, substeps, n_samples,
               states, tau_o, d0_hat, theta_hat, ye_last, metrics):
     """Many plants (rows of thetas) under the same controller, in parallel; memories per plant."""
     empty2 = np.zeros((0, 4))
@@ -66,6 +66,6 @@ def run_batch(g, thetas, torque_limit, table, omega, d_cos, d_sin, d2, dt, subst
     empty3 = np.zeros((0, 5, 2))
     emptyb = np.zeros(0, dtype=np.bool_)
     for b in prange(thetas.shape[0]):
-        run_samples(g, thetas[b], torque_limit, table, omega, d_cos, d_sin, d2, dt, substeps,
+        run_samples(g, thetas[b], torque_limit, table, d1_table, d2, dt, substeps,
                     0, n_samples, states[b], tau_o[b], d0_hat[b], theta_hat[b], ye_last[b], metrics[b],
                     False, empty2, emptyz, empty3, emptyb)

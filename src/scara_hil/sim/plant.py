@@ -1,50 +1,67 @@
 """The simulated plant: true dynamics, disturbance, zero-order-hold torque, fixed-step RK4.
 
 D(q) q̈ + B(q, q̇) q̇ + g(q̇) + d1(t) + d2 = τ (eq. 1). Between two control samples τ and d2 are
-held; d1 is evaluated at each RK4 stage. The step is checked against scipy's solve_ivp.
+held; d1 is taken at each RK4 stage time. The step is checked against scipy's solve_ivp.
 """
 import numpy as np
 from numba import njit
 
-from ..model.kernels import forward_dynamics
+from ..model.kernels import acceleration
+
+
+def periodic_disturbance(t, period, d_cos, d_sin) -> np.ndarray:
+    """d1(t) = Σ_h cos[:, h] cos(2πht/δ) + sin[:, h] sin(2πht/δ); shape (len(t), 2) or (2,)."""
+    wt = np.multiply.outer(np.asarray(t, dtype=float), 2 * np.pi / period * np.arange(1, d_cos.shape[1] + 1))
+    return np.cos(wt) @ np.asarray(d_cos).T + np.sin(wt) @ np.asarray(d_sin).T
+
+
+def disturbance_table(period, d_cos, d_sin, dt, substeps) -> np.ndarray:
+    """d1 at every RK4 stage time of one period: (M, 2·substeps + 1, 2), row j at jT + i h/2.
+
+    d1 repeats with δ, so the integrator looks it up instead of evaluating trigonometry.
+    """
+    m = int(round(period / dt))
+    stages = np.arange(2 * substeps + 1) * (dt / substeps / 2)
+    t = np.arange(m)[:, None] * dt + stages[None, :]
+    return np.ascontiguousarray(periodic_disturbance(t, period, d_cos, d_sin))
 
 
 @njit(cache=True)
-def periodic_disturbance(t, omega, d_cos, d_sin):
-    """d1(t) = Σ_h cos[:, h] cos(hωt) + sin[:, h] sin(hωt)."""
-    out = np.zeros(2)
-    for h in range(d_cos.shape[1]):
-        wt = (h + 1) * omega * t
-        out += d_cos[:, h] * np.cos(wt) + d_sin[:, h] * np.sin(wt)
-    return out
+def _derivative(theta, x, tau1, tau2, d1):
+    """ẋ for x = (q1, q2, q̇1, q̇2) as a tuple: no arrays inside the integrator."""
+    a1, a2 = acceleration(theta, x[1], x[2], x[3], tau1 - d1[0], tau2 - d1[1])
+    return x[2], x[3], a1, a2
 
 
 @njit(cache=True)
-def acceleration(theta, q, qd, tau_minus_d2, t, omega, d_cos, d_sin):
-    return forward_dynamics(theta, q, qd, tau_minus_d2 - periodic_disturbance(t, omega, d_cos, d_sin))
+def advance(theta, q, qd, tau_minus_d2, d1_stages, dt, substeps):
+    """Integrate one control period dt with `substeps` RK4 steps; returns the new (q, q̇).
 
-
-@njit(cache=True)
-def advance(theta, q, qd, tau_minus_d2, t0, dt, substeps, omega, d_cos, d_sin):
-    """Integrate one control period dt with `substeps` RK4 steps; returns the new (q, q̇)."""
+    d1_stages[i] is d1 at t0 + i h/2 (h = dt / substeps), from disturbance_table.
+    """
     h = dt / substeps
+    u1, u2 = tau_minus_d2[0], tau_minus_d2[1]
+    x = (q[0], q[1], qd[0], qd[1])
     for i in range(substeps):
-        t = t0 + i * h
-        k1q, k1v = qd, acceleration(theta, q, qd, tau_minus_d2, t, omega, d_cos, d_sin)
-        q2, v2 = q + 0.5 * h * k1q, qd + 0.5 * h * k1v
-        k2q, k2v = v2, acceleration(theta, q2, v2, tau_minus_d2, t + 0.5 * h, omega, d_cos, d_sin)
-        q3, v3 = q + 0.5 * h * k2q, qd + 0.5 * h * k2v
-        k3q, k3v = v3, acceleration(theta, q3, v3, tau_minus_d2, t + 0.5 * h, omega, d_cos, d_sin)
-        q4, v4 = q + h * k3q, qd + h * k3v
-        k4q, k4v = v4, acceleration(theta, q4, v4, tau_minus_d2, t + h, omega, d_cos, d_sin)
-        q = q + (h / 6.0) * (k1q + 2.0 * k2q + 2.0 * k3q + k4q)
-        qd = qd + (h / 6.0) * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
-    return q, qd
+        k1 = _derivative(theta, x, u1, u2, d1_stages[2 * i])
+        x2 = (x[0] + 0.5 * h * k1[0], x[1] + 0.5 * h * k1[1], x[2] + 0.5 * h * k1[2], x[3] + 0.5 * h * k1[3])
+        k2 = _derivative(theta, x2, u1, u2, d1_stages[2 * i + 1])
+        x3 = (x[0] + 0.5 * h * k2[0], x[1] + 0.5 * h * k2[1], x[2] + 0.5 * h * k2[2], x[3] + 0.5 * h * k2[3])
+        k3 = _derivative(theta, x3, u1, u2, d1_stages[2 * i + 1])
+        x4 = (x[0] + h * k3[0], x[1] + h * k3[1], x[2] + h * k3[2], x[3] + h * k3[3])
+        k4 = _derivative(theta, x4, u1, u2, d1_stages[2 * i + 2])
+        x = (x[0] + h / 6.0 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+             x[1] + h / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+             x[2] + h / 6.0 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+             x[3] + h / 6.0 * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]))
+    return np.array([x[0], x[1]]), np.array([x[2], x[3]])
 
 
 def random_disturbance(bound: float, n: int, seed: int) -> np.ndarray:
-    """d2: one value per control sample, uniform over the disc |d2| ≤ bound, reproducible by seed."""
-    rng = np.random.default_rng(seed)
-    radius = bound * np.sqrt(rng.random(n))
-    angle = rng.uniform(0.0, 2 * np.pi, n)
+    """d2: one value per control sample, uniform over the disc |d2| ≤ bound, reproducible by seed.
+
+    Sample k is drawn from row k of one (n, 2) draw, so a longer run shares a shorter one's start.
+    """
+    u = np.random.default_rng(seed).random((n, 2))
+    radius, angle = bound * np.sqrt(u[:, 0]), 2 * np.pi * u[:, 1]
     return np.ascontiguousarray(np.stack([radius * np.cos(angle), radius * np.sin(angle)], axis=1))

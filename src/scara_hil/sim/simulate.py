@@ -9,7 +9,7 @@ from tqdm import tqdm
 from ..control.controller import LearningMemory, gains_for
 from ..experiment import Experiment
 from . import engine
-from .plant import random_disturbance
+from .plant import disturbance_table, random_disturbance
 
 
 @dataclass
@@ -32,6 +32,7 @@ class SimulationLog:
 class SimulationResult:
     metrics: np.ndarray        # (trials, N_METRICS), columns as in engine
     log: SimulationLog | None
+    memory: LearningMemory     # the learned τ_o⁺, d̂0⁺, θ̂⁺ after the last trial
 
 
 class _Setup:
@@ -44,16 +45,16 @@ class _Setup:
         self.m = len(self.table)
         self.n = trials * self.m
         dist = experiment.disturbance
-        self.omega = 2 * np.pi / experiment.trajectory.period
-        self.d_cos, self.d_sin = np.ascontiguousarray(dist.cos), np.ascontiguousarray(dist.sin)
+        self.d1_table = disturbance_table(experiment.trajectory.period, dist.cos, dist.sin,
+                                          experiment.sample_period, experiment.substeps)
         self.d2 = random_disturbance(dist.bound, self.n, dist.seed)
         self.state0 = np.concatenate([self.table[0, 0], np.zeros(2) if experiment.start_at_rest
                                       else self.table[0, 1]])
 
     def kernel_args(self, theta):
         e = self.experiment
-        return (self.gains, theta, e.torque_limit, self.table, self.omega, self.d_cos, self.d_sin,
-                self.d2, e.sample_period, e.substeps)
+        return (self.gains, theta, e.torque_limit, self.table, self.d1_table, self.d2,
+                e.sample_period, e.substeps)
 
 
 def simulate(experiment: Experiment, trials: int | None = None, *, record: bool = True,
@@ -77,7 +78,7 @@ def simulate(experiment: Experiment, trials: int | None = None, *, record: bool 
         k = np.arange(s.n)
         log = SimulationLog(k * experiment.sample_period, s.table[k % s.m], log_state, log_z,
                             log_tau, log_sat)
-    return SimulationResult(metrics, log)
+    return SimulationResult(metrics, log, memory)
 
 
 def simulate_batch(experiment: Experiment, thetas: np.ndarray, trials: int | None = None) -> np.ndarray:

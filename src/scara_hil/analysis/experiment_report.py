@@ -1,0 +1,110 @@
+"""`scara-hil experiment`: every run of the configuration, the paper's figures, and a report."""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from ..experiment import Experiment
+from ..sim import simulate
+from . import claims, plots
+from .summary import make_summary, write_summary
+
+
+def run_one(experiment: Experiment, out: Path, *, progress: bool, label: str | None = None):
+    """Simulate one controller, write DIR/summary.json and its plots; return (summary, log)."""
+    spec = experiment.controller
+    started = time.perf_counter()
+    result = simulate(experiment, progress=progress)
+    elapsed = time.perf_counter() - started
+    trials = len(result.metrics)
+    summary = make_summary(spec.kind, spec.lam, experiment.trajectory.period, result.metrics,
+                           boundary_layer=spec.boundary_layer, config=experiment.source,
+                           rig="simulation", wall_time_s=elapsed,
+                           robot_time_s=trials * experiment.trajectory.period)
+    write_summary(out / "summary.json", summary)
+    m = experiment.samples_per_trial
+    for trial in sorted({1, trials}):
+        s = slice((trial - 1) * m, trial * m)
+        plots.plot_trial(out / f"trial_{trial:03d}.png", result.log.t[s], result.log.error[s],
+                         result.log.torques[s, 4], f"{label or spec.kind}: trial {trial}")
+    plots.plot_rms(out / "rms_by_trial.png", {label or spec.kind: summary})
+    return summary, result.log
+
+
+def run_experiment(experiment: Experiment, out: Path, *, progress: bool = True) -> dict[str, dict]:
+    summaries, logs = {}, {}
+    for run in tqdm(experiment.runs, desc="experiment", unit="run", disable=not progress):
+        variant = experiment.with_controller(run.kind, run.lam, run.boundary_layer)
+        summaries[run.name], logs[run.name] = run_one(variant, out / run.name, progress=progress,
+                                                      label=run.name)
+    _paper_figures(experiment, out, summaries, logs)
+    (out / "report.md").write_text(report_text(experiment, summaries))
+    return summaries
+
+
+def _paper_figures(experiment: Experiment, out: Path, summaries: dict, logs: dict) -> None:
+    m, trials = experiment.samples_per_trial, experiment.trials
+    by_kind = {s["controller"]: name for name, s in summaries.items() if s["lambda"] == 0}
+
+    def trial_figure(filename, name, trial, title):
+        log = logs[name]
+        s = slice((trial - 1) * m, trial * m)
+        plots.plot_trial(out / filename, log.t[s], log.error[s], log.torques[s, 4], title)
+
+    if "pd" in by_kind:
+        trial_figure("figure4_pd.png", by_kind["pd"], trials, f"Figure 4: PD controller, trial {trials}")
+    if "learning" in by_kind:
+        trial_figure("figure5_learning_trial1.png", by_kind["learning"], 1,
+                     "Figure 5: learning controller, trial 1 (β = 0.6, λ = 0)")
+        trial_figure(f"figure6_learning_trial{trials}.png", by_kind["learning"], trials,
+                     f"Figure 6: learning controller, trial {trials}")
+    plots.plot_rms(out / "rms_by_trial.png", summaries, "RMS error by trial, every run")
+    lam_runs = {n: s for n, s in summaries.items() if s["controller"] == "learning"}
+    if any(s["lambda"] > 0 for s in lam_runs.values()):
+        plots.plot_envelope(out / "figure7_lambda.png",
+                            {f"{n} (λ = {s['lambda']:.4f})": s for n, s in lam_runs.items()},
+                            experiment.trajectory.period)
+
+
+def report_text(experiment: Experiment, summaries: dict[str, dict]) -> str:
+    period = experiment.trajectory.period
+    lines = [f"# Paper experiment: {experiment.source}", "",
+             f"{experiment.trials} trials of {period:g} s at {1 / experiment.sample_period:g} Hz, "
+             f"{experiment.trajectory.description}.", "",
+             "| run | controller | λ | α | RMS e trial 1 (rad) | RMS e last (rad) | max abs z last | "
+             "peak τ last (N·m) | wall time (s) |", "|---|---|---|---|---|---|---|---|---|"]
+    for name, s in summaries.items():
+        first, last = s["trials"][0], s["trials"][-1]
+        lines.append(f"| {name} | {s['controller']} | {s['lambda']:.4f} | {s['alpha']:.3f} | "
+                     f"{_pair(first['rms_error_rad'])} | {_pair(last['rms_error_rad'])} | "
+                     f"{_pair(last['max_abs_z'])} | {_pair(last['peak_torque_nm'], '.1f')} | "
+                     f"{s['wall_time_s']:.3f} |")
+    pd = next((s for s in summaries.values() if s["controller"] == "pd"), None)
+    lines += ["", "## Claims", ""]
+    if pd is not None:
+        f = claims.flatness(pd)
+        lines.append(f"- PD error flat across trials 2..{experiment.trials}: spread {_pair(100 * f, '.2f')} % of the mean")
+        for name, s in summaries.items():
+            if s["controller"] != "pd" and s["lambda"] == 0:
+                line = (f"- {name}: RMS error at trial {experiment.trials} is "
+                        f"{_pair(claims.improvement(pd, s), '.0f')}× below PD (joint 1, joint 2)")
+                if experiment.trials >= 15:
+                    line += (f"; last 5 trials / previous 5: {_pair(claims.trend(s), '.2f')}; last 5 of "
+                             f"the last 15 / first 5 of them: {_pair(claims.rise_over(s), '.2f')}")
+                lines.append(line)
+    for name, s in summaries.items():
+        if s["lambda"] > 0:
+            margin = claims.envelope_margin(s, period)
+            lines.append(f"- {name} (α = {s['alpha']:.2f}): max |z| {'inside' if margin >= 1 else 'OUTSIDE'} "
+                         f"the e^(−λt) envelope (smallest envelope / max|z| = {margin:.2f})")
+    lines += ["", "Figures: figure4_pd.png, figure5_learning_trial1.png, "
+              f"figure6_learning_trial{experiment.trials}.png, figure7_lambda.png, rms_by_trial.png; "
+              "each run's folder has its summary.json and plots.", ""]
+    return "\n".join(lines)
+
+
+def _pair(values, fmt: str = ".3g") -> str:
+    return ", ".join(format(float(v), fmt) for v in np.asarray(values))

@@ -1,0 +1,70 @@
+"""PNG figures like the paper's 4–7: error over a trial, and convergence across trials."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from . import summary as S  # noqa: E402
+
+
+def plot_trial(path: Path, t, error, torque, title: str) -> None:
+    """Joint errors and applied torques over one trial (the paper's figures 4, 5 and 6)."""
+    fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharex=True)
+    for j in range(2):
+        axes[0, j].plot(t, np.degrees(error[:, j]), lw=1)
+        axes[0, j].set_ylabel(f"e{j + 1} (deg)")
+        axes[0, j].set_title(f"joint {j + 1}")
+        axes[1, j].plot(t, torque[:, j], lw=1, color="C1")
+        axes[1, j].set_ylabel(f"τ{j + 1} (N·m)")
+        axes[1, j].set_xlabel("time (s)")
+        for ax in axes[:, j]:
+            ax.grid(alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_rms(path: Path, runs: dict[str, dict], title: str = "RMS error by trial") -> None:
+    """RMS error against trial number, one line per run, log scale (joint 1 and joint 2)."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharex=True)
+    for label, summary in runs.items():
+        rms = S.rms_by_trial(summary)
+        trials = np.arange(1, len(rms) + 1)
+        for j in range(2):
+            axes[j].semilogy(trials, np.degrees(rms[:, j]), marker=".", label=label)
+    for j in range(2):
+        axes[j].set_title(f"joint {j + 1}")
+        axes[j].set_xlabel("trial")
+        axes[j].set_ylabel("RMS error (deg)")
+        axes[j].grid(alpha=0.3, which="both")
+    axes[0].legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_envelope(path: Path, runs: dict[str, dict], period: float) -> None:
+    """Max |z| per trial against the e^{−λt} envelope from trial 1 (the paper's figure 7)."""
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for i, (label, summary) in enumerate(runs.items()):
+        z = S.max_z_by_trial(summary)
+        trials = np.arange(1, len(z) + 1)
+        ax.semilogy(trials, z, marker=".", color=f"C{i}", label=label)
+        if summary["lambda"] > 0:
+            ax.semilogy(trials, z[0] * np.exp(-summary["lambda"] * period * (trials - 1)), "--",
+                        color=f"C{i}", lw=1, label=f"{label}: envelope")
+    ax.set_xlabel("trial")
+    ax.set_ylabel("max |z| (rad/s)")
+    ax.set_title("Exponential convergence for three λ")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,84 @@
+"""scara-hil: simulate one controller, or run the paper's whole experiment."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .config_reader import ConfigError
+from .experiment import CONTROLLERS
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="scara-hil", description=__doc__)
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    sim = commands.add_parser("simulate", help="one controller in direct simulation (no bus)")
+    sim.add_argument("config", type=Path)
+    sim.add_argument("--controller", choices=CONTROLLERS, help="default: the configuration's")
+    sim.add_argument("--trials", type=int, help="default: the configuration's")
+    sim.add_argument("--lambda", dest="lam", type=float, help="λ ≥ 0 (α = e^(−λδ) ≥ 0.95)")
+    sim.add_argument("--boundary-layer", type=float, help="ε of sat(z/ε); 0 = sgn(z)")
+    sim.add_argument("--out", type=Path, help="default: logs/simulate/CONTROLLER")
+    sim.add_argument("--no-progress", action="store_true")
+
+    exp = commands.add_parser("experiment", help="every run of the configuration's `runs`, "
+                                                 "the paper's figures 4–7 and a report")
+    exp.add_argument("config", type=Path)
+    exp.add_argument("--trials", type=int, help="default: the configuration's")
+    exp.add_argument("--out", type=Path, default=Path("logs/paper"))
+    exp.add_argument("--no-progress", action="store_true")
+    return parser
+
+
+def _load(args):
+    from dataclasses import replace
+
+    from .experiment import load_experiment
+
+    experiment = load_experiment(args.config)
+    if args.trials is not None:
+        if args.trials < 1:
+            raise ConfigError(str(args.config), "trials", f"--trials must be at least 1, got {args.trials}")
+        experiment = replace(experiment, trials=args.trials)
+    return experiment
+
+
+def cmd_simulate(args) -> int:
+    from .analysis.experiment_report import run_one
+
+    experiment = _load(args).with_controller(args.controller, args.lam, args.boundary_layer)
+    spec = experiment.controller
+    out = args.out or Path("logs/simulate") / spec.kind
+    summary, _ = run_one(experiment, out, progress=not args.no_progress)
+    last = summary["trials"][-1]
+    print(f"{spec.kind}, λ = {spec.lam:g}: {len(summary['trials'])} trials in {summary['wall_time_s']:.3f} s "
+          f"({summary['robot_time_s'] / summary['wall_time_s']:.0f}× real time); last trial RMS error "
+          f"{last['rms_error_rad'][0]:.3g}, {last['rms_error_rad'][1]:.3g} rad -> {out}/summary.json")
+    return 0
+
+
+def cmd_experiment(args) -> int:
+    from .analysis.experiment_report import run_experiment
+
+    experiment = _load(args)
+    run_experiment(experiment, args.out, progress=not args.no_progress)
+    print((args.out / "report.md").read_text())
+    print(f"wrote {args.out}/")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return {"simulate": cmd_simulate, "experiment": cmd_experiment}[args.command](args)
+    except ConfigError as exc:
+        print(f"scara-hil: configuration refused: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("scara-hil: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

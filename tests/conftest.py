@@ -1,0 +1,38 @@
+"""Shared fixtures: the paper's configuration and helpers to write variants of it."""
+from pathlib import Path
+
+import pytest
+import yaml
+
+from scara_hil.experiment import load_experiment
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "configs" / "paper.yaml"
+
+
+@pytest.fixture(scope="session")
+def paper():
+    return load_experiment(PAPER)
+
+
+@pytest.fixture
+def write_config(tmp_path):
+    """Write the paper's configuration with some keys changed; returns its path.
+
+    changes: {"controller.beta": 0.1, "robot.link1.mass": None (delete), ...}
+    """
+    def write(changes: dict, name: str = "variant.yaml") -> Path:
+        data = yaml.safe_load(PAPER.read_text())
+        for dotted, value in changes.items():
+            *parents, leaf = dotted.split(".")
+            node = data
+            for key in parents:
+                node = node[key]
+            if value is None:
+                del node[leaf]
+            else:
+                node[leaf] = value
+        path = tmp_path / name
+        path.write_text(yaml.safe_dump(data))
+        return path
+    return write

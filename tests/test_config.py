@@ -1,0 +1,94 @@
+"""Bad configurations are refused before anything runs, naming the file and the key."""
+import subprocess
+import sys
+
+import pytest
+
+from scara_hil.config_reader import ConfigError
+from scara_hil.experiment import load_experiment
+
+
+def refused(path, key, *fragments):
+    with pytest.raises(ConfigError) as info:
+        load_experiment(path)
+    message = str(info.value)
+    assert str(path) in message and f"{key}:" in message, message
+    for fragment in fragments:
+        assert fragment in message, message
+    return message
+
+
+def test_paper_configuration_loads(paper):
+    assert paper.samples_per_trial == 400
+    assert paper.trials == 25
+    assert paper.controller.Gamma.diagonal().tolist() == pytest.approx([24.6, 12.6])
+
+
+def test_missing_key(write_config):
+    refused(write_config({"controller.beta": None}), "controller.beta", "missing")
+
+
+def test_wrong_type(write_config):
+    refused(write_config({"controller.a": "three"}), "controller.a", "must be a number")
+    refused(write_config({"trials": 2.5}), "trials", "integer")
+
+
+def test_negative_mass(write_config):
+    refused(write_config({"robot.link2.mass": -3.88}), "robot.link2.mass", "positive")
+
+
+def test_gain_not_positive_definite(write_config):
+    refused(write_config({"controller.L": [[40.0, 50.0], [50.0, 20.0]]}), "controller.L", "positive definite")
+    refused(write_config({"controller.L": [40.0, -1.0]}), "controller.L", "positive definite")
+    refused(write_config({"controller.S": [[1.0, 2.0], [3.0, 4.0]]}), "controller.S", "10 diagonal entries")
+
+
+def test_lambda_out_of_range(write_config):
+    refused(write_config({"controller.lambda": -0.1}), "controller.lambda")
+    refused(write_config({"controller.lambda": 0.2}), "controller.lambda", "α", "remark 4")
+
+
+def test_lbar_not_positive_definite_for_proposition_1(write_config):
+    # 2λ/β D outweighs I + L when β is tiny: L̄ = I + L − (2λ/β) D fails.
+    refused(write_config({"controller.lambda": 0.05, "controller.beta": 0.001}), "controller.L",
+            "Proposition 1")
+
+
+def test_lbar_not_positive_definite_for_proposition_2(write_config):
+    # A fast adaptation (small S) makes Y_e S⁻¹ Y_eᵀ exceed I + L inside the checked error box.
+    refused(write_config({"controller.kind": "adaptive", "controller.S": [0.01] * 10}), "controller.S",
+            "Proposition 2")
+
+
+def test_sigma0_too_small_when_lambda_positive(write_config):
+    refused(write_config({"controller.lambda": 0.02, "controller.sigma0": 1.0}), "controller.sigma0", "σ0")
+
+
+def test_misspelt_key(write_config):
+    refused(write_config({"controller.betta": 0.6}), "controller.betta", "unknown key")
+
+
+def test_trajectory_not_periodic(write_config):
+    refused(write_config({"trajectory.frequency": 1.5}), "trajectory.kind", "not periodic")
+
+
+def test_sample_period_not_dividing_the_period(write_config):
+    refused(write_config({"sample_period": 0.003}), "sample_period", "whole number")
+
+
+def test_missing_file_and_bad_yaml(tmp_path):
+    with pytest.raises(ConfigError, match="cannot read"):
+        load_experiment(tmp_path / "nope.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("robot: [unclosed\n")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        load_experiment(bad)
+
+
+def test_cli_refuses_with_a_message_not_a_traceback(write_config, tmp_path):
+    path = write_config({"robot.link1.mass": -1})
+    proc = subprocess.run([sys.executable, "-m", "scara_hil.cli", "simulate", str(path),
+                           "--out", str(tmp_path / "out")], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "robot.link1.mass" in proc.stderr and "Traceback" not in proc.stderr
+    assert not (tmp_path / "out").exists()     # refused before anything ran
