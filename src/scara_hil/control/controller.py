@@ -55,7 +55,7 @@ class LearningMemory:
         self.tau_o = np.clip(tau_o, -gains.tau_o_bound, gains.tau_o_bound)
         self.d0_hat = np.full(len(table), spec.d0_initial)
         self.theta_hat = np.tile(theta_nominal, (len(table), 1))
-        self.ye_last = np.zeros((2, 10))   # Y_e of the previous sample (lead = 1)
+        self.ye_buffer = np.zeros((2, 2, 10))   # Y_e of this and the previous sample (lead = 1)
 
 
 class Controller:
@@ -72,6 +72,6 @@ class Controller:
         m = self.memory
         z = kernels.controller_step(self.gains, k, np.asarray(q, float), np.asarray(qd, float),
                                     np.asarray(q_des, float), np.asarray(qd_des, float),
-                                    np.asarray(qdd_des, float), m.tau_o, m.d0_hat, m.theta_hat, m.ye_last, self._out)
+                                    np.asarray(qdd_des, float), m.tau_o, m.d0_hat, m.theta_hat, m.ye_buffer, self._out)
         out = self._out.copy()
         return TorqueComponents(out[0], out[1], out[2], out[3], z)

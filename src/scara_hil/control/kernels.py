@@ -9,7 +9,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
-from ..model.kernels import N_THETA, error_regressor
+from ..model.kernels import error_regressor_into
 
 PD, LEARNING, ADAPTIVE = 0, 1, 2
 
@@ -51,18 +51,32 @@ def vector_sign(z, epsilon):
 
 
 @njit(cache=True)
-def _learn_into(g, j, z, ye, tau_o, d0_hat, theta_hat):
-    """Slot j ← one step of eqs. (8), (9) and, when adaptive, (10); memories keep projected values."""
-    tau_o[j] = np.minimum(np.maximum(g.alpha * tau_o[j] + g.beta_bar_L @ z, -g.tau_o_bound), g.tau_o_bound)
-    norm_z = np.sqrt(z[0] * z[0] + z[1] * z[1])
-    d0_hat[j] = min(max(g.alpha * d0_hat[j] + g.beta_bar * norm_z, 0.0), g.d0_bound)
-    if g.mode == ADAPTIVE:
-        step = g.beta_bar_S_inv @ (ye.T @ z)
-        theta_hat[j] = np.minimum(np.maximum(g.alpha * theta_hat[j] + step, g.theta_lower), g.theta_upper)
+def _clip(x, lower, upper):
+    return min(max(x, lower), upper)
 
 
 @njit(cache=True)
-def controller_step(g, k, q, qd, q_des, qd_des, qdd_des, tau_o, d0_hat, theta_hat, ye_last, out):
+def _learn_into(g, j, z, ye, tau_o, d0_hat, theta_hat):
+    """Slot j ← one step of eqs. (8), (9) and, when adaptive, (10); memories keep projected values."""
+    for i in range(2):
+        step = g.beta_bar_L[i, 0] * z[0] + g.beta_bar_L[i, 1] * z[1]
+        tau_o[j, i] = _clip(g.alpha * tau_o[j, i] + step, -g.tau_o_bound[i], g.tau_o_bound[i])
+    norm_z = np.sqrt(z[0] * z[0] + z[1] * z[1])
+    d0_hat[j] = _clip(g.alpha * d0_hat[j] + g.beta_bar * norm_z, 0.0, g.d0_bound)
+    if g.mode == ADAPTIVE:
+        n = theta_hat.shape[1]
+        gradient = np.empty(n)                       # Y_eᵀ z
+        for c in range(n):
+            gradient[c] = ye[0, c] * z[0] + ye[1, c] * z[1]
+        for r in range(n):
+            step = 0.0
+            for c in range(n):
+                step += g.beta_bar_S_inv[r, c] * gradient[c]
+            theta_hat[j, r] = _clip(g.alpha * theta_hat[j, r] + step, g.theta_lower[r], g.theta_upper[r])
+
+
+@njit(cache=True)
+def controller_step(g, k, q, qd, q_des, qd_des, qdd_des, tau_o, d0_hat, theta_hat, ye_buffer, out):
     """τ at sample k into out (rows TAU_FB, TAU_CE, TAU_O, TAU_TOTAL); returns z.
 
     Delayed rules (eqs. 8-10): the value used now was learned one period ago from z(t − δ).
@@ -72,7 +86,8 @@ def controller_step(g, k, q, qd, q_des, qd_des, qdd_des, tau_o, d0_hat, theta_ha
     so the first z it affects is z(j+1). In continuous time τ and z meet at the same instant;
     the sampled-data equivalent pairs slot j with z(j+1) (lead = 1). Pairing it with z(j)
     (lead = 0, the literal index) lets high-frequency error build up trial after trial.
-    ye_last keeps Y_e of the previous sample, so slot j's θ̂ learns with its own Y_e(j).
+    ye_buffer (2, 2, 10) holds Y_e of this sample and the previous one (by parity of k), so
+    slot j's θ̂ learns with its own Y_e(j).
     """
     e = q_des - q
     z = (qd_des - qd) + g.a * e
@@ -84,11 +99,11 @@ def controller_step(g, k, q, qd, q_des, qd_des, qdd_des, tau_o, d0_hat, theta_ha
         return z
     m = tau_o.shape[0]
     j = k % m
-    ye = error_regressor(q, qd, q_des, qd_des, qdd_des, g.a)
+    ye = ye_buffer[k % 2]
+    error_regressor_into(ye, q, qd, q_des, qd_des, qdd_des, g.a)
     if g.lead == 1:
         if k > 0:
-            _learn_into(g, (k - 1) % m, z, ye_last, tau_o, d0_hat, theta_hat)
-        ye_last[:] = ye
+            _learn_into(g, (k - 1) % m, z, ye_buffer[(k - 1) % 2], tau_o, d0_hat, theta_hat)
     elif g.current_error:
         _learn_into(g, j, z, ye, tau_o, d0_hat, theta_hat)
     # The values applied now: slot j, plus this sample's z in the current-error form (lead 1).
@@ -99,14 +114,19 @@ def controller_step(g, k, q, qd, q_des, qd_des, qdd_des, tau_o, d0_hat, theta_ha
         tau_o_now, d0_now, theta_now = tau_o_now[0], d0_now[0], theta_now[0]
     s = vector_sign(z, g.epsilon)
     # γ ramps in after the first period: (1 − e^{−λ(t−δ)}), taken as 0 for t < δ.
-    ramp = max(0.0, 1.0 - np.exp(-g.lam * (k * g.period / m - g.period)))
+    ramp = max(0.0, 1.0 - np.exp(-g.lam * (k * g.period / m - g.period))) if g.lam > 0.0 else 0.0
     sigma = g.sigma0
     if g.mode == ADAPTIVE:
         sigma += np.sqrt(np.sum(ye * ye)) * g.theta_norm
-    out[TAU_FB] += (d0_now + ramp * sigma) * s
-    out[TAU_CE] = ye @ theta_now
-    out[TAU_O] = tau_o_now
-    out[TAU_TOTAL] = out[TAU_FB] + out[TAU_CE] + out[TAU_O]
+    robust = d0_now + ramp * sigma
+    for i in range(2):
+        ce = 0.0
+        for c in range(theta_now.shape[0]):
+            ce += ye[i, c] * theta_now[c]
+        out[TAU_FB, i] += robust * s[i]
+        out[TAU_CE, i] = ce
+        out[TAU_O, i] = tau_o_now[i]
+        out[TAU_TOTAL, i] = out[TAU_FB, i] + ce + tau_o_now[i]
     if g.lead == 0 and not g.current_error:
         _learn_into(g, j, z, ye, tau_o, d0_hat, theta_hat)
     return z

@@ -79,44 +79,52 @@ def forward_dynamics(theta, q, qd, tau):
 
 
 @njit(cache=True)
-def regressor_into(out, q, qd, v, a):
-    """Write Y(q, q̇, v, a) into out (2x10) so that Y θ = D(q) a + B(q, q̇) v + g(q̇)."""
+def add_regressor(out, scale, q, qd, v, a):
+    """out (2x10) += scale · Y(q, q̇, v, a), with Y θ = D(q) a + B(q, q̇) v + g(q̇).
+
+    Accumulating in place lets Y_e = Y(...) − Y(...) be built in one buffer, without temporaries.
+    """
     c2 = np.cos(q[1])
     s2 = np.sin(q[1])
-    a12 = a[0] + a[1]
-    out[0, 0] = a[0]
-    out[0, 1] = a[0]
-    out[0, 2] = a12
-    out[0, 3] = (2.0 * a[0] + a[1]) * c2 - s2 * (qd[1] * v[0] + (qd[0] + qd[1]) * v[1])
-    out[0, 4] = a[0]
-    out[0, 5] = a12
-    out[0, 6] = qd[0]
-    out[0, 7] = 0.0
-    out[0, 8] = np.sign(qd[0])
-    out[0, 9] = 0.0
-    out[1, 0] = 0.0
-    out[1, 1] = 0.0
-    out[1, 2] = a12
-    out[1, 3] = a[0] * c2 + s2 * qd[0] * v[0]
-    out[1, 4] = 0.0
-    out[1, 5] = a12
-    out[1, 6] = 0.0
-    out[1, 7] = qd[1]
-    out[1, 8] = 0.0
-    out[1, 9] = np.sign(qd[1])
+    a12 = scale * (a[0] + a[1])
+    a1 = scale * a[0]
+    out[0, 0] += a1
+    out[0, 1] += a1
+    out[0, 2] += a12
+    out[0, 3] += scale * ((2.0 * a[0] + a[1]) * c2 - s2 * (qd[1] * v[0] + (qd[0] + qd[1]) * v[1]))
+    out[0, 4] += a1
+    out[0, 5] += a12
+    out[0, 6] += scale * qd[0]
+    out[0, 8] += scale * np.sign(qd[0])
+    out[1, 2] += a12
+    out[1, 3] += scale * (a[0] * c2 + s2 * qd[0] * v[0])
+    out[1, 5] += a12
+    out[1, 7] += scale * qd[1]
+    out[1, 9] += scale * np.sign(qd[1])
 
 
 @njit(cache=True)
 def regressor(q, qd, v, a):
-    out = np.empty((2, N_THETA))
-    regressor_into(out, q, qd, v, a)
+    out = np.zeros((2, N_THETA))
+    add_regressor(out, 1.0, q, qd, v, a)
     return out
 
 
 @njit(cache=True)
-def error_regressor(q, qd, q_des, qd_des, qdd_des, a_gain):
+def error_regressor_into(out, q, qd, q_des, qd_des, qdd_des, a_gain):
     """Y_e = Y(q, q̇, q̇_d + a e, q̈_d + a ė) − Y(q_d, q̇_d, q̇_d, q̈_d)  (NOTES.md, computed error)."""
-    e = q_des - q
-    ed = qd_des - qd
-    out = regressor(q, qd, qd_des + a_gain * e, qdd_des + a_gain * ed)
-    return out - regressor(q_des, qd_des, qd_des, qdd_des)
+    out[:] = 0.0
+    v = np.empty(2)
+    acc = np.empty(2)
+    for i in range(2):
+        v[i] = qd_des[i] + a_gain * (q_des[i] - q[i])
+        acc[i] = qdd_des[i] + a_gain * (qd_des[i] - qd[i])
+    add_regressor(out, 1.0, q, qd, v, acc)
+    add_regressor(out, -1.0, q_des, qd_des, qd_des, qdd_des)
+
+
+@njit(cache=True)
+def error_regressor(q, qd, q_des, qd_des, qdd_des, a_gain):
+    out = np.empty((2, N_THETA))
+    error_regressor_into(out, q, qd, q_des, qd_des, qdd_des, a_gain)
+    return out

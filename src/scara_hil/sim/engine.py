@@ -17,7 +17,7 @@ N_METRICS = 9
 
 @njit(cache=True)
 def run_samples(g, theta_true, torque_limit, table, d1_table, d2, dt, substeps,
-                k0, k1, state, tau_o, d0_hat, theta_hat, ye_last, metrics, record, log_q, log_z, log_tau, log_sat):
+                k0, k1, state, tau_o, d0_hat, theta_hat, ye_buffer, metrics, record, log_q, log_z, log_tau, log_sat):
     """Run samples k0 ≤ k < k1; state = [q1, q2, q̇1, q̇2] is updated in place.
 
     metrics[trial] accumulates RMS (as sums of squares until the trial is complete), max |e|,
@@ -30,7 +30,7 @@ def run_samples(g, theta_true, torque_limit, table, d1_table, d2, dt, substeps,
         j = k % m
         trial = k // m
         q_des, qd_des, qdd_des = table[j, 0], table[j, 1], table[j, 2]
-        z = controller_step(g, k, q, qd, q_des, qd_des, qdd_des, tau_o, d0_hat, theta_hat, ye_last, comps)
+        z = controller_step(g, k, q, qd, q_des, qd_des, qdd_des, tau_o, d0_hat, theta_hat, ye_buffer, comps)
         tau = np.minimum(np.maximum(comps[TAU_TOTAL], -torque_limit), torque_limit)
         saturated = tau[0] != comps[TAU_TOTAL, 0] or tau[1] != comps[TAU_TOTAL, 1]
         e = q_des - q
@@ -59,7 +59,7 @@ def run_samples(g, theta_true, torque_limit, table, d1_table, d2, dt, substeps,
 
 @njit(cache=True, parallel=True)
 def run_batch(g, thetas, torque_limit, table, d1_table, d2, dt, substeps, n_samples,
-              states, tau_o, d0_hat, theta_hat, ye_last, metrics):
+              states, tau_o, d0_hat, theta_hat, ye_buffer, metrics):
     """Many plants (rows of thetas) under the same controller, in parallel; memories per plant."""
     empty2 = np.zeros((0, 4))
     emptyz = np.zeros((0, 2))
@@ -67,5 +67,5 @@ def run_batch(g, thetas, torque_limit, table, d1_table, d2, dt, substeps, n_samp
     emptyb = np.zeros(0, dtype=np.bool_)
     for b in prange(thetas.shape[0]):
         run_samples(g, thetas[b], torque_limit, table, d1_table, d2, dt, substeps,
-                    0, n_samples, states[b], tau_o[b], d0_hat[b], theta_hat[b], ye_last[b], metrics[b],
+                    0, n_samples, states[b], tau_o[b], d0_hat[b], theta_hat[b], ye_buffer[b], metrics[b],
                     False, empty2, emptyz, empty3, emptyb)

@@ -72,7 +72,7 @@ def simulate(experiment: Experiment, trials: int | None = None, *, record: bool 
     for trial in tqdm(range(trials), desc=f"simulate {experiment.controller.kind}", unit="trial",
                       disable=not progress, leave=False):
         engine.run_samples(*args, trial * s.m, (trial + 1) * s.m, state, memory.tau_o, memory.d0_hat,
-                           memory.theta_hat, memory.ye_last, metrics, record, log_state, log_z, log_tau, log_sat)
+                           memory.theta_hat, memory.ye_buffer, metrics, record, log_state, log_z, log_tau, log_sat)
     log = None
     if record:
         k = np.arange(s.n)
@@ -93,8 +93,8 @@ def simulate_batch(experiment: Experiment, thetas: np.ndarray, trials: int | Non
     tau_o = np.repeat(memory.tau_o[None], b, axis=0)
     d0_hat = np.repeat(memory.d0_hat[None], b, axis=0)
     theta_hat = np.repeat(memory.theta_hat[None], b, axis=0)
-    ye_last = np.zeros((b, 2, 10))
+    ye_buffer = np.zeros((b, 2, 2, 10))
     states = np.repeat(s.state0[None], b, axis=0)
     metrics = np.zeros((b, trials, engine.N_METRICS))
-    engine.run_batch(*s.kernel_args(thetas), s.n, states, tau_o, d0_hat, theta_hat, ye_last, metrics)
+    engine.run_batch(*s.kernel_args(thetas), s.n, states, tau_o, d0_hat, theta_hat, ye_buffer, metrics)
     return metrics
