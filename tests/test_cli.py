@@ -7,7 +7,7 @@ from scara_hil.cli import main
 def test_simulate_writes_summary_and_plots(paper, tmp_path, capsys):
     out = tmp_path / "sim"
     assert main(["simulate", "configs/paper.yaml", "--controller", "learning", "--trials", "3",
-                 "--out", str(out), "--no-progress"]) == 0
+                 "--plot-trial", "2", "--out", str(out), "--no-progress"]) == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["controller"] == "learning" and summary["lambda"] == 0.0
     assert [t["index"] for t in summary["trials"]] == [1, 2, 3]
@@ -17,7 +17,7 @@ def test_simulate_writes_summary_and_plots(paper, tmp_path, capsys):
     assert len(trial["rms_error_rad"]) == 2 and isinstance(trial["saturated_samples"], int)
     # learning reduces the error from trial 1 to trial 3
     assert summary["trials"][2]["rms_error_rad"][0] < summary["trials"][0]["rms_error_rad"][0]
-    for png in ("trial_001.png", "trial_003.png", "rms_by_trial.png"):
+    for png in ("trial_001.png", "trial_002.png", "trial_003.png", "rms_by_trial.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "summary.json" in capsys.readouterr().out
 

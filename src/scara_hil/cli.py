@@ -20,6 +20,8 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--lambda", dest="lam", type=float, help="λ ≥ 0 (α = e^(−λδ) ≥ 0.95)")
     sim.add_argument("--boundary-layer", type=float, help="ε of sat(z/ε); 0 = sgn(z)")
     sim.add_argument("--out", type=Path, help="default: logs/simulate/CONTROLLER")
+    sim.add_argument("--plot-trial", type=int, action="append", default=[], metavar="K",
+                     help="also plot the error over trial K (repeatable); first and last always")
     sim.add_argument("--no-progress", action="store_true")
 
     exp = commands.add_parser("experiment", help="every run of the configuration's `runs`, "
@@ -50,7 +52,10 @@ def cmd_simulate(args) -> int:
     experiment = _load(args).with_controller(args.controller, args.lam, args.boundary_layer)
     spec = experiment.controller
     out = args.out or Path("logs/simulate") / spec.kind
-    summary, _ = run_one(experiment, out, progress=not args.no_progress)
+    bad = [k for k in args.plot_trial if not 1 <= k <= experiment.trials]
+    if bad:
+        raise ConfigError(str(args.config), "trials", f"--plot-trial {bad[0]} is outside 1..{experiment.trials}")
+    summary, _ = run_one(experiment, out, progress=not args.no_progress, plot_trials=tuple(args.plot_trial))
     last = summary["trials"][-1]
     print(f"{spec.kind}, λ = {spec.lam:g}: {len(summary['trials'])} trials in {summary['wall_time_s']:.3f} s "
           f"({summary['robot_time_s'] / summary['wall_time_s']:.0f}× real time); last trial RMS error "

@@ -13,8 +13,12 @@ from . import claims, plots
 from .summary import make_summary, write_summary
 
 
-def run_one(experiment: Experiment, out: Path, *, progress: bool, label: str | None = None):
-    """Simulate one controller, write DIR/summary.json and its plots; return (summary, log)."""
+def run_one(experiment: Experiment, out: Path, *, progress: bool, label: str | None = None,
+            plot_trials: tuple[int, ...] = ()):
+    """Simulate one controller, write DIR/summary.json and its plots; return (summary, log).
+
+    Error-over-time plots are drawn for plot_trials, and always for the first and last trial.
+    """
     spec = experiment.controller
     started = time.perf_counter()
     result = simulate(experiment, progress=progress)
@@ -26,7 +30,7 @@ def run_one(experiment: Experiment, out: Path, *, progress: bool, label: str | N
                            robot_time_s=trials * experiment.trajectory.period)
     write_summary(out / "summary.json", summary)
     m = experiment.samples_per_trial
-    for trial in sorted({1, trials}):
+    for trial in sorted({1, trials, *plot_trials}):
         s = slice((trial - 1) * m, trial * m)
         plots.plot_trial(out / f"trial_{trial:03d}.png", result.log.t[s], result.log.error[s],
                          result.log.torques[s, 4], f"{label or spec.kind}: trial {trial}")
