@@ -53,6 +53,20 @@ controller:
     error: 0.2               # |e| ≤, rad
     error_rate: 2.0          # |ė| ≤, rad/s
 
+bus:                         # `scara-hil run`: the joint drives over CAN (CANopen, CiA 402)
+  interface: virtual         # python-can's in-process bus: the emulated drives start with the run
+  channel: scara-hil
+  bitrate: 1000000           # bit/s
+  drive: ../drivers/scara_joint_drive.yaml
+  nodes: [1, 2]              # joint 1, joint 2
+  identity: {vendor_id: 0x539, product_code: 0x5CA1}   # 0x1018, checked at start-up
+  heartbeat_ms: 100          # drive heartbeat (0x1017)
+  feedback_timeout: 0.002    # s: TPDOs later than this after SYNC make the cycle stale
+  emulator:                  # firmware_sim's drives
+    clock: sync              # each SYNC advances the plant one period (deterministic)
+    rated_torque: [100.0, 20.0]          # N·m (0x6076): 0.1 N·m and 0.02 N·m torque steps
+    encoder_counts: [1048576, 1048576]   # increments per revolution (0x608F), 2^20
+
 simulation:
   integration_substeps: 4    # RK4 steps per control period
   start_at_rest: false       # start on the trajectory (q_d(0), q̇_d(0))

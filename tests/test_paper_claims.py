@@ -10,7 +10,7 @@ from scara_hil.analysis.summary import make_summary
 from scara_hil.control.controller import LearningMemory, gains_for
 from scara_hil.model import ScaraModel
 from scara_hil.sim import simulate
-from scara_hil.sim.plant import periodic_disturbance
+from scara_hil.model.plant import periodic_disturbance
 
 
 def run(experiment, **overrides):

@@ -9,7 +9,7 @@ import os
 import sys
 from pathlib import Path
 
-KERNEL_SOURCES = ("model/kernels.py", "control/kernels.py", "sim/plant.py", "sim/engine.py")
+KERNEL_SOURCES = ("model/kernels.py", "model/plant.py", "control/kernels.py", "sim/engine.py")
 
 
 def configure() -> None:

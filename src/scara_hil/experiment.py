@@ -55,6 +55,43 @@ class ControllerSpec:
 
 
 @dataclass(frozen=True)
+class BusSpec:
+    """The CAN side of a rig: where the drives are and what they should be."""
+    interface: str               # python-can interface: virtual | socketcan | ...
+    channel: str
+    bitrate: int                 # bit/s, for the bus-load figure and real interfaces
+    drive: Path                  # the drive description (drivers/*.yaml)
+    nodes: tuple[int, int]       # CANopen node id of joint 1 and joint 2
+    vendor_id: int               # expected identity (0x1018)
+    product_code: int
+    heartbeat_ms: int            # drive producer heartbeat (0x1017)
+    boot_timeout: float          # s to wait for each drive's boot-up
+    feedback_timeout: float      # s to wait for the TPDOs after a SYNC
+    clock: str                   # emulator: sync (SYNC advances the plant) | realtime
+    rated_torque: np.ndarray     # emulator: N·m per joint (0x6076)
+    encoder_counts: tuple[int, int]  # emulator: increments per revolution (0x608F)
+
+
+@dataclass(frozen=True)
+class Plant:
+    """The physical side alone: what firmware_sim needs, without any controller."""
+    source: str
+    sample_period: float
+    robot: Arm
+    torque_limit: np.ndarray
+    disturbance: Disturbance
+    trajectory: Trajectory
+    substeps: int
+    start_at_rest: bool
+    bus: BusSpec
+
+    def initial_state(self) -> np.ndarray:
+        """[q1, q2, q̇1, q̇2] at t = 0: on the trajectory, or at rest at q_d(0)."""
+        q, qd, _ = self.trajectory.evaluate(0.0)
+        return np.concatenate([q[0], np.zeros(2) if self.start_at_rest else qd[0]])
+
+
+@dataclass(frozen=True)
 class RunSpec:
     """One run of `scara-hil experiment`: a controller, a λ and a boundary layer."""
     name: str
@@ -65,6 +102,7 @@ class RunSpec:
 
 @dataclass(frozen=True)
 class Experiment:
+    """A plant (as Plant) plus the controller, its nominal model and the runs to make."""
     source: str
     sample_period: float
     trials: int
@@ -77,10 +115,13 @@ class Experiment:
     substeps: int
     start_at_rest: bool
     runs: tuple[RunSpec, ...]
+    bus: BusSpec
 
     @property
     def samples_per_trial(self) -> int:
         return self.trajectory.samples_per_period(self.sample_period)
+
+    initial_state = Plant.initial_state
 
     def with_controller(self, kind: str | None = None, lam: float | None = None,
                         boundary_layer: float | None = None) -> "Experiment":
@@ -102,38 +143,78 @@ class Experiment:
         return experiment
 
 
-def load_experiment(path: str | Path) -> Experiment:
+def load_plant(path: str | Path) -> Plant:
+    """The plant sections of a configuration (robot, disturbance, trajectory, bus), validated."""
     root = load_yaml(path)
-    sample_period = root.number("sample_period", positive=True)
-    trials = root.integer("trials", minimum=1)
+    return Plant(**_read_plant(root))
 
+
+def _read_plant(root: Section) -> dict:
+    sample_period = root.number("sample_period", positive=True)
     robot_section = root.section("robot")
     torque_limit = robot_section.array("torque_limit", (2,), positive=True)
     robot = read_arm(robot_section)
+    trajectory = _read_trajectory(root.section("trajectory"), Path(root.source).parent)
+    try:
+        trajectory.samples_per_period(sample_period)
+    except TrajectoryError as exc:
+        raise ConfigError(root.source, "sample_period", str(exc)) from None
+    disturbance = _read_disturbance(root.section("disturbance"))
+    simulation = root.section("simulation", default={})
+    substeps = simulation.integer("integration_substeps", 4, minimum=1)
+    start_at_rest = simulation.boolean("start_at_rest", False)
+    simulation.finish()
+    bus = _read_bus(root.section("bus", default={}), Path(root.source).parent)
+    return dict(source=root.source, sample_period=sample_period, robot=robot, torque_limit=torque_limit,
+                disturbance=disturbance, trajectory=trajectory, substeps=substeps,
+                start_at_rest=start_at_rest, bus=bus)
 
+
+def _read_bus(section: Section, base: Path) -> BusSpec:
+    identity = section.section("identity", default={})
+    emulator = section.section("emulator", default={})
+    nodes = section.array("nodes", (2,), (1, 2))
+    if not all(1 <= n <= 127 and n == int(n) for n in nodes) or nodes[0] == nodes[1]:
+        raise section.error("nodes", f"must be two different node ids in 1..127, got {nodes.tolist()}")
+    drive = (base / section.string("drive", "../drivers/scara_joint_drive.yaml")).resolve()
+    if not drive.exists():
+        raise section.error("drive", f"no drive description at {drive}")
+    counts = emulator.array("encoder_counts", (2,), (2**20, 2**20), positive=True)
+    spec = BusSpec(
+        interface=section.string("interface", "virtual"), channel=section.string("channel", "scara-hil"),
+        bitrate=section.integer("bitrate", 1_000_000, minimum=10_000), drive=drive,
+        nodes=(int(nodes[0]), int(nodes[1])),
+        vendor_id=identity.integer("vendor_id", 0x539, minimum=0),
+        product_code=identity.integer("product_code", 0x5CA1, minimum=0),
+        heartbeat_ms=section.integer("heartbeat_ms", 100, minimum=0),
+        boot_timeout=section.number("boot_timeout", 2.0, positive=True),
+        feedback_timeout=section.number("feedback_timeout", 0.002, positive=True),
+        clock=emulator.choice("clock", ("sync", "realtime"), "sync"),
+        rated_torque=emulator.array("rated_torque", (2,), (100.0, 20.0), positive=True),
+        encoder_counts=(int(counts[0]), int(counts[1])),
+    )
+    identity.finish()
+    emulator.finish()
+    section.finish()
+    return spec
+
+
+def load_experiment(path: str | Path) -> Experiment:
+    root = load_yaml(path)
+    plant = _read_plant(root)
+    trials = root.integer("trials", minimum=1)
+    robot = plant["robot"]
     nominal_section = root.section("nominal")
     if nominal_section.has("scale"):
         nominal = robot.scaled(nominal_section.number("scale", positive=True))
     else:
         nominal = read_arm(nominal_section)
     nominal_section.finish()
-
-    trajectory = _read_trajectory(root.section("trajectory"), Path(root.source).parent)
-    disturbance = _read_disturbance(root.section("disturbance"))
-    simulation = root.section("simulation", default={})
-    substeps = simulation.integer("integration_substeps", 4, minimum=1)
-    start_at_rest = simulation.boolean("start_at_rest", False)
-    simulation.finish()
-
-    controller = _read_controller(root.section("controller"), trajectory.period, torque_limit)
-    runs = _read_runs(root, controller, trajectory.period)
+    period = plant["trajectory"].period
+    controller = _read_controller(root.section("controller"), period, plant["torque_limit"])
+    runs = _read_runs(root, controller, period)
     root.finish()
-    experiment = Experiment(root.source, sample_period, trials, robot, nominal, torque_limit,
-                            disturbance, trajectory, controller, substeps, start_at_rest, runs)
-    try:
-        experiment.samples_per_trial
-    except TrajectoryError as exc:
-        raise ConfigError(root.source, "sample_period", str(exc)) from None
+    experiment = Experiment(trials=trials, nominal=nominal, controller=controller, runs=runs, **plant)
     _check_conditions(experiment)
     for run in runs:
         experiment.with_controller(run.kind, run.lam, run.boundary_layer)

@@ -8,7 +8,7 @@ import numpy as np
 from numba import njit, prange
 
 from ..control.kernels import TAU_TOTAL, controller_step
-from .plant import advance
+from ..model.plant import advance
 
 # Columns of the per-trial metrics array.
 RMS_E, MAX_E, MAX_Z, PEAK_TAU, SATURATED = 0, 2, 4, 6, 8

@@ -9,7 +9,7 @@ from tqdm import tqdm
 from ..control.controller import LearningMemory, gains_for
 from ..experiment import Experiment
 from . import engine
-from .plant import disturbance_table, random_disturbance
+from ..model.plant import disturbance_table, random_disturbance
 
 
 @dataclass
@@ -48,8 +48,7 @@ class _Setup:
         self.d1_table = disturbance_table(experiment.trajectory.period, dist.cos, dist.sin,
                                           experiment.sample_period, experiment.substeps)
         self.d2 = random_disturbance(dist.bound, self.n, dist.seed)
-        self.state0 = np.concatenate([self.table[0, 0], np.zeros(2) if experiment.start_at_rest
-                                      else self.table[0, 1]])
+        self.state0 = experiment.initial_state()
 
     def kernel_args(self, theta):
         e = self.experiment
