@@ -39,7 +39,7 @@ controller:
   d0_initial: 0.0            # d̄, the nominal disturbance bound
   initial_feedforward: nominal   # τ_o on the first period: the nominal model's τ_d (or zero)
   error_in_rules: delayed    # z(t − δ) as in eqs. (8)-(10), or current: z(t)
-  learning_lead: 1           # slot j learns from z(j+1), the first sample its held torque reaches
+  learning_lead: auto        # slot j learns from z(j + 1 + d): d = the rig's command delay (CAN: 1)
   # ε of sat(z/ε) in place of sgn(z) (0 = the paper's sgn). With the exact sgn, d̂0 sgn(z)
   # switches ~1 N·m every 2.5 ms; joint 2 (0.1 kg·m²) then drifts up slowly after trial ~60
   # (RMS 5e-5 -> 1e-3 rad by trial 200). ε = 0.03 rad/s keeps it falling over 200 trials.

@@ -42,7 +42,7 @@ class ControllerSpec:
     initial_feedforward: str     # nominal | zero
     d0_initial: float            # d̄
     current_error: bool          # z(t) instead of z(t − δ) in the rules
-    learning_lead: int           # 1: slot j learns from z(j + 1) (sampled-data form); 0: from z(j)
+    learning_lead: int | None    # slot j learns from z(j + lead); None: 1 + the rig's command delay
     boundary_layer: float        # ε of sat(z/ε); 0 = the paper's sgn
     feedforward_bound: np.ndarray  # (2,) |τ_o| ≤ bound
     d0_bound: float              # 0 ≤ d̂0 ≤ d0_bound
@@ -328,7 +328,7 @@ def _read_controller(section: Section, period: float, torque_limit: np.ndarray) 
         initial_feedforward=section.choice("initial_feedforward", ("nominal", "zero"), "nominal"),
         d0_initial=section.number("d0_initial", 0.0, nonnegative=True),
         current_error=section.choice("error_in_rules", ("delayed", "current"), "delayed") == "current",
-        learning_lead=section.choice("learning_lead", (0, 1), 1),
+        learning_lead=_read_lead(section),
         boundary_layer=section.number("boundary_layer", 0.0, nonnegative=True),
         feedforward_bound=bounds.array("feedforward", (2,), torque_limit, positive=True),
         d0_bound=bounds.number("d0", 50.0, nonnegative=True),
@@ -342,6 +342,15 @@ def _read_controller(section: Section, period: float, torque_limit: np.ndarray) 
     check.finish()
     section.finish()
     return spec
+
+
+def _read_lead(section: Section) -> int | None:
+    value = section.raw("learning_lead", "auto")
+    if value == "auto":
+        return None
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 8:
+        raise section.error("learning_lead", f"must be auto or an integer 0..8, got {value!r}")
+    return value
 
 
 def _check_conditions(experiment: Experiment) -> None:

@@ -23,15 +23,17 @@ class TorqueComponents:
     z: np.ndarray
 
 
-def gains_for(experiment: Experiment) -> Gains:
+def gains_for(experiment: Experiment, input_delay: int = 0) -> Gains:
+    """The step's constants; input_delay: cycles the rig holds a command back (CAN drives: 1)."""
     spec = experiment.controller
+    lead = 1 + input_delay if spec.learning_lead is None else spec.learning_lead
     period = experiment.trajectory.period
     alpha = spec.alpha(period)
     beta_bar = alpha * spec.beta
     theta_nominal = experiment.nominal.theta()
     lower, upper = (m * theta_nominal for m in spec.theta_range)
     return Gains(
-        mode=MODES[spec.kind], current_error=spec.current_error, lead=spec.learning_lead, a=spec.a,
+        mode=MODES[spec.kind], current_error=spec.current_error, lead=lead, a=spec.a,
         Gamma=np.ascontiguousarray(spec.Gamma), alpha=alpha, lam=spec.lam, period=period,
         beta_bar_L=beta_bar * spec.L, beta_bar=beta_bar, beta_bar_S_inv=beta_bar * np.linalg.inv(spec.S),
         sigma0=spec.sigma0, theta_norm=float(np.linalg.norm(np.maximum(abs(lower), abs(upper)))),
@@ -55,15 +57,15 @@ class LearningMemory:
         self.tau_o = np.clip(tau_o, -gains.tau_o_bound, gains.tau_o_bound)
         self.d0_hat = np.full(len(table), spec.d0_initial)
         self.theta_hat = np.tile(theta_nominal, (len(table), 1))
-        self.ye_buffer = np.zeros((2, 2, 10))   # Y_e of this and the previous sample (lead = 1)
+        self.ye_buffer = np.zeros((gains.lead + 1, 2, 10))   # ring of the last Y_e (see kernels)
 
 
 class Controller:
     """PD, nonadaptive (Proposition 1) or adaptive (Proposition 2) learning controller."""
 
-    def __init__(self, experiment: Experiment):
+    def __init__(self, experiment: Experiment, input_delay: int = 0):
         self.kind = experiment.controller.kind
-        self.gains = gains_for(experiment)
+        self.gains = gains_for(experiment, input_delay)
         self.memory = LearningMemory(experiment, self.gains)
         self._out = np.zeros((4, 2))
 

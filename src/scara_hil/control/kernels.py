@@ -17,7 +17,7 @@ PD, LEARNING, ADAPTIVE = 0, 1, 2
 Gains = namedtuple("Gains", [
     "mode",            # PD | LEARNING | ADAPTIVE
     "current_error",   # True: rules use z(t); False: z(t − δ) as in eqs. (8)-(10)
-    "lead",            # 1: slot j learns from z(j + 1), the first z its held torque reaches; 0: from z(j)
+    "lead",            # slot j learns from z(j + lead): the first z its torque reaches (0: from z(j))
     "a",               # z = ė + a e
     "Gamma",           # (2, 2) feedback gain
     "alpha",           # forgetting factor e^{−λδ}
@@ -83,11 +83,11 @@ def controller_step(g, k, q, qd, q_des, qd_des, qdd_des, tau_o, d0_hat, theta_ha
     Current rules: the value used now also holds this sample's z(t) term.
 
     Sampling (our interpretation, see README): the torque of slot j is held over [jT, (j+1)T),
-    so the first z it affects is z(j+1). In continuous time τ and z meet at the same instant;
-    the sampled-data equivalent pairs slot j with z(j+1) (lead = 1). Pairing it with z(j)
-    (lead = 0, the literal index) lets high-frequency error build up trial after trial.
-    ye_buffer (2, 2, 10) holds Y_e of this sample and the previous one (by parity of k), so
-    slot j's θ̂ learns with its own Y_e(j).
+    so the first z it affects is z(j+1), or z(j+1+d) when the device delays the command by d
+    cycles. In continuous time τ and z meet at the same instant; the sampled-data equivalent
+    pairs slot j with z(j + lead), lead = 1 + d. Pairing it with z(j) (lead = 0, the literal
+    index) lets high-frequency error build up trial after trial.
+    ye_buffer (lead + 1, 2, 10) is a ring of the last Y_e, so slot j's θ̂ learns with Y_e(j).
     """
     e = q_des - q
     z = (qd_des - qd) + g.a * e
@@ -99,16 +99,17 @@ def controller_step(g, k, q, qd, q_des, qd_des, qdd_des, tau_o, d0_hat, theta_ha
         return z
     m = tau_o.shape[0]
     j = k % m
-    ye = ye_buffer[k % 2]
+    nb = ye_buffer.shape[0]          # lead + 1 regressors kept
+    ye = ye_buffer[k % nb]
     error_regressor_into(ye, q, qd, q_des, qd_des, qdd_des, g.a)
-    if g.lead == 1:
-        if k > 0:
-            _learn_into(g, (k - 1) % m, z, ye_buffer[(k - 1) % 2], tau_o, d0_hat, theta_hat)
+    if g.lead > 0:
+        if k >= g.lead:
+            _learn_into(g, (k - g.lead) % m, z, ye_buffer[(k - g.lead) % nb], tau_o, d0_hat, theta_hat)
     elif g.current_error:
         _learn_into(g, j, z, ye, tau_o, d0_hat, theta_hat)
     # The values applied now: slot j, plus this sample's z in the current-error form (lead 1).
     tau_o_now, d0_now, theta_now = tau_o[j], d0_hat[j], theta_hat[j]
-    if g.current_error and g.lead == 1:
+    if g.current_error and g.lead > 0:
         tau_o_now, d0_now, theta_now = tau_o[j:j + 1].copy(), d0_hat[j:j + 1].copy(), theta_hat[j:j + 1].copy()
         _learn_into(g, 0, z, ye, tau_o_now, d0_now, theta_now)
         tau_o_now, d0_now, theta_now = tau_o_now[0], d0_now[0], theta_now[0]

@@ -92,7 +92,7 @@ def simulate_batch(experiment: Experiment, thetas: np.ndarray, trials: int | Non
     tau_o = np.repeat(memory.tau_o[None], b, axis=0)
     d0_hat = np.repeat(memory.d0_hat[None], b, axis=0)
     theta_hat = np.repeat(memory.theta_hat[None], b, axis=0)
-    ye_buffer = np.zeros((b, 2, 2, 10))
+    ye_buffer = np.repeat(memory.ye_buffer[None], b, axis=0)
     states = np.repeat(s.state0[None], b, axis=0)
     metrics = np.zeros((b, trials, engine.N_METRICS))
     engine.run_batch(*s.kernel_args(thetas), s.n, states, tau_o, d0_hat, theta_hat, ye_buffer, metrics)

@@ -1,0 +1,110 @@
+"""The emulated arm: two joint drives on one bus around one SCARA plant.
+
+On each SYNC every drive latches its torque and reports the state sampled at that SYNC; the
+plant then runs one period with the latched torques held. Two clocks: `sync` advances the
+plant one period per SYNC (deterministic: for CI), `realtime` advances it with the wall clock
+in its own thread (true HIL timing).
+"""
+from __future__ import annotations
+
+import logging
+import threading
+import time
+
+import can
+import canopen
+import numpy as np
+
+from scara_hil.drive.description import DriveDescription
+from scara_hil.experiment import Plant
+from scara_hil.model.plant import advance, disturbance_table, random_disturbance
+
+from .drive import JointDrive
+
+log = logging.getLogger("firmware_sim")
+SYNC_ID = 0x80
+
+
+class ArmEmulator:
+    def __init__(self, plant: Plant, bus: can.BusABC, *, clock: str | None = None,
+                 product_codes: tuple[int | None, int | None] = (None, None),
+                 supported_modes: tuple[int, ...] = (10,), boot: tuple[bool, bool] = (True, True)):
+        self.plant = plant
+        self.clock = clock or plant.bus.clock
+        self.description = DriveDescription.load(plant.bus.drive)
+        self.network = canopen.Network(bus)
+        self.network.notifier = can.Notifier(bus, self.network.listeners, 0.1)
+        self.drives = [JointDrive(node, self.description, self.network, rated, counts,
+                                  product_code=product, supported_modes=supported_modes)
+                       for node, rated, counts, product in zip(plant.bus.nodes, plant.bus.rated_torque,
+                                                               plant.bus.encoder_counts, product_codes)]
+        self._boot = boot
+        self.theta = plant.robot.theta()
+        self.dt = plant.sample_period
+        self.m = plant.trajectory.samples_per_period(self.dt)
+        dist = plant.disturbance
+        self.d1 = disturbance_table(plant.trajectory.period, dist.cos, dist.sin, self.dt, plant.substeps)
+        self._d2 = random_disturbance(dist.bound, self.m * 1000, dist.seed)
+        self.state = plant.initial_state()
+        self.steps = 0                      # plant periods integrated
+        self.syncs = 0
+        self.applied = np.zeros(2)          # N·m held by the motors
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = None
+        self.network.subscribe(SYNC_ID, self._on_sync)
+
+    def start(self) -> "ArmEmulator":
+        for drive, boots in zip(self.drives, self._boot):
+            if boots:
+                drive.boot()
+        if self.clock == "realtime":
+            self._thread = threading.Thread(target=self._run_realtime, name="plant", daemon=True)
+            self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread:
+            self._thread.join(1.0)
+        for drive in self.drives:
+            drive.shutdown()
+        self.network.notifier.stop(1.0)
+
+    def __enter__(self):
+        return self.start()
+
+    def __exit__(self, *exc):
+        self.stop()
+
+    def _on_sync(self, can_id, data, timestamp) -> None:
+        with self._lock:
+            self.syncs += 1
+            q, qd = self.state[:2].copy(), self.state[2:].copy()
+            for i, drive in enumerate(self.drives):
+                self.applied[i] = drive.scaling.torque_from_wire(drive.latch_torque(self.dt))
+        for i, drive in enumerate(self.drives):
+            scale = drive.scaling
+            drive.transmit(scale.position_to_wire(q[i]), scale.velocity_to_wire(qd[i]))
+        if self.clock == "sync":
+            self._advance()
+
+    def _advance(self) -> None:
+        with self._lock:
+            k = self.steps
+            q, qd = advance(self.theta, self.state[:2], self.state[2:], self.applied - self._d2[k % len(self._d2)],
+                            self.d1[k % self.m], self.dt, self.plant.substeps)
+            self.state = np.concatenate([q, qd])
+            self.steps += 1
+
+    def _run_realtime(self) -> None:
+        next_release = time.perf_counter()
+        while not self._stop.is_set():
+            next_release += self.dt
+            self._advance()
+            delay = next_release - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+            elif delay < -0.1:
+                log.warning("plant fell %.0f ms behind the wall clock; resynchronised", -delay * 1e3)
+                next_release = time.perf_counter()

@@ -1,0 +1,54 @@
+"""firmware-sim CONFIG [--interface I --channel C] [--clock sync|realtime]: the emulated drives
+as their own process, on any python-can bus (socketcan vcan0, a virtual bus, ...)."""
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+import threading
+
+import can
+
+from scara_hil.config_reader import ConfigError
+from scara_hil.experiment import load_plant
+
+from .arm import ArmEmulator
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="firmware-sim", description=__doc__)
+    parser.add_argument("config")
+    parser.add_argument("--interface", help="python-can interface (default: the configuration's)")
+    parser.add_argument("--channel", help="python-can channel (default: the configuration's)")
+    parser.add_argument("--clock", choices=("sync", "realtime"))
+    parser.add_argument("-v", "--verbose", action="store_true")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="%(asctime)s firmware-sim %(message)s")
+    try:
+        plant = load_plant(args.config)
+    except ConfigError as exc:
+        print(f"firmware-sim: configuration refused: {exc}", file=sys.stderr)
+        return 2
+    interface = args.interface or plant.bus.interface
+    channel = args.channel or plant.bus.channel
+    try:
+        bus = can.Bus(interface=interface, channel=channel)
+    except (can.CanError, OSError, ValueError) as exc:
+        print(f"firmware-sim: cannot open {interface}:{channel}: {exc}", file=sys.stderr)
+        return 1
+    done = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: done.set())
+    emulator = ArmEmulator(plant, bus, clock=args.clock).start()
+    print(f"firmware-sim: drives {list(plant.bus.nodes)} on {interface}:{channel}, clock {emulator.clock}",
+          flush=True)
+    done.wait()
+    emulator.stop()
+    bus.shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

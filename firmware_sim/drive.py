@@ -1,0 +1,214 @@
+"""One joint drive: object dictionary, SDO server, NMT, heartbeat and EMCY (canopen's LocalNode),
+the CiA 402 state machine, and the cyclic PDOs decoded and encoded by hand."""
+from __future__ import annotations
+
+import logging
+import struct
+
+import canopen
+from canopen.sdo import SdoAbortedError
+
+from scara_hil.drive import cia402
+from scara_hil.drive.cia402 import State
+from scara_hil.drive.description import DriveDescription, Scaling
+from scara_hil.drive.pdo import PdoLayout
+
+log = logging.getLogger("firmware_sim")
+
+EMCY_PDO_LENGTH = 0x8210          # PDO not processed due to length error
+EMCY_OVER_CURRENT = 0x2310        # continuous over-current
+ABORT_VALUE_RANGE = 0x06090030    # value range of parameter exceeded
+NMT_START, NMT_STOP, NMT_PRE_OP, NMT_RESET_NODE, NMT_RESET_COMM = 1, 2, 128, 129, 130
+
+
+class JointDrive:
+    """A CiA 402 servo drive in cyclic synchronous torque mode, as any CANopen master sees it."""
+
+    def __init__(self, node_id: int, description: DriveDescription, network: canopen.Network,
+                 rated_torque_nm: float, counts_per_rev: int, *, product_code: int | None = None,
+                 supported_modes: tuple[int, ...] = (10,)):
+        self.node_id = node_id
+        self.description = description
+        self.node = canopen.LocalNode(node_id, description.object_dictionary(node_id))
+        self._motor = (rated_torque_nm, counts_per_rev, product_code)
+        self.supported_modes = supported_modes
+        network.add_node(self.node)
+        network.subscribe(0, self._on_nmt)
+        self.network = network
+        self.node.add_write_callback(self._on_write)
+        self.node.add_read_callback(self._on_read)
+        self.counters = {"rpdo": 0, "rpdo_bad_length": 0, "rpdo_ignored": 0, "tpdo": 0, "emcy": 0}
+        self._reset_application()
+
+    # -- state ------------------------------------------------------------------------------
+    def _reset_application(self) -> None:
+        """Power-on values: OD defaults plus this motor's rated torque and encoder."""
+        self.node.data_store.clear()
+        rated, counts, product = self._motor
+        self._store(0x6076, 0, int(round(rated * 1000)))
+        self._store(0x608F, 1, int(counts))
+        if product is not None:
+            self._store(0x1018, 2, product)
+        self.state = State.SWITCH_ON_DISABLED        # NOT READY passes on its own after self-test
+        self.controlword = 0
+        self.target_torque = 0                       # per mille of rated
+        self.applied_torque = 0                      # per mille, what the motor produces
+        self.error_code = 0
+        self._rpdos: dict[int, PdoLayout] = {}
+        self._tpdos: list[tuple[int, PdoLayout]] = []
+
+    def _store(self, index, subindex, value) -> None:
+        obj = self._od(index, subindex)
+        self.node.data_store.setdefault(index, {})[subindex] = obj.encode_raw(value)
+
+    def _od(self, index, subindex):
+        obj = self.node.object_dictionary[index]
+        return obj if isinstance(obj, canopen.objectdictionary.ODVariable) else obj[subindex]
+
+    def value(self, index: int, subindex: int = 0):
+        return self._od(index, subindex).decode_raw(self.node.get_data(index, subindex))
+
+    @property
+    def scaling(self) -> Scaling:
+        return Scaling(self.value(0x6076) / 1000.0, self.value(0x608F, 1) / self.value(0x608F, 2))
+
+    @property
+    def nmt_state(self) -> str:
+        return self.node.nmt.state
+
+    def boot(self) -> None:
+        """Boot-up message, then PRE-OPERATIONAL with the heartbeat of 0x1017."""
+        self.node.nmt.state = "INITIALISING"
+        self.node.nmt.state = "PRE-OPERATIONAL"
+
+    def shutdown(self) -> None:
+        self.node.nmt.stop_heartbeat()
+
+    # -- NMT and SDO ----------------------------------------------------------------------------
+    def _on_nmt(self, can_id, data, timestamp) -> None:
+        if len(data) != 2 or data[1] not in (0, self.node_id):
+            return
+        command = data[0]
+        if command in (NMT_RESET_NODE, NMT_RESET_COMM):
+            self.node.nmt.stop_heartbeat()
+            if command == NMT_RESET_NODE:
+                self._reset_application()
+            self.boot()
+        elif command == NMT_START:
+            self._build_pdos()
+        elif command in (NMT_STOP, NMT_PRE_OP) and self.state is State.OPERATION_ENABLED:
+            self._abort_connection()
+
+    def _on_write(self, index, subindex, od, data) -> None:
+        if index == 0x6060:
+            mode = struct.unpack("<b", data)[0]
+            if mode not in self.supported_modes:
+                raise SdoAbortedError(ABORT_VALUE_RANGE)
+        elif index == 0x6040:
+            self._controlword(struct.unpack("<H", data)[0])
+
+    def _on_read(self, index, subindex, od):
+        if index == 0x6041:
+            return cia402.statusword_of(self.state)
+        if index == 0x6061:
+            return self.value(0x6060)
+        if index == 0x6077:
+            return self.applied_torque
+        if index == 0x603F:
+            return self.error_code
+        return None
+
+    def _controlword(self, word: int) -> None:
+        old = self.state
+        self.state = cia402.next_state(self.state, word, self.controlword)
+        self.controlword = word
+        if old is State.FAULT and self.state is not State.FAULT:
+            self.error_code = 0
+            self._store(0x1001, 0, 0)
+        if old is not self.state:
+            log.info("node %d: %s -> %s", self.node_id, old.value, self.state.value)
+
+    # -- PDOs --------------------------------------------------------------------------------
+    def _build_pdos(self) -> None:
+        """Layouts from this drive's own mapping parameters, as the master left them."""
+        self._rpdos, self._tpdos = {}, []
+        for kind, base_comm, base_map in (("rpdo", 0x1400, 0x1600), ("tpdo", 0x1800, 0x1A00)):
+            for n in range(4):
+                cob_id = self.value(base_comm + n, 1)
+                count = self.value(base_map + n, 0)
+                if cob_id & 0x80000000 or count == 0:
+                    continue
+                words = [self.value(base_map + n, s) for s in range(1, count + 1)]
+                layout = PdoLayout.from_mapping_words(self.node.object_dictionary, words)
+                if kind == "rpdo":
+                    self._rpdos[cob_id & 0x7FF] = layout
+                    self.network.subscribe(cob_id & 0x7FF, self._on_rpdo)
+                else:
+                    self._tpdos.append((cob_id & 0x7FF, layout))
+
+    def _on_rpdo(self, can_id, data, timestamp) -> None:
+        layout = self._rpdos.get(can_id)
+        if layout is None or self.nmt_state != "OPERATIONAL":
+            self.counters["rpdo_ignored"] += 1
+            return
+        if len(data) < layout.size:
+            self.counters["rpdo_bad_length"] += 1
+            self.emergency(EMCY_PDO_LENGTH, fault=False)
+            return
+        self.counters["rpdo"] += 1
+        for obj, value in zip(layout.objects, layout.unpack(bytes(data[:layout.size]))):
+            if obj.index == 0x6040:
+                self._controlword(value)
+            elif obj.index == 0x6071:
+                self.target_torque = value
+
+    def latch_torque(self, dt: float) -> int:
+        """At SYNC: the torque (per mille) the motor holds until the next SYNC.
+
+        Operation enabled: the target, clamped to ±max torque 0x6072. Quick stop: down to zero
+        at the torque slope 0x6087, then switch-on disabled (0x605A ≤ 4). Otherwise: none.
+        """
+        if self.state is State.OPERATION_ENABLED:
+            limit = self.value(0x6072)
+            self.applied_torque = max(-limit, min(limit, self.target_torque))
+        elif self.state is State.QUICK_STOP_ACTIVE:
+            step = max(1, int(self.value(0x6087) * dt))
+            torque = self.applied_torque
+            self.applied_torque = 0 if abs(torque) <= step else torque - step * (1 if torque > 0 else -1)
+            if self.applied_torque == 0 and self.value(0x605A) <= 4:
+                self.state = State.SWITCH_ON_DISABLED
+        else:
+            self.applied_torque = 0
+        return self.applied_torque
+
+    def transmit(self, position: int, velocity: int) -> None:
+        """TPDOs of this SYNC (transmission type 1), from the values sampled at the SYNC."""
+        if self.nmt_state != "OPERATIONAL":
+            return
+        values = {0x6041: cia402.statusword_of(self.state), 0x6064: position, 0x606C: velocity,
+                  0x6077: self.applied_torque, 0x6061: self.value(0x6060), 0x603F: self.error_code}
+        for cob_id, layout in self._tpdos:
+            self.network.send_message(cob_id, layout.pack(*(values[o.index] for o in layout.objects)))
+            self.counters["tpdo"] += 1
+
+    # -- faults ------------------------------------------------------------------------------
+    def emergency(self, code: int, *, fault: bool) -> None:
+        """EMCY frame; with fault, the drive goes to FAULT and drops the torque."""
+        register = 0x01 | (0x02 if code & 0xF000 == 0x2000 else 0)
+        if fault:
+            self.state = State.FAULT
+            self.applied_torque = 0
+            self.error_code = code
+            self._store(0x1001, 0, register)
+        self.node.emcy.send(code, register if fault else 0x01)
+        self.counters["emcy"] += 1
+
+    def _abort_connection(self) -> None:
+        """Communication lost while enabled: 0x6007 says what to do (3 = quick stop)."""
+        option = self.value(0x6007)
+        if option == 1:
+            self.emergency(0x8130, fault=True)
+        elif option == 2:
+            self.state = State.SWITCH_ON_DISABLED
+        elif option == 3:
+            self.state = State.QUICK_STOP_ACTIVE

@@ -1,0 +1,85 @@
+"""The CiA 402 drive state machine: statusword decoding and controlword commands (both sides)."""
+from __future__ import annotations
+
+from enum import Enum
+
+
+class State(Enum):
+    NOT_READY_TO_SWITCH_ON = "not ready to switch on"
+    SWITCH_ON_DISABLED = "switch on disabled"
+    READY_TO_SWITCH_ON = "ready to switch on"
+    SWITCHED_ON = "switched on"
+    OPERATION_ENABLED = "operation enabled"
+    QUICK_STOP_ACTIVE = "quick stop active"
+    FAULT_REACTION_ACTIVE = "fault reaction active"
+    FAULT = "fault"
+
+
+# (mask, value) of the statusword for each state (CiA 402 table 30).
+_STATUS = {
+    State.NOT_READY_TO_SWITCH_ON: (0x4F, 0x00),
+    State.SWITCH_ON_DISABLED: (0x4F, 0x40),
+    State.READY_TO_SWITCH_ON: (0x6F, 0x21),
+    State.SWITCHED_ON: (0x6F, 0x23),
+    State.OPERATION_ENABLED: (0x6F, 0x27),
+    State.QUICK_STOP_ACTIVE: (0x6F, 0x07),
+    State.FAULT_REACTION_ACTIVE: (0x4F, 0x0F),
+    State.FAULT: (0x4F, 0x08),
+}
+VOLTAGE_ENABLED = 1 << 4
+REMOTE = 1 << 9
+
+# Controlword commands (bits 0-3 and 7).
+SHUTDOWN = 0x06
+SWITCH_ON = 0x07
+ENABLE_OPERATION = 0x0F
+DISABLE_VOLTAGE = 0x00
+QUICK_STOP = 0x02
+DISABLE_OPERATION = 0x07
+FAULT_RESET = 0x80
+
+
+def state_of(statusword: int) -> State | None:
+    for state, (mask, value) in _STATUS.items():
+        if statusword & mask == value:
+            return state
+    return None
+
+
+def statusword_of(state: State) -> int:
+    word = _STATUS[state][1] | REMOTE
+    if state in (State.READY_TO_SWITCH_ON, State.SWITCHED_ON, State.OPERATION_ENABLED,
+                 State.QUICK_STOP_ACTIVE):
+        word |= VOLTAGE_ENABLED
+    return word
+
+
+def next_state(state: State, controlword: int, previous: int) -> State:
+    """The drive's transition for a controlword (CiA 402 figure 9; automatic ones excluded)."""
+    if state is State.FAULT:
+        rising_reset = controlword & FAULT_RESET and not previous & FAULT_RESET
+        return State.SWITCH_ON_DISABLED if rising_reset else state
+    if state in (State.NOT_READY_TO_SWITCH_ON, State.FAULT_REACTION_ACTIVE):
+        return state
+    if controlword & FAULT_RESET:
+        return state
+    low = controlword & 0x0F
+    if not low & 0x02:                                   # disable voltage: xx0x
+        return State.SWITCH_ON_DISABLED
+    if low & 0x06 == 0x02:                               # quick stop: x01x
+        if state is State.OPERATION_ENABLED:
+            return State.QUICK_STOP_ACTIVE
+        return State.SWITCH_ON_DISABLED if state is not State.QUICK_STOP_ACTIVE else state
+    if low & 0x07 == 0x06:                               # shutdown: x110
+        return State.READY_TO_SWITCH_ON if state is not State.QUICK_STOP_ACTIVE else state
+    if low == 0x07:                                      # switch on / disable operation
+        if state in (State.READY_TO_SWITCH_ON, State.OPERATION_ENABLED):
+            return State.SWITCHED_ON
+        return state
+    if low == 0x0F:                                      # enable operation (switch on + enable)
+        if state in (State.SWITCHED_ON, State.QUICK_STOP_ACTIVE):
+            return State.OPERATION_ENABLED
+        if state is State.READY_TO_SWITCH_ON:
+            return State.SWITCHED_ON
+        return state
+    return state
