@@ -52,6 +52,8 @@ class ArmEmulator:
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread = None
+        advance(self.theta, self.state[:2], self.state[2:], np.zeros(2), self.d1[0], self.dt,
+                plant.substeps)      # load the compiled integrator now, not at the first SYNC
         self.network.subscribe(SYNC_ID, self._on_sync)
 
     def start(self) -> "ArmEmulator":

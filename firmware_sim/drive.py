@@ -37,10 +37,20 @@ class JointDrive:
         self.network = network
         self.node.add_write_callback(self._on_write)
         self.node.add_read_callback(self._on_read)
+        self._wrap_set_data()
         self.counters = {"rpdo": 0, "rpdo_bad_length": 0, "rpdo_ignored": 0, "tpdo": 0, "emcy": 0}
         self._reset_application()
 
     # -- state ------------------------------------------------------------------------------
+    def _wrap_set_data(self) -> None:
+        """canopen calls write callbacks before storing; refresh the cached parameters after."""
+        store = self.node.set_data
+
+        def set_data(index, subindex, data, check_writable=False):
+            store(index, subindex, data, check_writable)
+            self._after_write(index, subindex, None, data)
+        self.node.set_data = set_data
+
     def _reset_application(self) -> None:
         """Power-on values: OD defaults plus this motor's rated torque and encoder."""
         self.node.data_store.clear()
@@ -56,6 +66,7 @@ class JointDrive:
         self.error_code = 0
         self._rpdos: dict[int, PdoLayout] = {}
         self._tpdos: list[tuple[int, PdoLayout]] = []
+        self._refresh_parameters()
 
     def _store(self, index, subindex, value) -> None:
         obj = self._od(index, subindex)
@@ -68,9 +79,13 @@ class JointDrive:
     def value(self, index: int, subindex: int = 0):
         return self._od(index, subindex).decode_raw(self.node.get_data(index, subindex))
 
-    @property
-    def scaling(self) -> Scaling:
-        return Scaling(self.value(0x6076) / 1000.0, self.value(0x608F, 1) / self.value(0x608F, 2))
+    def _refresh_parameters(self) -> None:
+        """Parameters the cyclic path uses, read from the OD once per change, not per SYNC."""
+        self.scaling = Scaling(self.value(0x6076) / 1000.0, self.value(0x608F, 1) / self.value(0x608F, 2))
+        self.max_torque = self.value(0x6072)
+        self.torque_slope = self.value(0x6087)
+        self.quick_stop_option = self.value(0x605A)
+        self.mode = self.value(0x6060)
 
     @property
     def nmt_state(self) -> str:
@@ -107,11 +122,15 @@ class JointDrive:
         elif index == 0x6040:
             self._controlword(struct.unpack("<H", data)[0])
 
+    def _after_write(self, index, subindex, od, data) -> None:
+        if index in (0x6060, 0x6072, 0x6076, 0x6087, 0x605A, 0x608F):
+            self._refresh_parameters()
+
     def _on_read(self, index, subindex, od):
         if index == 0x6041:
             return cia402.statusword_of(self.state)
         if index == 0x6061:
-            return self.value(0x6060)
+            return self.mode
         if index == 0x6077:
             return self.applied_torque
         if index == 0x603F:
@@ -169,13 +188,13 @@ class JointDrive:
         at the torque slope 0x6087, then switch-on disabled (0x605A ≤ 4). Otherwise: none.
         """
         if self.state is State.OPERATION_ENABLED:
-            limit = self.value(0x6072)
+            limit = self.max_torque
             self.applied_torque = max(-limit, min(limit, self.target_torque))
         elif self.state is State.QUICK_STOP_ACTIVE:
-            step = max(1, int(self.value(0x6087) * dt))
+            step = max(1, int(self.torque_slope * dt))
             torque = self.applied_torque
             self.applied_torque = 0 if abs(torque) <= step else torque - step * (1 if torque > 0 else -1)
-            if self.applied_torque == 0 and self.value(0x605A) <= 4:
+            if self.applied_torque == 0 and self.quick_stop_option <= 4:
                 self.state = State.SWITCH_ON_DISABLED
         else:
             self.applied_torque = 0
@@ -186,7 +205,7 @@ class JointDrive:
         if self.nmt_state != "OPERATIONAL":
             return
         values = {0x6041: cia402.statusword_of(self.state), 0x6064: position, 0x606C: velocity,
-                  0x6077: self.applied_torque, 0x6061: self.value(0x6060), 0x603F: self.error_code}
+                  0x6077: self.applied_torque, 0x6061: self.mode, 0x603F: self.error_code}
         for cob_id, layout in self._tpdos:
             self.network.send_message(cob_id, layout.pack(*(values[o.index] for o in layout.objects)))
             self.counters["tpdo"] += 1

@@ -5,6 +5,9 @@ import argparse
 import sys
 from pathlib import Path
 
+import can
+
+from .can.drive_client import DriveError
 from .config_reader import ConfigError
 from .experiment import CONTROLLERS
 
@@ -23,6 +26,20 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--plot-trial", type=int, action="append", default=[], metavar="K",
                      help="also plot the error over trial K (repeatable); first and last always")
     sim.add_argument("--no-progress", action="store_true")
+
+    run = commands.add_parser("run", help="the learning experiment through the device (CAN drives), "
+                                          "paced by the wall clock")
+    run.add_argument("config", type=Path)
+    run.add_argument("--controller", choices=CONTROLLERS, help="default: the configuration's")
+    run.add_argument("--trials", type=int, help="default: the configuration's")
+    run.add_argument("--lambda", dest="lam", type=float)
+    run.add_argument("--rig", choices=("can", "direct"), default="can",
+                     help="can: the drives on the configuration's bus (virtual: emulated in-process); "
+                          "direct: the plant stepped in this process")
+    run.add_argument("--no-pacing", action="store_true", help="do not wait for the wall clock "
+                     "(with the emulator's sync clock: as fast as the bus allows)")
+    run.add_argument("--out", type=Path, help="default: logs/run/CONTROLLER")
+    run.add_argument("--no-progress", action="store_true")
 
     exp = commands.add_parser("experiment", help="every run of the configuration's `runs`, "
                                                  "the paper's figures 4–7 and a report")
@@ -73,13 +90,43 @@ def cmd_experiment(args) -> int:
     return 0
 
 
+def cmd_run(args) -> int:
+    from .loop.report import run_and_report
+
+    experiment = _load(args).with_controller(args.controller, args.lam)
+    out = args.out or Path("logs/run") / experiment.controller.kind
+    summary = run_and_report(experiment, out, rig=args.rig, pace=not args.no_pacing,
+                             progress=not args.no_progress)
+    trials = summary["trials"]
+    if trials:
+        last, ref = trials[-1], summary["simulation_reference"]
+        print(f"{summary['controller']} over {summary['rig']}: {len(trials)} trials; last trial RMS error "
+              f"{last['rms_error_rad'][0]:.3g}, {last['rms_error_rad'][1]:.3g} rad (simulation: "
+              f"{ref['rms_error_rad'][0]:.3g}, {ref['rms_error_rad'][1]:.3g}); frames sent "
+              f"{sum(t['frames_sent'] for t in trials)}, received {sum(t['frames_received'] for t in trials)}, "
+              f"stale cycles {sum(t['stale_cycles'] for t in trials)} -> {out}/summary.json")
+    if summary["stopped_by"]:
+        print(f"scara-hil: run stopped: {summary['stopped_by']}", file=sys.stderr)
+        return 3
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
+    import sys as _sys
+
+    _sys.setswitchinterval(0.0005)   # hand the GIL over within a control period, not after 5 ms
     args = _parser().parse_args(argv)
     try:
-        return {"simulate": cmd_simulate, "experiment": cmd_experiment}[args.command](args)
+        return {"simulate": cmd_simulate, "experiment": cmd_experiment, "run": cmd_run}[args.command](args)
     except ConfigError as exc:
         print(f"scara-hil: configuration refused: {exc}", file=sys.stderr)
         return 2
+    except DriveError as exc:
+        print(f"scara-hil: drives not ready: {exc}", file=sys.stderr)
+        return 3
+    except (OSError, can.CanError) as exc:
+        print(f"scara-hil: bus error: {exc}", file=sys.stderr)
+        return 3
     except KeyboardInterrupt:
         print("scara-hil: interrupted", file=sys.stderr)
         return 130

@@ -1,0 +1,1 @@
+"""CANopen / CiA 402 host side: drive set-up by SDO and NMT, and the cyclic PDO exchange."""

@@ -1,0 +1,137 @@
+"""The cyclic exchange of one control period: RPDOs (controlword, target torque) → SYNC →
+TPDOs (statusword, position, velocity, torque), decoded with precompiled layouts.
+
+TPDOs are collected by canopen's dispatch thread into per-drive slots; the control thread
+waits for all of them, up to the feedback timeout. Missing, late, short or out-of-range
+feedback makes the cycle stale and is counted, never raised.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field
+
+import can
+import canopen
+import numpy as np
+
+from ..drive import cia402
+from ..drive.cia402 import State
+from .drive_client import DriveClient
+
+SYNC_ID = 0x80
+
+
+@dataclass
+class Counters:
+    frames_sent: int = 0
+    frames_received: int = 0
+    stale_cycles: int = 0
+    missing_feedback: int = 0
+    malformed_frames: int = 0
+    late_frames: int = 0
+    unknown_frames: int = 0
+
+    def as_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+@dataclass
+class Feedback:
+    q: np.ndarray
+    qd: np.ndarray
+    tau: np.ndarray
+    states: list = field(default_factory=list)
+    timestamp: float = 0.0
+    stale: bool = False
+
+
+class CyclicExchange:
+    def __init__(self, network: canopen.Network, bus: can.BusABC, drives: list[DriveClient],
+                 timeout: float):
+        self.bus, self.drives, self.timeout = bus, drives, timeout
+        self.counters = Counters()
+        self._rpdos = []                           # per drive: (cob_id, layout)
+        self._expected = 0
+        self._slots: dict[int, tuple[int, object]] = {}   # TPDO cob id -> (drive, layout)
+        for d, drive in enumerate(drives):
+            spec = drive.description.rpdos[0]
+            self._rpdos.append((0x200 + 0x100 * (spec.number - 1) + drive.node_id, spec.layout))
+            for tpdo in drive.description.tpdos:
+                cob = 0x180 + 0x100 * (tpdo.number - 1) + drive.node_id
+                self._slots[cob] = (d, tpdo.layout)
+                network.subscribe(cob, self._on_tpdo)
+        self._expected = len(self._slots)
+        self._values = [dict() for _ in drives]
+        self._arrived: set[int] = set()
+        self._waiting = False
+        self._lock = threading.Lock()
+        self._done = threading.Event()
+        self._sync = can.Message(arbitration_id=SYNC_ID, data=b"", is_extended_id=False)
+
+    def _on_tpdo(self, can_id, data, timestamp) -> None:
+        drive, layout = self._slots[can_id]
+        with self._lock:
+            if not self._waiting:
+                self.counters.late_frames += 1
+                return
+            if len(data) < layout.size:
+                self.counters.malformed_frames += 1
+                return
+            self.counters.frames_received += 1
+            values = self._values[drive]
+            for obj, value in zip(layout.objects, layout.unpack(bytes(data[:layout.size]))):
+                values[obj.index] = value
+            values["t"] = timestamp
+            self._arrived.add(can_id)
+            if len(self._arrived) == self._expected:
+                self._done.set()
+
+    def cycle(self, torque_wire: list[int], controlword: int = cia402.ENABLE_OPERATION) -> Feedback:
+        """One period: command every drive, SYNC, and wait for every TPDO (at most `timeout`)."""
+        with self._lock:
+            self._arrived.clear()
+            for values in self._values:
+                values.clear()
+            self._done.clear()
+            self._waiting = True
+        for (cob, layout), torque in zip(self._rpdos, torque_wire):
+            self.bus.send(can.Message(arbitration_id=cob, data=layout.pack(controlword, torque),
+                                      is_extended_id=False))
+        self.bus.send(self._sync)
+        sent_at = time.time()
+        self.counters.frames_sent += len(self._rpdos) + 1
+        complete = self._done.wait(self.timeout)
+        with self._lock:
+            self._waiting = False
+            values = [dict(v) for v in self._values]
+        return self._decode(values, complete, sent_at)
+
+    def _decode(self, values, complete, sent_at) -> Feedback:
+        n = len(self.drives)
+        q, qd, tau = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
+        states, stale = [], not complete
+        for d, (drive, v) in enumerate(zip(self.drives, values)):
+            scale = drive.scaling
+            try:
+                q[d] = scale.position_from_wire(v[0x6064])
+                qd[d] = scale.velocity_from_wire(v[0x606C])
+                tau[d] = scale.torque_from_wire(v[0x6077])
+                state = cia402.state_of(v[0x6041])
+            except KeyError:
+                stale = True
+                state = None
+            if state is None and 0x6041 in v:
+                self.counters.malformed_frames += 1
+                stale = True
+            states.append(state)
+        if stale:
+            self.counters.stale_cycles += 1
+            if not complete:
+                self.counters.missing_feedback += 1
+        stamps = [v.get("t", sent_at) for v in values]
+        return Feedback(q, qd, tau, states, max(stamps), stale)
+
+
+def any_fault(states) -> bool:
+    return any(s in (State.FAULT, State.FAULT_REACTION_ACTIVE) for s in states)

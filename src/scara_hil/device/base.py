@@ -1,0 +1,61 @@
+"""One interface for every rig, after python-can's BusABC: a few verbs, the rest is the rig's.
+
+    open()            connect and configure (nothing moves)
+    arm()             enable: torque may flow from the next exchange on
+    exchange(tau)     one cycle: send the commands, return the joint state of this cycle
+    disarm()          zero torque, stop, disable
+    close()           release the bus or the plant
+
+`input_delay` is how many cycles the rig holds a command back before it acts on the plant
+beyond the zero-order hold (CiA 402 CST drives apply a target at the next SYNC: 1).
+"""
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+
+class DeviceFault(RuntimeError):
+    """The rig reported or suffered a fault; the loop must go to its safe end."""
+
+
+@dataclass
+class JointState:
+    q: np.ndarray          # rad
+    qd: np.ndarray         # rad/s
+    tau: np.ndarray        # N·m the actuators report
+    timestamp: float       # s, when the state was sampled (rig's clock)
+    stale: bool = False    # feedback missing or late: q, qd are the last good values
+
+
+class Device(ABC):
+    input_delay = 0
+    name = "device"
+
+    @abstractmethod
+    def open(self) -> None: ...
+
+    @abstractmethod
+    def arm(self) -> None: ...
+
+    @abstractmethod
+    def exchange(self, tau: np.ndarray) -> JointState: ...
+
+    @abstractmethod
+    def disarm(self) -> None: ...
+
+    @abstractmethod
+    def close(self) -> None: ...
+
+    def counters(self) -> dict:
+        """Running totals (frames sent and received, stale cycles, ...), for per-trial figures."""
+        return {}
+
+    def __enter__(self):
+        self.open()
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

@@ -1,0 +1,103 @@
+"""The CAN joint drives as a Device: CANopen start-up, CiA 402 enable, SYNC-driven cycles."""
+from __future__ import annotations
+
+import logging
+
+import can
+import canopen
+import numpy as np
+
+from ..can.cyclic import CyclicExchange, any_fault
+from ..can.drive_client import DriveClient, DriveError
+from ..drive import cia402
+from ..drive.description import DriveDescription
+from ..experiment import Plant
+from .base import Device, DeviceFault, JointState
+
+log = logging.getLogger("scara_hil.device")
+INT16 = 32767
+
+
+class _UnknownFrames(can.Listener):
+    """Counts frames nobody on the host listens for (other nodes, garbage): logged, not fatal."""
+
+    def __init__(self, known: set[int]):
+        self.known, self.count, self.last = known, 0, None
+
+    def on_message_received(self, msg: can.Message) -> None:
+        if msg.is_error_frame or msg.arbitration_id not in self.known:
+            self.count += 1
+            self.last = msg
+
+
+class CanDevice(Device):
+    name = "can"
+    input_delay = 1          # CST: a target torque received before SYNC k acts from SYNC k on
+
+    def __init__(self, plant: Plant, bus: can.BusABC):
+        self.plant, self.bus = plant, bus
+        self.spec = plant.bus
+        self.description = DriveDescription.load(self.spec.drive)
+        self.network = canopen.Network(bus)
+        self.drives = [DriveClient(self.network, node, joint + 1, self.description)
+                       for joint, node in enumerate(self.spec.nodes)]
+        known = {0x80} | {base + n for n in self.spec.nodes for base in (0x80, 0x180, 0x280, 0x380, 0x480,
+                                                                           0x580, 0x700)}
+        self._unknown = _UnknownFrames(known)
+        self.network.notifier = can.Notifier(bus, self.network.listeners + [self._unknown], 0.1)
+        self.exchange_path: CyclicExchange | None = None
+        self.identities: list[dict] = []
+        self._last = JointState(np.zeros(2), np.zeros(2), np.zeros(2), 0.0, True)
+        self.armed = False
+
+    def open(self) -> None:
+        """Reset every drive, wait for its boot-up, check identity, configure by SDO, NMT start."""
+        for drive in self.drives:
+            drive.reset_and_wait_for_boot(self.spec.boot_timeout)
+        for drive, limit in zip(self.drives, self.plant.torque_limit):
+            self.identities.append(drive.check_identity(self.spec.vendor_id, self.spec.product_code))
+            drive.configure(float(limit), self.plant.sample_period, self.spec.heartbeat_ms)
+        for drive in self.drives:
+            drive.start()
+        self.exchange_path = CyclicExchange(self.network, self.bus, self.drives, self.spec.feedback_timeout)
+
+    def arm(self) -> None:
+        for drive in self.drives:
+            drive.enable()
+        self.armed = True
+
+    def exchange(self, tau: np.ndarray) -> JointState:
+        wire = [max(-INT16, min(INT16, d.scaling.torque_to_wire(t))) for d, t in zip(self.drives, tau)]
+        fb = self.exchange_path.cycle(wire, cia402.ENABLE_OPERATION if self.armed else cia402.SHUTDOWN)
+        if any_fault(fb.states):
+            faulted = [d.name() for d, s in zip(self.drives, fb.states) if s in (cia402.State.FAULT,)]
+            codes = [f"0x{e.code:04X} ({e.get_desc()})" for d in self.drives for e in d.emergencies]
+            raise DeviceFault(f"drive fault on {', '.join(faulted) or 'a drive'}"
+                              + (f"; EMCY {', '.join(codes)}" if codes else ""))
+        if fb.stale:
+            self._last = JointState(self._last.q, self._last.qd, self._last.tau, fb.timestamp, True)
+        else:
+            self._last = JointState(fb.q, fb.qd, fb.tau, fb.timestamp, False)
+        return self._last
+
+    def disarm(self) -> None:
+        """Zero torque for one cycle, then quick stop and disable each drive (best effort)."""
+        if self.exchange_path is not None and self.armed:
+            try:
+                self.exchange_path.cycle([0] * len(self.drives), cia402.QUICK_STOP)
+            except can.CanError as exc:
+                log.warning("zero-torque cycle failed: %s", exc)
+        self.armed = False
+        for drive in self.drives:
+            try:
+                drive.disable()
+            except DriveError as exc:
+                log.warning("%s", exc)
+
+    def close(self) -> None:
+        self.network.notifier.stop(1.0)
+
+    def counters(self) -> dict:
+        out = self.exchange_path.counters.as_dict() if self.exchange_path else {}
+        out["unknown_frames"] = self._unknown.count
+        return out

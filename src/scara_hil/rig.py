@@ -1,0 +1,45 @@
+"""Build the Device a configuration names: the CAN drives (with the emulator on a virtual bus)
+or the direct simulation."""
+from __future__ import annotations
+
+import contextlib
+import os
+import uuid
+from dataclasses import replace
+
+import can
+
+from .device.can_device import CanDevice
+from .device.direct import DirectDevice
+from .experiment import Experiment
+
+
+@contextlib.contextmanager
+def open_rig(experiment: Experiment, rig: str, trials: int):
+    """Yield (device, emulator or None). `virtual` starts firmware_sim in-process on a private
+    channel; any other interface talks to whatever drives are on it."""
+    if rig == "direct":
+        yield DirectDevice(experiment, trials * experiment.samples_per_trial), None
+        return
+    spec = experiment.bus
+    if spec.interface == "virtual":
+        from firmware_sim import ArmEmulator
+
+        channel = f"{spec.channel}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+        plant = replace(experiment, bus=replace(spec, channel=channel))
+        emulator_bus = can.Bus(interface="virtual", channel=channel)
+        host_bus = can.Bus(interface="virtual", channel=channel)
+        emulator = ArmEmulator(plant, emulator_bus).start()
+        try:
+            yield CanDevice(plant, host_bus), emulator
+        finally:
+            emulator.stop()
+            emulator_bus.shutdown()
+            host_bus.shutdown()
+    else:
+        kwargs = {"bitrate": spec.bitrate} if spec.interface not in ("socketcan",) else {}
+        bus = can.Bus(interface=spec.interface, channel=spec.channel, **kwargs)
+        try:
+            yield CanDevice(experiment, bus), None
+        finally:
+            bus.shutdown()
