@@ -57,9 +57,11 @@ class ArmEmulator:
         self.network.subscribe(SYNC_ID, self._on_sync)
 
     def start(self) -> "ArmEmulator":
-        for drive, boots in zip(self.drives, self._boot):
-            if boots:
+        for drive, powered in zip(self.drives, self._boot):
+            if powered:
                 drive.boot()
+            else:
+                drive.power_off()
         if self.clock == "realtime":
             self._thread = threading.Thread(target=self._run_realtime, name="plant", daemon=True)
             self._thread.start()
@@ -83,8 +85,8 @@ class ArmEmulator:
         with self._lock:
             self.syncs += 1
             q, qd = self.state[:2].copy(), self.state[2:].copy()
-            for i, drive in enumerate(self.drives):
-                self.applied[i] = drive.scaling.torque_from_wire(drive.latch_torque(self.dt))
+            for drive in self.drives:
+                drive.latch_torque(self.dt)
         for i, drive in enumerate(self.drives):
             scale = drive.scaling
             drive.transmit(scale.position_to_wire(q[i]), scale.velocity_to_wire(qd[i]))
@@ -93,6 +95,8 @@ class ArmEmulator:
 
     def _advance(self) -> None:
         with self._lock:
+            for i, drive in enumerate(self.drives):      # what each motor produces right now
+                self.applied[i] = drive.scaling.torque_from_wire(drive.applied_torque)
             k = self.steps
             q, qd = advance(self.theta, self.state[:2], self.state[2:], self.applied - self._d2[k % len(self._d2)],
                             self.d1[k % self.m], self.dt, self.plant.substeps)

@@ -39,6 +39,9 @@ class JointDrive:
         self.node.add_read_callback(self._on_read)
         self._wrap_set_data()
         self.counters = {"rpdo": 0, "rpdo_bad_length": 0, "rpdo_ignored": 0, "tpdo": 0, "emcy": 0}
+        self.powered = True
+        serve = self.node.sdo.on_request
+        self.node.sdo.on_request = lambda *args: serve(*args) if self.powered else None
         self._reset_application()
 
     # -- state ------------------------------------------------------------------------------
@@ -91,6 +94,11 @@ class JointDrive:
     def nmt_state(self) -> str:
         return self.node.nmt.state
 
+    def power_off(self) -> None:
+        """A drive without power: silent to NMT, SDO and SYNC (for 'never boots' tests)."""
+        self.powered = False
+        self.node.nmt.stop_heartbeat()
+
     def boot(self) -> None:
         """Boot-up message, then PRE-OPERATIONAL with the heartbeat of 0x1017."""
         self.node.nmt.state = "INITIALISING"
@@ -101,7 +109,7 @@ class JointDrive:
 
     # -- NMT and SDO ----------------------------------------------------------------------------
     def _on_nmt(self, can_id, data, timestamp) -> None:
-        if len(data) != 2 or data[1] not in (0, self.node_id):
+        if not self.powered or len(data) != 2 or data[1] not in (0, self.node_id):
             return
         command = data[0]
         if command in (NMT_RESET_NODE, NMT_RESET_COMM):
@@ -141,6 +149,8 @@ class JointDrive:
         old = self.state
         self.state = cia402.next_state(self.state, word, self.controlword)
         self.controlword = word
+        if self.state not in (State.OPERATION_ENABLED, State.QUICK_STOP_ACTIVE):
+            self.applied_torque = 0                  # a disabled power stage produces no torque
         if old is State.FAULT and self.state is not State.FAULT:
             self.error_code = 0
             self._store(0x1001, 0, 0)
@@ -202,7 +212,7 @@ class JointDrive:
 
     def transmit(self, position: int, velocity: int) -> None:
         """TPDOs of this SYNC (transmission type 1), from the values sampled at the SYNC."""
-        if self.nmt_state != "OPERATIONAL":
+        if not self.powered or self.nmt_state != "OPERATIONAL":
             return
         values = {0x6041: cia402.statusword_of(self.state), 0x6064: position, 0x606C: velocity,
                   0x6077: self.applied_torque, 0x6061: self.mode, 0x603F: self.error_code}

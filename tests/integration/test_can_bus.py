@@ -1,0 +1,205 @@
+"""The host and the emulated drives over python-can's virtual bus: start-up, cycles, bad input."""
+import time
+import uuid
+from dataclasses import replace
+
+import can
+import canopen
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from firmware_sim import ArmEmulator
+from scara_hil.can.drive_client import DriveError
+from scara_hil.device import DeviceFault
+from scara_hil.device.can_device import CanDevice
+from scara_hil.drive.cia402 import State
+from scara_hil.loop.run import run_trials
+from scara_hil.sim import simulate
+
+
+class Rig:
+    """An emulator and a host device on a private virtual channel, plus a third bus to inject on."""
+
+    def __init__(self, experiment, **emulator_options):
+        channel = f"test-{uuid.uuid4().hex[:8]}"
+        self.experiment = replace(experiment, bus=replace(experiment.bus, channel=channel, boot_timeout=0.3))
+        self.buses = [can.Bus(interface="virtual", channel=channel) for _ in range(3)]
+        self.emulator = ArmEmulator(self.experiment, self.buses[0], **emulator_options).start()
+        self.device = CanDevice(self.experiment, self.buses[1])
+        self.injector = self.buses[2]
+
+    def close(self):
+        self.device.close()
+        self.emulator.stop()
+        for bus in self.buses:
+            bus.shutdown()
+
+
+@pytest.fixture
+def rig(paper):
+    made = []
+
+    def make(experiment=paper, **options):
+        made.append(Rig(experiment, **options))
+        return made[-1]
+    yield make
+    for r in made:
+        r.close()
+
+
+def test_start_up_configures_every_drive_by_sdo_and_enables_it(rig):
+    r = rig()
+    r.device.open()
+    r.device.arm()
+    for drive, limit in zip(r.emulator.drives, r.experiment.torque_limit):
+        assert drive.nmt_state == "OPERATIONAL" and drive.state is State.OPERATION_ENABLED
+        assert drive.value(0x6060) == 10                                    # CST
+        assert drive.value(0x6072) == round(limit * 1000 / drive.scaling.rated_torque_nm)
+        assert drive.value(0x1006) == 2500                                  # µs
+        assert drive.value(0x1A00, 0) == 2 and drive.value(0x1A00, 2) == 0x60640020
+    assert [i["product_code"] for i in r.device.identities] == [0x5CA1, 0x5CA1]
+
+
+def test_cycle_commands_torque_and_reads_state_quantized_as_on_the_wire(rig):
+    r = rig()
+    r.device.open()
+    r.device.arm()
+    state = r.device.exchange(np.array([12.3456, 0.98765]))
+    state = r.device.exchange(np.array([12.3456, 0.98765]))
+    # joint 1: 100 N·m rated → 0.1 N·m steps; joint 2: 20 N·m rated → 0.02 N·m steps
+    np.testing.assert_allclose(r.emulator.applied, [12.3, 0.98], atol=1e-12)
+    np.testing.assert_allclose(state.tau, [12.3, 0.98], atol=1e-12)
+    counts = 2**20 / (2 * np.pi)
+    np.testing.assert_allclose(state.q * counts, np.round(state.q * counts), atol=1e-6)
+    assert not state.stale
+
+
+def test_commands_beyond_max_torque_are_clamped_by_the_drive(rig):
+    r = rig()
+    r.device.open()
+    r.device.arm()
+    r.device.exchange(np.array([1e4, -1e4]))
+    r.device.exchange(np.array([1e4, -1e4]))
+    np.testing.assert_allclose(r.emulator.applied, [400.0, -200.0])
+
+
+def test_learning_over_the_bus_matches_the_simulation(rig, paper):
+    """Three trials unpaced (sync clock): same learning as simulate, within 2× at the last trial."""
+    r = rig()
+    result = run_trials(r.experiment, r.device, 3, pace=False)
+    assert result.stopped_by is None
+    bus_rms = result.trials[-1].metrics[:2]
+    sim_rms = simulate(r.experiment, trials=3, record=False).metrics[-1, :2]
+    assert np.all(bus_rms < 0.5 * result.trials[0].metrics[:2])            # it learns
+    assert np.all(bus_rms < 2 * sim_rms) and np.all(sim_rms < 2 * bus_rms)
+    counters = result.trials[1].counters          # every frame accounted for: on time, or late (stale)
+    assert counters["frames_sent"] == 3 * 400
+    assert abs(counters["frames_received"] + counters["late_frames"] - 4 * 400) <= 4
+
+
+def test_a_drive_that_never_boots_is_a_clear_error(rig):
+    r = rig(boot=(True, False))                # joint 2 has no power
+    start = time.monotonic()
+    with pytest.raises(DriveError, match=r"joint 2 \(node 2\) never booted"):
+        r.device.open()
+    assert time.monotonic() - start < 1.0        # within the boot timeout, not an SDO retry storm
+
+
+def test_a_drive_with_the_wrong_identity_is_refused(rig):
+    r = rig(product_codes=(None, 0x1234))
+    with pytest.raises(DriveError, match=r"joint 2 .*wrong identity.*0x1234.*0x5CA1"):
+        r.device.open()
+
+
+def test_an_sdo_abort_names_the_object_and_the_abort(rig):
+    r = rig(supported_modes=(8,))                  # a drive without CST
+    with pytest.raises(DriveError, match=r"0x6060.*Modes of operation.*refused.*0x06090030"):
+        r.device.open()
+
+
+def test_a_drive_fault_mid_run_stops_the_run_with_zero_torque(rig, paper):
+    r = rig()
+    calls = {"n": 0}
+    exchange = r.device.exchange
+
+    def faulting(tau):
+        calls["n"] += 1
+        if calls["n"] == 100:
+            r.emulator.drives[1].emergency(0x2310, fault=True)       # over-current on joint 2
+        return exchange(tau)
+    r.device.exchange = faulting
+    result = run_trials(r.experiment, r.device, 2, pace=False)
+    assert result.stopped_by and "drive fault on joint 2" in result.stopped_by and "0x2310" in result.stopped_by
+    assert not result.trials                                     # stopped inside trial 1
+    drives = r.emulator.drives
+    assert drives[1].state is State.FAULT and drives[0].state is not State.OPERATION_ENABLED
+    assert all(d.applied_torque == 0 for d in drives)
+
+
+def test_unknown_frames_are_counted_not_fatal(rig):
+    r = rig()
+    r.device.open()
+    r.device.arm()
+    for cob in (0x123, 0x7FF, 0x181 + 5):
+        r.injector.send(can.Message(arbitration_id=cob, data=b"\x01\x02", is_extended_id=False))
+    time.sleep(0.05)
+    state = r.device.exchange(np.zeros(2))
+    assert not state.stale and r.device.counters()["unknown_frames"] >= 3
+
+
+def test_short_rpdo_is_an_emcy_and_short_tpdo_a_stale_cycle(rig):
+    r = rig()
+    r.device.open()
+    r.device.arm()
+    r.injector.send(can.Message(arbitration_id=0x201, data=b"\x0f", is_extended_id=False))   # 1 of 4 bytes
+    time.sleep(0.05)
+    assert r.emulator.drives[0].counters["rpdo_bad_length"] == 1
+    assert r.emulator.drives[0].counters["emcy"] == 1
+    assert r.emulator.drives[0].state is State.OPERATION_ENABLED          # not a fault
+    # A short TPDO answered instead of the drive's: the host counts it and marks the cycle stale.
+    r.emulator.drives[1]._tpdos = []
+    sender = r.injector
+    r.emulator.network.subscribe(0x80, lambda *a: sender.send(
+        can.Message(arbitration_id=0x182, data=b"\x27", is_extended_id=False)))
+    state = r.device.exchange(np.zeros(2))
+    assert state.stale and r.device.counters()["malformed_frames"] >= 1
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(frames=st.lists(st.tuples(st.integers(0, 0x7FF), st.binary(max_size=8)), min_size=1, max_size=20))
+def test_random_frames_crash_neither_side(rig, frames):
+    r = rig()
+    r.device.open()
+    r.device.arm()
+    for cob, data in frames:
+        if cob in (0x000,):            # NMT commands would (legitimately) stop or reset the drives
+            continue
+        r.injector.send(can.Message(arbitration_id=cob, data=data, is_extended_id=False))
+    r.device.exchange(np.zeros(2))     # whatever happened, the host still cycles or reports why
+    r.emulator.network.check()         # the emulator's dispatch thread raised nothing
+    r.device.network.check()
+    r.close()
+
+
+def test_a_standard_canopen_master_can_remap_the_drive(rig):
+    """Not only our host: canopen's own PDO API remaps TPDO1 and the drive follows the mapping."""
+    r = rig()
+    net = canopen.Network(r.injector)
+    net.notifier = can.Notifier(r.injector, net.listeners, 0.1)
+    node = net.add_node(1, r.emulator.description.object_dictionary(1))
+    node.nmt.state = "PRE-OPERATIONAL"
+    node.tpdo.read()
+    node.tpdo[1].clear()
+    node.tpdo[1].add_variable("Torque actual value")
+    node.tpdo[1].add_variable("Statusword")
+    node.tpdo[1].trans_type = 1
+    node.tpdo[1].enabled = True
+    node.tpdo.save()
+    node.nmt.state = "OPERATIONAL"
+    time.sleep(0.05)
+    net.send_message(0x80, b"")
+    node.tpdo[1].wait_for_reception(1.0)
+    assert node.tpdo[1]["Statusword"].raw == r.emulator.drives[0].value(0x6041)
+    net.notifier.stop(1.0)
