@@ -1,5 +1,6 @@
 # Two commands do all the set-up on a fresh machine:
-#   make demo   runs the paper's experiment and writes logs/paper/ (summaries, plots, report)
+#   make demo   the paper's experiment through the emulated CAN drives (logs/run/), then every
+#               run of the paper in simulation with figures 4-7 and a report (logs/paper/)
 #   make test   runs the test suite
 PYTHON ?= python3
 VENV   := .venv
@@ -14,6 +15,7 @@ $(STAMP): pyproject.toml
 
 .PHONY: demo test bench clean
 demo: $(STAMP)
+	$(BIN)/scara-hil run configs/paper.yaml --out logs/run/learning
 	$(BIN)/scara-hil experiment configs/paper.yaml --out logs/paper
 
 test: $(STAMP)
@@ -21,6 +23,7 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_simulate.py
+	$(BIN)/python benchmarks/bench_can_cycle.py
 
 clean:
 	rm -rf $(VENV) logs/paper

@@ -46,3 +46,9 @@ def test_experiment_writes_every_run_the_figures_and_a_report(tmp_path):
         assert (out / png).stat().st_size > 10_000
     report = (out / "report.md").read_text()
     assert "× below PD" in report and "envelope" in report
+
+
+def test_rig_example_configuration_is_valid():
+    from scara_hil.experiment import load_experiment
+    exp = load_experiment("configs/rig-socketcan.yaml")
+    assert (exp.bus.interface, exp.bus.channel, exp.bus.nodes) == ("socketcan", "can0", (1, 2))

@@ -119,3 +119,14 @@ def test_trials_continue_one_motion_without_reset(paper):
     three = simulate(replace(paper, trials=3))
     np.testing.assert_array_equal(two.metrics, three.metrics[:2])
     np.testing.assert_allclose(two.log.state[-1], three.log.state[799])
+
+
+def test_per_cycle_metrics_equal_the_engines(paper):
+    """The run loop computes trial figures from records; the compiled engine computes them inline."""
+    from scara_hil.analysis.metrics import trial_metrics
+    result = simulate(replace(paper, trials=2))
+    log, m = result.log, paper.samples_per_trial
+    for trial in range(2):
+        s = slice(trial * m, (trial + 1) * m)
+        row = trial_metrics(log.error[s], log.z[s], log.torques[s, 4], log.saturated[s])
+        np.testing.assert_allclose(row, result.metrics[trial], rtol=1e-12, atol=1e-15)

@@ -1,0 +1,57 @@
+# A lab rig: the two joint drives on a real SocketCAN interface. Copy this file, adapt the
+# marked values to your rig, and run:   scara-hil run configs/rig-socketcan.yaml
+#
+# Bring the interface up first (as root), e.g. for 1 Mbit/s:
+#   ip link set can0 down
+#   ip link set can0 type can bitrate 1000000 restart-ms 100
+#   ip link set can0 txqueuelen 1000
+#   ip link set can0 up
+#
+# Everything except `bus` is the paper's experiment (configs/paper.yaml); the robot section is
+# the plant the drives move: on a real rig it is only used for the simulation reference.
+
+sample_period: 0.0025
+trials: 25
+
+robot:
+  link1: {mass: 23.902, length: 0.45, com: 0.091, inertia: 1.266, viscous: 2.288, coulomb: 7.17}
+  link2: {mass: 3.880, length: 0.45, com: 0.048, inertia: 0.093, viscous: 0.175, coulomb: 1.734}
+  torque_limit: [400.0, 200.0]   # N·m: written to each drive's max torque (0x6072) at start-up
+
+nominal: {scale: 0.7}
+
+disturbance:
+  periodic: {cos: [[0.0], [0.0]], sin: [[0.0], [0.0]]}   # a real rig brings its own
+  bound: 0.0
+
+trajectory:
+  kind: sinusoid
+  period: 1.0
+  amplitude: [0.5235987755982988, -0.5235987755982988]
+
+controller:
+  kind: learning
+  a: 3.0
+  L: [40.0, 20.0]
+  beta: 0.6
+  lambda: 0.0
+  boundary_layer: 0.03
+  S: [20, 20, 200, 20, 20, 200, 20, 200, 20, 200]
+  bounds: {feedforward: [400.0, 200.0], d0: 1.0, theta: [0.25, 4.0]}
+
+bus:
+  interface: socketcan       # python-can interface
+  channel: can0              # <- your interface
+  bitrate: 1000000           # must match `ip link ... bitrate` (SocketCAN sets it, not us)
+  drive: ../drivers/scara_joint_drive.yaml   # <- your drives' description (EDS + PDO map)
+  nodes: [1, 2]              # <- node ids of joint 1 and joint 2
+  identity:                  # <- 0x1018 of your drives: start-up refuses any other
+    vendor_id: 0x539
+    product_code: 0x5CA1
+  heartbeat_ms: 100
+  boot_timeout: 5.0          # s: real drives take longer to boot than the emulator
+  feedback_timeout: 0.0015   # s after SYNC: later TPDOs make the cycle stale
+  emulator:                  # only for `firmware-sim` pointed at this file (e.g. on vcan0)
+    clock: realtime
+    rated_torque: [100.0, 20.0]
+    encoder_counts: [1048576, 1048576]   # <- your encoders' increments per revolution (0x608F)

@@ -1,0 +1,59 @@
+"""firmware-sim as its own process and scara-hil run against it, over python-can's
+udp_multicast interface on loopback (the vcan version of this runs in tests/vcan/, issue 6)."""
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+
+import pytest
+import yaml
+
+from tests.conftest import PAPER, ROOT
+
+
+@pytest.fixture
+def bus_config(tmp_path):
+    data = yaml.safe_load(PAPER.read_text())
+    group = f"239.74.{random.randint(1, 250)}.{random.randint(1, 250)}"
+    data["bus"].update(interface="udp_multicast", channel=group, feedback_timeout=0.02,
+                       drive=str(ROOT / "drivers" / "scara_joint_drive.yaml"))
+    path = tmp_path / "udp.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def start_emulator(config):
+    proc = subprocess.Popen([sys.executable, "-m", "firmware_sim.cli", str(config)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    line = proc.stdout.readline()
+    assert "firmware-sim: drives [1, 2]" in line, line + proc.stderr.read()
+    return proc
+
+
+def run_host(config, out, *extra):
+    return subprocess.run([sys.executable, "-m", "scara_hil.cli", "run", str(config), "--trials", "2",
+                           "--no-pacing", "--no-progress", "--out", str(out), *extra],
+                          capture_output=True, text=True, timeout=120, env={**os.environ})
+
+
+def test_run_against_the_emulator_in_another_process(bus_config, tmp_path):
+    emulator = start_emulator(bus_config)
+    try:
+        proc = run_host(bus_config, tmp_path / "run")
+    finally:
+        emulator.send_signal(signal.SIGTERM)
+        assert emulator.wait(10) == 0                    # SIGTERM: a clean stop
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert "udp_multicast" in summary["rig"]
+    first, second = summary["trials"]
+    assert second["rms_error_rad"][0] < first["rms_error_rad"][0]    # learning across the process boundary
+    assert second["frames_sent"] == 1200 and second["frames_received"] > 0
+
+
+def test_no_drives_on_the_bus_is_a_clear_error(bus_config, tmp_path):
+    proc = run_host(bus_config, tmp_path / "none")
+    assert proc.returncode == 3
+    assert "never booted" in proc.stderr and "Traceback" not in proc.stderr
