@@ -61,6 +61,7 @@ bus:                         # `scara-hil run`: the joint drives over CAN (CANop
   nodes: [1, 2]              # joint 1, joint 2
   identity: {vendor_id: 0x539, product_code: 0x5CA1}   # 0x1018, checked at start-up
   heartbeat_ms: 100          # drive heartbeat (0x1017)
+  options: {}                # extra can.Bus keyword arguments (e.g. {port: 43113} for udp_multicast)
   feedback_timeout: 0.002    # s: TPDOs later than this after SYNC make the cycle stale
   emulator:                  # firmware_sim's drives
     clock: sync              # each SYNC advances the plant one period (deterministic)

@@ -17,7 +17,7 @@ import numpy as np
 
 from scara_hil.drive.description import DriveDescription
 from scara_hil.experiment import Plant
-from scara_hil.model.plant import advance, disturbance_table, random_disturbance
+from scara_hil.model.plant import HeldTorquePlant
 
 from .drive import JointDrive
 
@@ -39,21 +39,13 @@ class ArmEmulator:
                        for node, rated, counts, product in zip(plant.bus.nodes, plant.bus.rated_torque,
                                                                plant.bus.encoder_counts, product_codes)]
         self._boot = boot
-        self.theta = plant.robot.theta()
+        self.physics = HeldTorquePlant(plant)
         self.dt = plant.sample_period
-        self.m = plant.trajectory.samples_per_period(self.dt)
-        dist = plant.disturbance
-        self.d1 = disturbance_table(plant.trajectory.period, dist.cos, dist.sin, self.dt, plant.substeps)
-        self._d2 = random_disturbance(dist.bound, self.m * 1000, dist.seed)
-        self.state = plant.initial_state()
-        self.steps = 0                      # plant periods integrated
         self.syncs = 0
         self.applied = np.zeros(2)          # N·m held by the motors
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread = None
-        advance(self.theta, self.state[:2], self.state[2:], np.zeros(2), self.d1[0], self.dt,
-                plant.substeps)      # load the compiled integrator now, not at the first SYNC
         self.network.subscribe(SYNC_ID, self._on_sync)
 
     def start(self) -> "ArmEmulator":
@@ -84,7 +76,7 @@ class ArmEmulator:
     def _on_sync(self, can_id, data, timestamp) -> None:
         with self._lock:
             self.syncs += 1
-            q, qd = self.state[:2].copy(), self.state[2:].copy()
+            q, qd = self.physics.state[:2].copy(), self.physics.state[2:].copy()
             for drive in self.drives:
                 drive.latch_torque(self.dt)
         for i, drive in enumerate(self.drives):
@@ -97,11 +89,7 @@ class ArmEmulator:
         with self._lock:
             for i, drive in enumerate(self.drives):      # what each motor produces right now
                 self.applied[i] = drive.scaling.torque_from_wire(drive.applied_torque)
-            k = self.steps
-            q, qd = advance(self.theta, self.state[:2], self.state[2:], self.applied - self._d2[k % len(self._d2)],
-                            self.d1[k % self.m], self.dt, self.plant.substeps)
-            self.state = np.concatenate([q, qd])
-            self.steps += 1
+            self.physics.step(self.applied)
 
     def _run_realtime(self) -> None:
         next_release = time.perf_counter()

@@ -34,7 +34,8 @@ def main(argv=None) -> int:
     interface = args.interface or plant.bus.interface
     channel = args.channel or plant.bus.channel
     try:
-        bus = can.Bus(interface=interface, channel=channel)
+        options = plant.bus.options if interface == plant.bus.interface else {}
+        bus = can.Bus(interface=interface, channel=channel, **options)
     except (can.CanError, OSError, ValueError) as exc:
         print(f"firmware-sim: cannot open {interface}:{channel}: {exc}", file=sys.stderr)
         return 1

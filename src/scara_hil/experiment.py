@@ -70,6 +70,7 @@ class BusSpec:
     clock: str                   # emulator: sync (SYNC advances the plant) | realtime
     rated_torque: np.ndarray     # emulator: N·m per joint (0x6076)
     encoder_counts: tuple[int, int]  # emulator: increments per revolution (0x608F)
+    options: dict                # extra keyword arguments for can.Bus (e.g. port of udp_multicast)
 
 
 @dataclass(frozen=True)
@@ -192,11 +193,20 @@ def _read_bus(section: Section, base: Path) -> BusSpec:
         clock=emulator.choice("clock", ("sync", "realtime"), "sync"),
         rated_torque=emulator.array("rated_torque", (2,), (100.0, 20.0), positive=True),
         encoder_counts=(int(counts[0]), int(counts[1])),
+        options=_bus_options(section),
     )
     identity.finish()
     emulator.finish()
     section.finish()
     return spec
+
+
+def _bus_options(section: Section) -> dict:
+    options = section.raw("options", {})
+    if not isinstance(options, dict) or not all(
+            isinstance(k, str) and isinstance(v, (str, int, float, bool)) for k, v in options.items()):
+        raise section.error("options", "must be a mapping of python-can Bus keyword arguments to scalars")
+    return dict(options)
 
 
 def load_experiment(path: str | Path) -> Experiment:

@@ -19,7 +19,7 @@ def open_rig(experiment: Experiment, rig: str, trials: int):
     """Yield (device, emulator or None). `virtual` starts firmware_sim in-process on a private
     channel; any other interface talks to whatever drives are on it."""
     if rig == "direct":
-        yield DirectDevice(experiment, trials * experiment.samples_per_trial), None
+        yield DirectDevice(experiment), None
         return
     spec = experiment.bus
     if spec.interface == "virtual":
@@ -37,8 +37,8 @@ def open_rig(experiment: Experiment, rig: str, trials: int):
             emulator_bus.shutdown()
             host_bus.shutdown()
     else:
-        kwargs = {"bitrate": spec.bitrate} if spec.interface not in ("socketcan",) else {}
-        bus = can.Bus(interface=spec.interface, channel=spec.channel, **kwargs)
+        kwargs = {} if spec.interface in ("socketcan", "udp_multicast") else {"bitrate": spec.bitrate}
+        bus = can.Bus(interface=spec.interface, channel=spec.channel, **kwargs, **spec.options)
         try:
             yield CanDevice(experiment, bus), None
         finally:

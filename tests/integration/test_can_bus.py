@@ -203,3 +203,11 @@ def test_a_standard_canopen_master_can_remap_the_drive(rig):
     node.tpdo[1].wait_for_reception(1.0)
     assert node.tpdo[1]["Statusword"].raw == r.emulator.drives[0].value(0x6041)
     net.notifier.stop(1.0)
+
+
+def test_direct_device_run_matches_the_compiled_simulation(paper):
+    """The direct device has no command delay: the Python loop reproduces simulate()."""
+    from scara_hil.device.direct import DirectDevice
+    result = run_trials(paper, DirectDevice(paper), 2, pace=False)
+    expected = simulate(paper, trials=2, record=False).metrics
+    np.testing.assert_allclose(np.array([t.metrics for t in result.trials]), expected, rtol=1e-9, atol=1e-12)

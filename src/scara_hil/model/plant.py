@@ -65,3 +65,31 @@ def random_disturbance(bound: float, n: int, seed: int) -> np.ndarray:
     u = np.random.default_rng(seed).random((n, 2))
     radius, angle = bound * np.sqrt(u[:, 0]), 2 * np.pi * u[:, 1]
     return np.ascontiguousarray(np.stack([radius * np.cos(angle), radius * np.sin(angle)], axis=1))
+
+
+class HeldTorquePlant:
+    """The true plant stepped one control period at a time with its torque held, d1 and d2
+    included: what firmware_sim integrates between SYNCs and the direct device per exchange.
+
+    d2 repeats after 1000 periods; its first samples are simulate()'s for the same seed.
+    """
+
+    def __init__(self, plant):
+        """plant: an experiment.Plant (or Experiment): robot, disturbance, trajectory, timing."""
+        self.theta = plant.robot.theta()
+        self.dt, self.substeps = plant.sample_period, plant.substeps
+        self.m = plant.trajectory.samples_per_period(self.dt)
+        dist = plant.disturbance
+        self.d1 = disturbance_table(plant.trajectory.period, dist.cos, dist.sin, self.dt, self.substeps)
+        self.d2 = random_disturbance(dist.bound, 1000 * self.m, dist.seed)
+        self.state = plant.initial_state()
+        self.k = 0
+        self.step(np.zeros(2), advance_clock=False)      # load the compiled integrator now
+
+    def step(self, tau, *, advance_clock: bool = True) -> None:
+        k = self.k
+        q, qd = advance(self.theta, self.state[:2], self.state[2:], np.asarray(tau, float) - self.d2[k % len(self.d2)],
+                        self.d1[k % self.m], self.dt, self.substeps)
+        if advance_clock:
+            self.state = np.concatenate([q, qd])
+            self.k += 1
