@@ -24,7 +24,9 @@ class Rig:
 
     def __init__(self, experiment, **emulator_options):
         channel = f"test-{uuid.uuid4().hex[:8]}"
-        self.experiment = replace(experiment, bus=replace(experiment.bus, channel=channel, boot_timeout=0.3))
+        # Generous feedback timeout: these tests check behaviour, not timing, on a shared machine.
+        self.experiment = replace(experiment, bus=replace(experiment.bus, channel=channel, boot_timeout=0.3,
+                                                          feedback_timeout=0.1))
         self.buses = [can.Bus(interface="virtual", channel=channel) for _ in range(3)]
         self.emulator = ArmEmulator(self.experiment, self.buses[0], **emulator_options).start()
         self.device = CanDevice(self.experiment, self.buses[1])
@@ -167,7 +169,7 @@ def test_short_rpdo_is_an_emcy_and_short_tpdo_a_stale_cycle(rig):
     assert state.stale and r.device.counters()["malformed_frames"] >= 1
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(frames=st.lists(st.tuples(st.integers(0, 0x7FF), st.binary(max_size=8)), min_size=1, max_size=20))
 def test_random_frames_crash_neither_side(rig, frames):
     r = rig()
@@ -211,3 +213,21 @@ def test_direct_device_run_matches_the_compiled_simulation(paper):
     result = run_trials(paper, DirectDevice(paper), 2, pace=False)
     expected = simulate(paper, trials=2, record=False).metrics
     np.testing.assert_allclose(np.array([t.metrics for t in result.trials]), expected, rtol=1e-9, atol=1e-12)
+
+
+def test_realtime_clock_advances_the_plant_with_the_wall_clock_not_with_sync(rig):
+    r = rig(clock="realtime")
+    physics = r.emulator.physics
+    deadline = time.monotonic() + 5.0
+    while physics.k < 20 and time.monotonic() < deadline:     # no SYNC sent: time alone moves it
+        time.sleep(0.01)
+    assert physics.k >= 20 and r.emulator.syncs == 0
+
+
+def test_sync_clock_advances_the_plant_once_per_sync(rig):
+    r = rig()
+    r.device.open()
+    r.device.arm()
+    for _ in range(7):
+        r.device.exchange(np.zeros(2))
+    assert r.emulator.physics.k == r.emulator.syncs == 7

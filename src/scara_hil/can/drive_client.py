@@ -26,7 +26,7 @@ class DriveClient:
                  description: DriveDescription):
         self.node_id, self.joint, self.description = node_id, joint, description
         self.node = network.add_node(node_id, description.object_dictionary(node_id))
-        self.node.sdo.RESPONSE_TIMEOUT = 0.2
+        self.node.sdo.RESPONSE_TIMEOUT = 1.0     # drives answer in ms; this only bounds a dead one
         self._booted = threading.Event()
         self.last_heartbeat: float | None = None
         self.emergencies: list[canopen.emcy.EmcyError] = []

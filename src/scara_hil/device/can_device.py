@@ -74,8 +74,10 @@ class CanDevice(Device):
             codes = [f"0x{e.code:04X} ({e.get_desc()})" for d in self.drives for e in d.emergencies]
             raise DeviceFault(f"drive fault on {', '.join(faulted) or 'a drive'}"
                               + (f"; EMCY {', '.join(codes)}" if codes else ""))
-        if fb.stale:
-            self._last = JointState(self._last.q, self._last.qd, self._last.tau, fb.timestamp, True)
+        if fb.stale:     # predict from the last good state: a held q would read as a velocity error
+            last = self._last
+            self._last = JointState(last.q + last.qd * self.plant.sample_period, last.qd, last.tau,
+                                    fb.timestamp, True)
         else:
             self._last = JointState(fb.q, fb.qd, fb.tau, fb.timestamp, False)
         return self._last

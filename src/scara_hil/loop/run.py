@@ -7,6 +7,7 @@ that ends after its successor's release is an overrun, counted per trial.
 """
 from __future__ import annotations
 
+import gc
 import time
 from dataclasses import dataclass, field
 
@@ -51,6 +52,8 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
     bar = tqdm(total=trials, desc=f"run {experiment.controller.kind} ({device.name})", unit="trial",
                disable=not progress, leave=False)
     device.open()
+    gc.collect()
+    gc.freeze()          # what exists now is never scanned again: collections stay short in the loop
     try:
         device.arm()
         before = device.counters()
@@ -82,6 +85,7 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
     except (DeviceFault, DriveError, can.CanError) as exc:    # stop safely, report, let the caller exit
         result.stopped_by = f"{type(exc).__name__}: {exc}"
     finally:
+        gc.unfreeze()
         bar.close()
         try:
             device.disarm()
