@@ -68,6 +68,19 @@ bus:                         # `scara-hil run`: the joint drives over CAN (CANop
     rated_torque: [100.0, 20.0]          # N·m (0x6076): 0.1 N·m and 0.02 N·m torque steps
     encoder_counts: [1048576, 1048576]   # increments per revolution (0x608F), 2^20
 
+safety:                      # what ends a run in the safe state (zero torque, quick stop, disable)
+  overrun: {consecutive: 2, max_in_window: 20}   # cycles whose work ran past the next release
+  stale: {consecutive: 3, max_in_window: 40}     # cycles without complete, timely feedback
+  window: 400                # cycles of the "in window" counts (one trial)
+  soft_limits:               # inside the mechanical stops: crossing is a fault
+    position: [[-2.0, 2.0], [-2.5, 2.5]]   # rad (the trajectory spans ±0.52)
+    velocity: [8.0, 8.0]     # rad/s (the trajectory peaks at 3.3)
+  heartbeat_timeout: 0.35    # s without a drive heartbeat (they beat every 0.1 s)
+  host_heartbeat_ms: 20      # the drives consume it (0x1016) and stop when it is gone
+  host_node_id: 127
+  drive_sync_timeout: 0.02   # s without SYNC or RPDO while enabled: the drive quick-stops (0x6007)
+  realtime: {priority: 0, lock_memory: false, gc_freeze: true}   # priority > 0: SCHED_FIFO
+
 simulation:
   integration_substeps: 4    # RK4 steps per control period
   start_at_rest: false       # start on the trajectory (q_d(0), q̇_d(0))

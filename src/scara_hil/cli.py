@@ -106,8 +106,9 @@ def cmd_run(args) -> int:
               f"{sum(t['frames_sent'] for t in trials)}, received {sum(t['frames_received'] for t in trials)}, "
               f"stale cycles {sum(t['stale_cycles'] for t in trials)} -> {out}/summary.json")
     if summary["stopped_by"]:
-        print(f"scara-hil: run stopped: {summary['stopped_by']}", file=sys.stderr)
-        return 3
+        print(f"scara-hil: run stopped safely (zero torque, quick stop, drives disabled) after "
+              f"{summary['cycles']} cycles: {summary['stopped_by']}", file=sys.stderr)
+        return summary["exit_code"]
     return 0
 
 

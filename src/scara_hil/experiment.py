@@ -74,6 +74,26 @@ class BusSpec:
 
 
 @dataclass(frozen=True)
+class SafetySpec:
+    """What the loop and the drives treat as a fault, and the real-time set-up to ask for."""
+    overrun_consecutive: int     # fault on this many overruns in a row (0: never)
+    overrun_max: int             # ... or more than this many in the last `window` cycles (0: never)
+    stale_consecutive: int       # the same for stale or missing feedback
+    stale_max: int
+    window: int
+    soft_position: np.ndarray | None   # (2, 2) [low, high] rad per joint
+    soft_velocity: np.ndarray | None   # (2,) rad/s
+    heartbeat_timeout: float     # s without a drive heartbeat: fault (0: not watched)
+    host_heartbeat_ms: int       # host heartbeat the drives consume (0x1016); 0: none
+    host_node_id: int            # the host's node id for that heartbeat
+    drive_sync_timeout: float    # s without SYNC or RPDO while enabled: the drive aborts (0x6007)
+    rt_priority: int             # SCHED_FIFO priority (0: none)
+    rt_cpu: int | None           # CPU to pin the loop to
+    rt_lock_memory: bool         # mlockall
+    rt_gc_freeze: bool           # gc.freeze and no collection inside trials
+
+
+@dataclass(frozen=True)
 class Plant:
     """The physical side alone: what firmware_sim needs, without any controller."""
     source: str
@@ -85,6 +105,7 @@ class Plant:
     substeps: int
     start_at_rest: bool
     bus: BusSpec
+    safety: SafetySpec
 
     def initial_state(self) -> np.ndarray:
         """[q1, q2, q̇1, q̇2] at t = 0: on the trajectory, or at rest at q_d(0)."""
@@ -117,6 +138,7 @@ class Experiment:
     start_at_rest: bool
     runs: tuple[RunSpec, ...]
     bus: BusSpec
+    safety: SafetySpec
 
     @property
     def samples_per_trial(self) -> int:
@@ -166,9 +188,41 @@ def _read_plant(root: Section) -> dict:
     start_at_rest = simulation.boolean("start_at_rest", False)
     simulation.finish()
     bus = _read_bus(root.section("bus", default={}), Path(root.source).parent)
+    safety = _read_safety(root.section("safety", default={}))
     return dict(source=root.source, sample_period=sample_period, robot=robot, torque_limit=torque_limit,
                 disturbance=disturbance, trajectory=trajectory, substeps=substeps,
-                start_at_rest=start_at_rest, bus=bus)
+                start_at_rest=start_at_rest, bus=bus, safety=safety)
+
+
+def _read_safety(section: Section) -> SafetySpec:
+    overrun = section.section("overrun", default={})
+    stale = section.section("stale", default={})
+    soft = section.section("soft_limits", default={})
+    rt = section.section("realtime", default={})
+    position = soft.array("position", (2, 2)) if soft.has("position") else None
+    if position is not None and np.any(position[:, 0] >= position[:, 1]):
+        raise soft.error("position", "each joint needs [low, high] with low < high")
+    spec = SafetySpec(
+        overrun_consecutive=overrun.integer("consecutive", 2, minimum=0),
+        overrun_max=overrun.integer("max_in_window", 20, minimum=0),
+        stale_consecutive=stale.integer("consecutive", 3, minimum=0),
+        stale_max=stale.integer("max_in_window", 40, minimum=0),
+        window=section.integer("window", 400, minimum=1),
+        soft_position=position,
+        soft_velocity=soft.array("velocity", (2,), positive=True) if soft.has("velocity") else None,
+        heartbeat_timeout=section.number("heartbeat_timeout", 0.35, nonnegative=True),
+        host_heartbeat_ms=section.integer("host_heartbeat_ms", 20, minimum=0),
+        host_node_id=section.integer("host_node_id", 0x7F, minimum=1),
+        drive_sync_timeout=section.number("drive_sync_timeout", 0.02, positive=True),
+        rt_priority=rt.integer("priority", 0, minimum=0),
+        rt_cpu=rt.integer("cpu", None, minimum=0) if rt.has("cpu") else None,
+        rt_lock_memory=rt.boolean("lock_memory", False),
+        rt_gc_freeze=rt.boolean("gc_freeze", True),
+    )
+    for sub in (overrun, stale, soft, rt):
+        sub.finish()
+    section.finish()
+    return spec
 
 
 def _read_bus(section: Section, base: Path) -> BusSpec:

@@ -49,6 +49,9 @@ class Device(ABC):
     @abstractmethod
     def close(self) -> None: ...
 
+    def check(self) -> None:
+        """Watchdogs between cycles (heartbeats, EMCY); raise safety.Fault when one trips."""
+
     def counters(self) -> dict:
         """Running totals (frames sent and received, stale cycles, ...), for per-trial figures."""
         return {}

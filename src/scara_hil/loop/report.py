@@ -27,16 +27,18 @@ def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace:
                            config=experiment.source, rig=f"{rig}" + (f" ({experiment.bus.interface}:"
                                                                      f"{experiment.bus.channel})" if rig == "can" else ""),
                            wall_time_s=elapsed, robot_time_s=len(metrics) * experiment.trajectory.period,
-                           paced=pace, stopped_by=result.stopped_by,
+                           paced=pace, stopped_by=result.stopped_by, realtime=result.realtime,
+                           cycles=result.cycles,
                            drives=[{k: hex(v) for k, v in ident.items()} for ident in identities])
     for row, record in zip(summary["trials"], result.trials):
         row.update(frames_sent=record.counters.get("frames_sent", 0),
                    frames_received=record.counters.get("frames_received", 0),
-                   stale_cycles=record.stale_cycles, overruns=record.overruns,
+                   stale_cycles=record.stale_cycles, overruns=record.overruns, timing=record.timing,
                    bus_events={k: v for k, v in record.counters.items()
                                if k not in ("frames_sent", "frames_received", "stale_cycles") and v})
     reference = simulate(experiment, trials=max(1, len(metrics)), record=False).metrics
     summary["simulation_reference"] = trial_rows(reference)[-1]
+    summary["exit_code"] = result.fault.exit_code if result.fault else 0
     write_summary(out / "summary.json", summary)
     if len(metrics):
         plots.plot_rms(out / "rms_by_trial.png", {f"{spec.kind} ({rig})": summary,

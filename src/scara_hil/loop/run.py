@@ -1,13 +1,17 @@
-"""Trials through a Device, paced by the wall clock: exchange → controller step → next release.
+"""Trials through a Device on absolute deadlines, with every failure ending in the safe state.
 
     release k ──► device.exchange(τ_k) ──► controller.step(k, state_k, desired_k) ──► τ_{k+1}
+              ──► limits, watchdogs, miss policies ──► sleep until release k+1
 
-Releases are absolute (k·T after the start), so lateness never accumulates as drift; a cycle
-that ends after its successor's release is an overrun, counted per trial.
+Releases are k·T after the start, so lateness never accumulates as drift. Any fault —
+overrun or stale policy, drive heartbeat loss, EMCY, soft limit, NaN, Ctrl-C, SIGTERM — raises
+Fault; the one safe sequence (zero torque, quick stop, drives disabled) then runs in `finally`.
 """
 from __future__ import annotations
 
 import gc
+import signal
+import threading
 import time
 from dataclasses import dataclass, field
 
@@ -16,79 +20,131 @@ import numpy as np
 from tqdm import tqdm
 
 from ..analysis.metrics import trial_metrics
-from ..control import Controller
 from ..can.drive_client import DriveError
+from ..control import Controller
 from ..device import Device, DeviceFault
 from ..experiment import Experiment
+from ..safety.faults import Fault
+from ..safety.limits import MissPolicy, SoftLimits, TorqueGuard
+from . import realtime
+from .timing import TrialTiming
 
 
 @dataclass
 class TrialRecord:
     metrics: np.ndarray
     counters: dict
-    overruns: int
+    timing: dict
     stale_cycles: int
+
+    @property
+    def overruns(self) -> int:
+        return self.timing["overruns"]
 
 
 @dataclass
 class RunResult:
     trials: list[TrialRecord] = field(default_factory=list)
-    stopped_by: str | None = None     # the fault or interruption that ended the run early
+    fault: Fault | None = None          # what ended the run early, if anything
+    realtime: dict = field(default_factory=dict)
+    cycles: int = 0
+
+    @property
+    def stopped_by(self) -> str | None:
+        return str(self.fault) if self.fault else None
 
 
 def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: bool = True,
-               progress: bool = False) -> RunResult:
+               progress: bool = False, controller: Controller | None = None) -> RunResult:
     """Open, arm and run `trials` periods; always disarm and close, whatever happens."""
-    m = experiment.samples_per_trial
-    period = experiment.sample_period
+    m, period = experiment.samples_per_trial, experiment.sample_period
+    safety = experiment.safety
     table = experiment.trajectory.sampled(period)
-    limit = experiment.torque_limit
-    controller = Controller(experiment, input_delay=device.input_delay)
+    controller = controller or Controller(experiment, input_delay=device.input_delay)
     Controller(experiment, input_delay=device.input_delay).step(0, *table[0, :2], *table[0])  # load compiled code
+    guard = TorqueGuard(experiment.torque_limit)
+    soft = SoftLimits(safety.soft_position, safety.soft_velocity)
+    overruns = MissPolicy("overrun", safety.overrun_consecutive, safety.overrun_max, safety.window)
+    stale_policy = MissPolicy("stale", safety.stale_consecutive, safety.stale_max, safety.window)
     error, z, torque = np.zeros((m, 2)), np.zeros((m, 2)), np.zeros((m, 2))
     saturated, stale = np.zeros(m, bool), np.zeros(m, bool)
     result = RunResult()
+    result.realtime = realtime.setup(safety.rt_priority, safety.rt_cpu, safety.rt_lock_memory)
     tau = np.zeros(2)
     bar = tqdm(total=trials, desc=f"run {experiment.controller.kind} ({device.name})", unit="trial",
                disable=not progress, leave=False)
+    restore = _fault_on_sigterm()
     device.open()
-    gc.collect()
-    gc.freeze()          # what exists now is never scanned again: collections stay short in the loop
     try:
         device.arm()
+        if safety.rt_gc_freeze:
+            realtime.freeze_collector()
         before = device.counters()
+        timing = TrialTiming(m, period)
         start = time.perf_counter()
-        overruns = 0
+        woke_last = start
         for k in range(trials * m):
             j = k % m
+            release = start + k * period
             if pace:
-                delay = start + k * period - time.perf_counter()
+                delay = release - time.perf_counter()
                 if delay > 0:
                     time.sleep(delay)
-                elif delay < -period:
-                    overruns += 1
+            woke = time.perf_counter()
             state = device.exchange(tau)
+            t_exchange = time.perf_counter()
             q_d, qd_d, qdd_d = table[j]
             out = controller.step(k, state.q, state.qd, q_d, qd_d, qdd_d)
-            tau = np.clip(out.total, -limit, limit)
-            error[j], z[j], torque[j] = q_d - state.q, out.z, tau
-            saturated[j], stale[j] = np.any(tau != out.total), state.stale
+            tau, saturated[j] = guard(out.total)
+            t_control = time.perf_counter()
+            error[j], z[j], torque[j], stale[j] = q_d - state.q, out.z, tau, state.stale
+            stale_policy.record(state.stale)
+            if not state.stale:
+                soft.check(state.q, state.qd)
+            device.check()
+            end = time.perf_counter()
+            missed = timing.record(woke - release, woke - woke_last, (t_exchange - woke, t_control - t_exchange,
+                                                                       end - t_control), release + period - end)
+            if pace:
+                overruns.record(missed)
+            woke_last = woke
+            result.cycles = k + 1
             if j == m - 1:
                 after = device.counters()
                 result.trials.append(TrialRecord(trial_metrics(error, z, torque, saturated),
                                                  {key: after[key] - before.get(key, 0) for key in after},
-                                                 overruns, int(stale.sum())))
-                before, overruns = after, 0
+                                                 timing.summary(), int(stale.sum())))
+                before, timing = after, TrialTiming(m, period)
+                gc.collect(0)
                 bar.update()
+    except Fault as fault:
+        result.fault = fault
     except KeyboardInterrupt:
-        result.stopped_by = "interrupted (Ctrl-C)"
-    except (DeviceFault, DriveError, can.CanError) as exc:    # stop safely, report, let the caller exit
-        result.stopped_by = f"{type(exc).__name__}: {exc}"
+        result.fault = Fault("interrupt", "Ctrl-C")
+    except DeviceFault as exc:
+        result.fault = Fault("drive", str(exc))
+    except DriveError as exc:
+        result.fault = Fault("drive", str(exc))
+    except can.CanError as exc:
+        result.fault = Fault("bus", str(exc))
     finally:
-        gc.unfreeze()
+        restore()
+        if safety.rt_gc_freeze:
+            realtime.release_collector()
         bar.close()
         try:
             device.disarm()
         finally:
             device.close()
     return result
+
+
+def _fault_on_sigterm():
+    """SIGTERM raises a Fault in the loop's thread, so it takes the same safe path as any fault."""
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+
+    def handler(signum, frame):
+        raise Fault("sigterm", "SIGTERM received")
+    previous = signal.signal(signal.SIGTERM, handler)
+    return lambda: signal.signal(signal.SIGTERM, previous)

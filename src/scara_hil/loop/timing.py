@@ -1,0 +1,73 @@
+"""Per-cycle timing of the loop and its per-trial statistics (log-bucket histograms, tails).
+
+Arrays are preallocated for one trial; recording a cycle is a few stores, the statistics are
+computed once per trial, outside the cycles' deadlines.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+PHASES = ("exchange", "control", "log")
+# Log buckets: 4 per octave from 1 µs to ~1 s; the last bucket takes everything above.
+BUCKET_EDGES_US = 2.0 ** (np.arange(0, 81) / 4.0)
+
+
+class TrialTiming:
+    def __init__(self, cycles: int, period: float):
+        self.period = period
+        self.n = 0
+        self.latency = np.zeros(cycles)       # wake-up − release, s
+        self.interval = np.zeros(cycles)      # wake-up − previous wake-up, s
+        self.phases = np.zeros((cycles, len(PHASES)))
+        self.slack = np.zeros(cycles)         # next release − end of work, s (< 0: overrun)
+        self.skipped = 0                      # releases that passed entirely while one cycle ran
+
+    def record(self, latency, interval, phases, slack) -> bool:
+        i = self.n
+        self.latency[i], self.interval[i], self.slack[i] = latency, interval, slack
+        self.phases[i] = phases
+        self.n += 1
+        overrun = slack < 0
+        if overrun:
+            self.skipped += int(-slack // self.period)
+        return overrun
+
+    def summary(self) -> dict:
+        n = self.n
+        overrun = self.slack[:n] < 0
+        longest, run = 0, 0
+        for o in overrun:
+            run = run + 1 if o else 0
+            longest = max(longest, run)
+        work = self.phases[:n].sum(axis=1)
+        return {
+            "cycles": n,
+            "overruns": int(overrun.sum()),
+            "skipped_releases": self.skipped,
+            "longest_overrun_run": longest,
+            "latency_us": _tails(self.latency[:n]),
+            "period_us": _tails(self.interval[1:n]),
+            "slack_us": _tails(self.slack[:n]),
+            "work_us": _tails(work),
+            "phases_us": {p: _tails(self.phases[:n, i]) for i, p in enumerate(PHASES)},
+            "latency_histogram": histogram(self.latency[:n]),
+            "period_histogram": histogram(self.interval[1:n]),
+        }
+
+
+def _tails(seconds: np.ndarray) -> dict:
+    if len(seconds) == 0:
+        return {}
+    us = seconds * 1e6
+    p50, p99, p999 = np.percentile(us, [50, 99, 99.9])
+    return {"p50": float(p50), "p99": float(p99), "p99.9": float(p999), "max": float(us.max()),
+            "min": float(us.min())}
+
+
+def histogram(seconds: np.ndarray) -> dict:
+    """Counts per log bucket of |value| in µs: {"edges_us": [...], "counts": [...]} (non-empty only)."""
+    us = np.abs(seconds) * 1e6
+    counts, _ = np.histogram(np.clip(us, BUCKET_EDGES_US[0], BUCKET_EDGES_US[-1] * 0.999), BUCKET_EDGES_US)
+    keep = np.nonzero(counts)[0]
+    return {"edges_us": [round(float(BUCKET_EDGES_US[i]), 2) for i in keep],
+            "counts": [int(counts[i]) for i in keep]}

@@ -1,0 +1,65 @@
+"""Host-side limits: what may reach the wire, and where the joints may go."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .faults import Fault
+
+
+class TorqueGuard:
+    """Clamp commands to the actuator limits; a NaN or infinite command is a fault, never sent."""
+
+    def __init__(self, limit: np.ndarray):
+        self.limit = np.asarray(limit, float)
+
+    def __call__(self, tau: np.ndarray) -> tuple[np.ndarray, bool]:
+        if not (math.isfinite(tau[0]) and math.isfinite(tau[1])):
+            raise Fault("nan", f"controller output {tau.tolist()} is not finite; nothing was sent")
+        clamped = np.clip(tau, -self.limit, self.limit)
+        return clamped, bool(clamped[0] != tau[0] or clamped[1] != tau[1])
+
+
+class SoftLimits:
+    """Joint position and velocity bounds inside the hard ones: crossing one is a fault."""
+
+    def __init__(self, position: np.ndarray | None, velocity: np.ndarray | None):
+        self.position, self.velocity = position, velocity      # (2, 2) [lo, hi] per joint; (2,)
+
+    def check(self, q: np.ndarray, qd: np.ndarray) -> None:
+        if self.position is not None:
+            for j in range(2):
+                lo, hi = self.position[j]
+                if not lo <= q[j] <= hi:
+                    raise Fault("limit", f"joint {j + 1} at {q[j]:.4f} rad is outside its soft limits "
+                                         f"[{lo:g}, {hi:g}] rad")
+        if self.velocity is not None:
+            for j in range(2):
+                if abs(qd[j]) > self.velocity[j]:
+                    raise Fault("limit", f"joint {j + 1} moves at {qd[j]:.3f} rad/s, over its soft limit "
+                                         f"{self.velocity[j]:g} rad/s")
+
+
+class MissPolicy:
+    """Latches a fault on `consecutive` misses in a row, or more than `max_in_window` misses
+    in the last `window` cycles (overruns, stale feedback)."""
+
+    def __init__(self, kind: str, consecutive: int, max_in_window: int, window: int):
+        self.kind, self.consecutive, self.max_in_window = kind, consecutive, max_in_window
+        self.history = np.zeros(window, bool)
+        self.k = 0
+        self.run = 0
+        self.in_window = 0
+
+    def record(self, missed: bool) -> None:
+        slot = self.k % len(self.history)
+        self.in_window += int(missed) - int(self.history[slot])
+        self.history[slot] = missed
+        self.k += 1
+        self.run = self.run + 1 if missed else 0
+        if self.consecutive and self.run >= self.consecutive:
+            raise Fault(self.kind, f"{self.run} consecutive {self.kind} cycles (policy: {self.consecutive})")
+        if self.max_in_window and self.in_window > self.max_in_window:
+            raise Fault(self.kind, f"{self.in_window} {self.kind} cycles in the last {len(self.history)} "
+                                   f"(policy: at most {self.max_in_window})")
