@@ -62,15 +62,18 @@ bus:                         # `scara-hil run`: the joint drives over CAN (CANop
   identity: {vendor_id: 0x539, product_code: 0x5CA1}   # 0x1018, checked at start-up
   heartbeat_ms: 100          # drive heartbeat (0x1017)
   options: {}                # extra can.Bus keyword arguments (e.g. {port: 43113} for udp_multicast)
-  feedback_timeout: 0.002    # s: TPDOs later than this after SYNC make the cycle stale
+  feedback_timeout: 0.0015   # s: TPDOs later than this after SYNC make the cycle stale
   emulator:                  # firmware_sim's drives
     clock: sync              # each SYNC advances the plant one period (deterministic)
     rated_torque: [100.0, 20.0]          # N·m (0x6076): 0.1 N·m and 0.02 N·m torque steps
     encoder_counts: [1048576, 1048576]   # increments per revolution (0x608F), 2^20
 
 safety:                      # what ends a run in the safe state (zero torque, quick stop, disable)
-  overrun: {consecutive: 2, max_in_window: 20}   # cycles whose work ran past the next release
-  stale: {consecutive: 3, max_in_window: 40}     # cycles without complete, timely feedback
+  # On the virtual bus the emulated drives share this process (and its GIL) with the loop, and
+  # stalls of a few ms happen on a shared machine: these policies allow for that. A rig with
+  # real drives (configs/rig-socketcan.yaml) uses 2 consecutive overruns.
+  overrun: {consecutive: 4, max_in_window: 40}   # cycles whose work ran past the next release
+  stale: {consecutive: 4, max_in_window: 40}     # cycles without complete, timely feedback
   window: 400                # cycles of the "in window" counts (one trial)
   soft_limits:               # inside the mechanical stops: crossing is a fault
     position: [[-2.0, 2.0], [-2.5, 2.5]]   # rad (the trajectory spans ±0.52)

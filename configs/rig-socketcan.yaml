@@ -39,6 +39,15 @@ controller:
   S: [20, 20, 200, 20, 20, 200, 20, 200, 20, 200]
   bounds: {feedforward: [400.0, 200.0], d0: 1.0, theta: [0.25, 4.0]}
 
+safety:
+  overrun: {consecutive: 2, max_in_window: 10}
+  stale: {consecutive: 2, max_in_window: 10}
+  soft_limits: {position: [[-2.0, 2.0], [-2.5, 2.5]], velocity: [8.0, 8.0]}   # <- inside your stops
+  heartbeat_timeout: 0.35
+  host_heartbeat_ms: 20
+  drive_sync_timeout: 0.02
+  realtime: {priority: 80, cpu: 1, lock_memory: true, gc_freeze: true}   # needs CAP_SYS_NICE / rtprio
+
 bus:
   interface: socketcan       # python-can interface
   channel: can0              # <- your interface

@@ -57,12 +57,23 @@ class ArmEmulator:
         if self.clock == "realtime":
             self._thread = threading.Thread(target=self._run_realtime, name="plant", daemon=True)
             self._thread.start()
+        self._watchdog = threading.Thread(target=self._run_watchdog, name="watchdog", daemon=True)
+        self._watchdog.start()
         return self
+
+    def _run_watchdog(self, tick: float = 0.005) -> None:
+        timeout = self.plant.safety.drive_sync_timeout
+        while not self._stop.wait(tick):
+            now = time.monotonic()
+            with self._lock:
+                for drive in self.drives:
+                    drive.watchdog(now, timeout, tick)
 
     def stop(self) -> None:
         self._stop.set()
-        if self._thread:
-            self._thread.join(1.0)
+        for thread in (self._thread, getattr(self, "_watchdog", None)):
+            if thread:
+                thread.join(1.0)
         for drive in self.drives:
             drive.shutdown()
         self.network.notifier.stop(1.0)
@@ -74,8 +85,11 @@ class ArmEmulator:
         self.stop()
 
     def _on_sync(self, can_id, data, timestamp) -> None:
+        now = time.monotonic()
         with self._lock:
             self.syncs += 1
+            for drive in self.drives:
+                drive.last_command = now
             q, qd = self.physics.state[:2].copy(), self.physics.state[2:].copy()
             for drive in self.drives:
                 drive.latch_torque(self.dt)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import struct
+import time
 
 import canopen
 from canopen.sdo import SdoAbortedError
@@ -40,6 +41,7 @@ class JointDrive:
         self._wrap_set_data()
         self.counters = {"rpdo": 0, "rpdo_bad_length": 0, "rpdo_ignored": 0, "tpdo": 0, "emcy": 0}
         self.powered = True
+        self.consumer_time = 0.0
         serve = self.node.sdo.on_request
         self.node.sdo.on_request = lambda *args: serve(*args) if self.powered else None
         self._reset_application()
@@ -67,6 +69,9 @@ class JointDrive:
         self.target_torque = 0                       # per mille of rated
         self.applied_torque = 0                      # per mille, what the motor produces
         self.error_code = 0
+        self.last_command = None                     # time of the last SYNC or RPDO (monotonic)
+        self.last_host_heartbeat = None
+        self.aborted_at = None                       # when a watchdog tripped (monotonic)
         self._rpdos: dict[int, PdoLayout] = {}
         self._tpdos: list[tuple[int, PdoLayout]] = []
         self._refresh_parameters()
@@ -133,6 +138,40 @@ class JointDrive:
     def _after_write(self, index, subindex, od, data) -> None:
         if index in (0x6060, 0x6072, 0x6076, 0x6087, 0x605A, 0x608F):
             self._refresh_parameters()
+        elif index == 0x1016:
+            self._watch_host_heartbeat()
+
+    def _watch_host_heartbeat(self) -> None:
+        """0x1016:1 = producer node << 16 | time (ms): consume that node's heartbeat."""
+        entry = self.value(0x1016, 1)
+        node, self.consumer_time = (entry >> 16) & 0x7F, (entry & 0xFFFF) / 1000.0
+        if node and self.consumer_time:
+            self.network.subscribe(0x700 + node, self._on_host_heartbeat)
+
+    def _on_host_heartbeat(self, can_id, data, timestamp) -> None:
+        self.last_host_heartbeat = time.monotonic()
+
+    def watchdog(self, now: float, sync_timeout: float, dt: float) -> None:
+        """Called every few ms, SYNC or not: communication lost while enabled → 0x6007; and a
+        quick stop keeps ramping the torque down even when no SYNC comes any more."""
+        if not self.powered:
+            return
+        if self.state is State.OPERATION_ENABLED:
+            reason = None
+            if self.last_command is not None and now - self.last_command > sync_timeout:
+                reason = "SYNC/RPDO timeout"
+            elif (self.consumer_time and self.last_host_heartbeat is not None
+                  and now - self.last_host_heartbeat > self.consumer_time):
+                reason = "host heartbeat lost"
+                self.emergency(0x8130, fault=False)          # life guard / heartbeat error
+            if reason:
+                log.warning("node %d: %s -> abort connection (0x6007 = %d)", self.node_id, reason,
+                            self.value(0x6007))
+                self.aborted_at = now
+                self._abort_connection()
+        if self.state is State.QUICK_STOP_ACTIVE and self.last_command is not None \
+                and now - self.last_command > dt:
+            self.latch_torque(dt)
 
     def _on_read(self, index, subindex, od):
         if index == 0x6041:
@@ -177,7 +216,7 @@ class JointDrive:
 
     def _on_rpdo(self, can_id, data, timestamp) -> None:
         layout = self._rpdos.get(can_id)
-        if layout is None or self.nmt_state != "OPERATIONAL":
+        if layout is None or not self.powered or self.nmt_state != "OPERATIONAL":
             self.counters["rpdo_ignored"] += 1
             return
         if len(data) < layout.size:
@@ -185,6 +224,7 @@ class JointDrive:
             self.emergency(EMCY_PDO_LENGTH, fault=False)
             return
         self.counters["rpdo"] += 1
+        self.last_command = time.monotonic()
         for obj, value in zip(layout.objects, layout.unpack(bytes(data[:layout.size]))):
             if obj.index == 0x6040:
                 self._controlword(value)

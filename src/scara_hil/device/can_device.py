@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import logging
+import time
 
 import can
 import canopen
@@ -12,6 +13,7 @@ from ..can.drive_client import DriveClient, DriveError
 from ..drive import cia402
 from ..drive.description import DriveDescription
 from ..experiment import Plant
+from ..safety.faults import Fault
 from .base import Device, DeviceFault, JointState
 
 log = logging.getLogger("scara_hil.device")
@@ -46,6 +48,8 @@ class CanDevice(Device):
         self._unknown = _UnknownFrames(known)
         self.network.notifier = can.Notifier(bus, self.network.listeners + [self._unknown], 0.1)
         self.exchange_path: CyclicExchange | None = None
+        self._heartbeat = None
+        self.events: list[dict] = []          # EMCY and other drive events, in order
         self.identities: list[dict] = []
         self._last = JointState(np.zeros(2), np.zeros(2), np.zeros(2), 0.0, True)
         self.armed = False
@@ -57,6 +61,13 @@ class CanDevice(Device):
         for drive, limit in zip(self.drives, self.plant.torque_limit):
             self.identities.append(drive.check_identity(self.spec.vendor_id, self.spec.product_code))
             drive.configure(float(limit), self.plant.sample_period, self.spec.heartbeat_ms)
+        safety = self.plant.safety
+        if safety.host_heartbeat_ms:
+            consumer_ms = 3 * safety.host_heartbeat_ms
+            self._heartbeat = self.network.send_periodic(0x700 + safety.host_node_id, [0x05],
+                                                         safety.host_heartbeat_ms / 1000.0)
+            for drive in self.drives:
+                drive.write(0x1016, 1, safety.host_node_id << 16 | consumer_ms)
         for drive in self.drives:
             drive.start()
         self.exchange_path = CyclicExchange(self.network, self.bus, self.drives, self.spec.feedback_timeout)
@@ -70,8 +81,9 @@ class CanDevice(Device):
         wire = [max(-INT16, min(INT16, d.scaling.torque_to_wire(t))) for d, t in zip(self.drives, tau)]
         fb = self.exchange_path.cycle(wire, cia402.ENABLE_OPERATION if self.armed else cia402.SHUTDOWN)
         if any_fault(fb.states):
+            self.check_emergencies()
             faulted = [d.name() for d, s in zip(self.drives, fb.states) if s in (cia402.State.FAULT,)]
-            codes = [f"0x{e.code:04X} ({e.get_desc()})" for d in self.drives for e in d.emergencies]
+            codes = [f"{e['emcy']} ({e['description']})" for e in self.events]
             raise DeviceFault(f"drive fault on {', '.join(faulted) or 'a drive'}"
                               + (f"; EMCY {', '.join(codes)}" if codes else ""))
         if fb.stale:     # predict from the last good state: a held q would read as a velocity error
@@ -96,7 +108,27 @@ class CanDevice(Device):
             except DriveError as exc:
                 log.warning("%s", exc)
 
+    def check(self) -> None:
+        """Drive heartbeats must keep coming; EMCY frames become events (faults come with the
+        statusword's fault bit, in exchange)."""
+        self.check_emergencies()
+        now = time.time()
+        timeout = self.plant.safety.heartbeat_timeout
+        for drive in self.drives:
+            if timeout and drive.last_heartbeat is not None and now - drive.last_heartbeat > timeout:
+                raise Fault("heartbeat", f"{drive.name()}: no heartbeat for {now - drive.last_heartbeat:.3f} s "
+                                         f"(timeout {timeout:g} s)")
+
+    def check_emergencies(self) -> None:
+        for drive in self.drives:
+            while drive.emergencies:
+                e = drive.emergencies.pop(0)
+                self.events.append({"t": e.timestamp, "node": drive.node_id, "emcy": f"0x{e.code:04X}",
+                                    "register": e.register, "description": e.get_desc()})
+
     def close(self) -> None:
+        if self._heartbeat is not None:
+            self._heartbeat.stop()
         self.network.notifier.stop(1.0)
 
     def counters(self) -> dict:
