@@ -70,9 +70,9 @@ bus:                         # `scara-hil run`: the joint drives over CAN (CANop
 
 safety:                      # what ends a run in the safe state (zero torque, quick stop, disable)
   # On the virtual bus the emulated drives share this process (and its GIL) with the loop, and
-  # stalls of a few ms happen on a shared machine: these policies allow for that. A rig with
-  # real drives (configs/rig-socketcan.yaml) uses 2 consecutive overruns.
-  overrun: {consecutive: 4, max_in_window: 40}   # cycles whose work ran past the next release
+  # single stalls of a few ms happen on a shared machine: an overrun skips the releases it
+  # covered; only a run of them, or too many in a trial, is a fault.
+  overrun: {consecutive: 3, max_in_window: 40}   # cycles whose work ran past the next release
   stale: {consecutive: 4, max_in_window: 40}     # cycles without complete, timely feedback
   window: 400                # cycles of the "in window" counts (one trial)
   soft_limits:               # inside the mechanical stops: crossing is a fault

@@ -3,13 +3,14 @@
     release k ──► device.exchange(τ_k) ──► controller.step(k, state_k, desired_k) ──► τ_{k+1}
               ──► limits, watchdogs, miss policies ──► sleep until release k+1
 
-Releases are k·T after the start, so lateness never accumulates as drift. Any fault —
+Releases are on a fixed grid after the start, so lateness never accumulates as drift; a cycle
+that ends past its successor's release is an overrun, and the releases it covered are skipped
+(counted) so that the next cycle starts on the grid again. Any fault —
 overrun or stale policy, drive heartbeat loss, EMCY, soft limit, NaN, Ctrl-C, SIGTERM — raises
 Fault; the one safe sequence (zero torque, quick stop, drives disabled) then runs in `finally`.
 """
 from __future__ import annotations
 
-import gc
 import signal
 import threading
 import time
@@ -69,6 +70,7 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
     error, z, torque = np.zeros((m, 2)), np.zeros((m, 2)), np.zeros((m, 2))
     saturated, stale = np.zeros(m, bool), np.zeros(m, bool)
     result = RunResult()
+    finished = []
     result.realtime = realtime.setup(safety.rt_priority, safety.rt_cpu, safety.rt_lock_memory)
     tau = np.zeros(2)
     bar = tqdm(total=trials, desc=f"run {experiment.controller.kind} ({device.name})", unit="trial",
@@ -80,12 +82,13 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
         if safety.rt_gc_freeze:
             realtime.freeze_collector()
         before = device.counters()
-        timing = TrialTiming(m, period)
+        timing, spare_timing = TrialTiming(m, period), TrialTiming(m, period)
         start = time.perf_counter()
         woke_last = start
+        slot = 0                     # release index: k·T after start, minus skipped releases
         for k in range(trials * m):
             j = k % m
-            release = start + k * period
+            release = start + slot * period
             if pace:
                 delay = release - time.perf_counter()
                 if delay > 0:
@@ -105,17 +108,19 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
             end = time.perf_counter()
             missed = timing.record(woke - release, woke - woke_last, (t_exchange - woke, t_control - t_exchange,
                                                                        end - t_control), release + period - end)
+            slot += 1
             if pace:
                 overruns.record(missed)
+                if missed:           # skip the releases that passed: the next cycle starts on time
+                    slot = int((end - start) / period) + 1
             woke_last = woke
             result.cycles = k + 1
-            if j == m - 1:
+            if j == m - 1:      # hand the trial's records over; figures are computed off the cycle
                 after = device.counters()
-                result.trials.append(TrialRecord(trial_metrics(error, z, torque, saturated),
-                                                 {key: after[key] - before.get(key, 0) for key in after},
-                                                 timing.summary(), int(stale.sum())))
-                before, timing = after, TrialTiming(m, period)
-                gc.collect(0)
+                finished.append((error.copy(), z.copy(), torque.copy(), saturated.copy(), int(stale.sum()),
+                                 {key: after[key] - before.get(key, 0) for key in after}, timing))
+                before, timing = after, spare_timing
+                spare_timing = TrialTiming(m, period)
                 bar.update()
     except Fault as fault:
         result.fault = fault
@@ -136,6 +141,9 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
             device.disarm()
         finally:
             device.close()
+    for error_, z_, torque_, saturated_, stale_count, counters, trial_timing in finished:
+        result.trials.append(TrialRecord(trial_metrics(error_, z_, torque_, saturated_), counters,
+                                         trial_timing.summary(), stale_count))
     return result
 
 
