@@ -34,8 +34,9 @@ def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace:
         row.update(frames_sent=record.counters.get("frames_sent", 0),
                    frames_received=record.counters.get("frames_received", 0),
                    stale_cycles=record.stale_cycles, overruns=record.overruns, timing=record.timing,
+                   rss_kib=record.counters.get("rss_kib"),
                    bus_events={k: v for k, v in record.counters.items()
-                               if k not in ("frames_sent", "frames_received", "stale_cycles") and v})
+                               if k not in ("frames_sent", "frames_received", "stale_cycles", "rss_kib") and v})
     reference = simulate(experiment, trials=max(1, len(metrics)), record=False).metrics
     summary["simulation_reference"] = trial_rows(reference)[-1]
     summary["exit_code"] = result.fault.exit_code if result.fault else 0

@@ -11,6 +11,7 @@ Fault; the one safe sequence (zero torque, quick stop, drives disabled) then run
 """
 from __future__ import annotations
 
+import os
 import signal
 import threading
 import time
@@ -117,8 +118,10 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
             result.cycles = k + 1
             if j == m - 1:      # hand the trial's records over; figures are computed off the cycle
                 after = device.counters()
+                counters = {key: after[key] - before.get(key, 0) for key in after}
+                counters["rss_kib"] = _rss_kib()
                 finished.append((error.copy(), z.copy(), torque.copy(), saturated.copy(), int(stale.sum()),
-                                 {key: after[key] - before.get(key, 0) for key in after}, timing))
+                                 counters, timing))
                 before, timing = after, spare_timing
                 spare_timing = TrialTiming(m, period)
                 bar.update()
@@ -145,6 +148,12 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
         result.trials.append(TrialRecord(trial_metrics(error_, z_, torque_, saturated_), counters,
                                          trial_timing.summary(), stale_count))
     return result
+
+
+def _rss_kib() -> int:
+    """Resident set size now (Linux), for the soak's memory-growth figure."""
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * (os.sysconf("SC_PAGE_SIZE") // 1024)
 
 
 def _fault_on_sigterm():
