@@ -78,6 +78,7 @@ safety:                      # what ends a run in the safe state (zero torque, q
   soft_limits:               # inside the mechanical stops: crossing is a fault
     position: [[-2.0, 2.0], [-2.5, 2.5]]   # rad (the trajectory spans ±0.52)
     velocity: [8.0, 8.0]     # rad/s (the trajectory peaks at 3.3)
+    tracking_error: 0.5      # rad: PD alone stays below 0.34
   heartbeat_timeout: 0.35    # s without a drive heartbeat (they beat every 0.1 s)
   host_heartbeat_ms: 20      # the drives consume it (0x1016) and stop when it is gone
   host_node_id: 127

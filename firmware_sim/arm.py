@@ -20,6 +20,7 @@ from scara_hil.experiment import Plant
 from scara_hil.model.plant import HeldTorquePlant
 
 from .drive import JointDrive
+from .faults import FaultSpec, Injector
 
 log = logging.getLogger("firmware_sim")
 SYNC_ID = 0x80
@@ -28,11 +29,14 @@ SYNC_ID = 0x80
 class ArmEmulator:
     def __init__(self, plant: Plant, bus: can.BusABC, *, clock: str | None = None,
                  product_codes: tuple[int | None, int | None] = (None, None),
-                 supported_modes: tuple[int, ...] = (10,), boot: tuple[bool, bool] = (True, True)):
+                 supported_modes: tuple[int, ...] = (10,), boot: tuple[bool, bool] = (True, True),
+                 faults: list[FaultSpec] = ()):
         self.plant = plant
         self.clock = clock or plant.bus.clock
         self.description = DriveDescription.load(plant.bus.drive)
         self.network = canopen.Network(bus)
+        self.injector = Injector(list(faults), self.network.send_message)
+        self.network.send_message = self.injector.send
         self.network.notifier = can.Notifier(bus, self.network.listeners, 0.1)
         self.drives = [JointDrive(node, self.description, self.network, rated, counts,
                                   product_code=product, supported_modes=supported_modes)
@@ -84,18 +88,51 @@ class ArmEmulator:
     def __exit__(self, *exc):
         self.stop()
 
+    def _apply_timed_faults(self) -> None:
+        """Faults that start at a SYNC: silence, bus-off, drive fault, stuck joint."""
+        inj = self.injector
+        for f in inj.faults:
+            if f.at != inj.sync:
+                continue
+            targets = [d for d in self.drives if f.node in (None, d.node_id)]
+            if f.kind == "silence":
+                for d in self.drives:
+                    d.node.nmt.stop_heartbeat()
+            elif f.kind == "bus_off":
+                for d in targets:
+                    d.bus_off()
+            elif f.kind == "drive_fault":
+                for d in targets:
+                    d.emergency(f.code, fault=True)
+            else:
+                continue
+            inj.injected[f.kind] += 1
+        for f in inj.active("stuck_joint"):
+            j = f.joint - 1
+            if f.at == inj.sync:
+                self._stuck_at = self.physics.state[j]
+                inj.injected["stuck_joint"] += 1
+            self.physics.state[j], self.physics.state[2 + j] = self._stuck_at, 0.0
+
     def _on_sync(self, can_id, data, timestamp) -> None:
         now = time.monotonic()
         with self._lock:
             self.syncs += 1
+            self.injector.sync = self.syncs
+            self._apply_timed_faults()
             for drive in self.drives:
-                drive.last_command = now
+                if drive.powered:
+                    drive.last_command = now
             q, qd = self.physics.state[:2].copy(), self.physics.state[2:].copy()
             for drive in self.drives:
                 drive.latch_torque(self.dt)
+        glitch = [0, 0]
+        for f in self.injector.active("encoder_glitch"):
+            glitch[f.joint - 1] += f.counts
+            self.injector.injected["encoder_glitch"] += 1
         for i, drive in enumerate(self.drives):
             scale = drive.scaling
-            drive.transmit(scale.position_to_wire(q[i]), scale.velocity_to_wire(qd[i]))
+            drive.transmit(scale.position_to_wire(q[i]) + glitch[i], scale.velocity_to_wire(qd[i]))
         if self.clock == "sync":
             self._advance()
 
@@ -104,6 +141,9 @@ class ArmEmulator:
             for i, drive in enumerate(self.drives):      # what each motor produces right now
                 self.applied[i] = drive.scaling.torque_from_wire(drive.applied_torque)
             self.physics.step(self.applied)
+            for f in self.injector.active("stuck_joint"):
+                j = f.joint - 1
+                self.physics.state[j], self.physics.state[2 + j] = self._stuck_at, 0.0
 
     def _run_realtime(self) -> None:
         next_release = time.perf_counter()

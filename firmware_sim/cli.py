@@ -14,6 +14,7 @@ from scara_hil.config_reader import ConfigError
 from scara_hil.experiment import load_plant
 
 from .arm import ArmEmulator
+from .faults import KINDS, FaultSpec, FaultSpecError, parse_faults
 
 
 def main(argv=None) -> int:
@@ -22,14 +23,21 @@ def main(argv=None) -> int:
     parser.add_argument("--interface", help="python-can interface (default: the configuration's)")
     parser.add_argument("--channel", help="python-can channel (default: the configuration's)")
     parser.add_argument("--clock", choices=("sync", "realtime"))
+    parser.add_argument("--inject", action="append", default=[], metavar="FAULT",
+                        help="KIND[:key=value,...], e.g. drop:ids=0x182,rate=0.5,at=400 (repeatable; "
+                             "kinds: " + ", ".join(KINDS) + ")")
     parser.add_argument("-v", "--verbose", action="store_true")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(asctime)s firmware-sim %(message)s")
     try:
         plant = load_plant(args.config)
+        faults = parse_faults(plant.bus.faults, plant.source) + [FaultSpec.parse(f) for f in args.inject]
     except ConfigError as exc:
         print(f"firmware-sim: configuration refused: {exc}", file=sys.stderr)
+        return 2
+    except (FaultSpecError, ValueError) as exc:
+        print(f"firmware-sim: --inject refused: {exc}", file=sys.stderr)
         return 2
     interface = args.interface or plant.bus.interface
     channel = args.channel or plant.bus.channel
@@ -42,7 +50,7 @@ def main(argv=None) -> int:
     done = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: done.set())
-    emulator = ArmEmulator(plant, bus, clock=args.clock).start()
+    emulator = ArmEmulator(plant, bus, clock=args.clock, faults=faults).start()
     print(f"firmware-sim: drives {list(plant.bus.nodes)} on {interface}:{channel}, clock {emulator.clock}",
           flush=True)
     done.wait()

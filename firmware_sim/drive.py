@@ -99,6 +99,12 @@ class JointDrive:
     def nmt_state(self) -> str:
         return self.node.nmt.state
 
+    def bus_off(self) -> None:
+        """The CAN controller went bus-off: nothing sent or heard; the drive's own watchdog
+        sees the SYNCs stop and reacts per 0x6007."""
+        self.powered = False
+        self.node.nmt.stop_heartbeat()
+
     def power_off(self) -> None:
         """A drive without power: silent to NMT, SDO and SYNC (for 'never boots' tests)."""
         self.powered = False
@@ -153,9 +159,8 @@ class JointDrive:
 
     def watchdog(self, now: float, sync_timeout: float, dt: float) -> None:
         """Called every few ms, SYNC or not: communication lost while enabled → 0x6007; and a
-        quick stop keeps ramping the torque down even when no SYNC comes any more."""
-        if not self.powered:
-            return
+        quick stop keeps ramping the torque down even when no SYNC comes any more. A drive
+        that is off the bus (bus-off) still runs this: its power stage is on."""
         if self.state is State.OPERATION_ENABLED:
             reason = None
             if self.last_command is not None and now - self.last_command > sync_timeout:
@@ -186,7 +191,7 @@ class JointDrive:
 
     def _controlword(self, word: int) -> None:
         old = self.state
-        self.state = cia402.next_state(self.state, word, self.controlword)
+        self.state = cia402.next_state(self.state, word, self.controlword, self.quick_stop_option)
         self.controlword = word
         if self.state not in (State.OPERATION_ENABLED, State.QUICK_STOP_ACTIVE):
             self.applied_torque = 0                  # a disabled power stage produces no torque

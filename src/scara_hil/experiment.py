@@ -71,6 +71,7 @@ class BusSpec:
     rated_torque: np.ndarray     # emulator: N·m per joint (0x6076)
     encoder_counts: tuple[int, int]  # emulator: increments per revolution (0x608F)
     options: dict                # extra keyword arguments for can.Bus (e.g. port of udp_multicast)
+    faults: tuple[dict, ...]     # emulator: faults to inject (firmware_sim/faults.py)
 
 
 @dataclass(frozen=True)
@@ -83,6 +84,7 @@ class SafetySpec:
     window: int
     soft_position: np.ndarray | None   # (2, 2) [low, high] rad per joint
     soft_velocity: np.ndarray | None   # (2,) rad/s
+    max_tracking_error: float | None   # rad: a larger |e| (a jammed joint, a runaway) is a fault
     heartbeat_timeout: float     # s without a drive heartbeat: fault (0: not watched)
     host_heartbeat_ms: int       # host heartbeat the drives consume (0x1016); 0: none
     host_node_id: int            # the host's node id for that heartbeat
@@ -210,6 +212,7 @@ def _read_safety(section: Section) -> SafetySpec:
         window=section.integer("window", 400, minimum=1),
         soft_position=position,
         soft_velocity=soft.array("velocity", (2,), positive=True) if soft.has("velocity") else None,
+        max_tracking_error=soft.number("tracking_error", positive=True) if soft.has("tracking_error") else None,
         heartbeat_timeout=section.number("heartbeat_timeout", 0.35, nonnegative=True),
         host_heartbeat_ms=section.integer("host_heartbeat_ms", 20, minimum=0),
         host_node_id=section.integer("host_node_id", 0x7F, minimum=1),
@@ -248,11 +251,19 @@ def _read_bus(section: Section, base: Path) -> BusSpec:
         rated_torque=emulator.array("rated_torque", (2,), (100.0, 20.0), positive=True),
         encoder_counts=(int(counts[0]), int(counts[1])),
         options=_bus_options(section),
+        faults=_emulator_faults(emulator),
     )
     identity.finish()
     emulator.finish()
     section.finish()
     return spec
+
+
+def _emulator_faults(section: Section) -> tuple[dict, ...]:
+    faults = section.raw("faults", [])
+    if not isinstance(faults, list) or not all(isinstance(f, dict) and "kind" in f for f in faults):
+        raise section.error("faults", "must be a list of mappings, each with a kind")
+    return tuple(faults)
 
 
 def _bus_options(section: Section) -> dict:

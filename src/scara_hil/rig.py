@@ -24,12 +24,13 @@ def open_rig(experiment: Experiment, rig: str, trials: int):
     spec = experiment.bus
     if spec.interface == "virtual":
         from firmware_sim import ArmEmulator
+        from firmware_sim.faults import parse_faults
 
         channel = f"{spec.channel}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
         plant = replace(experiment, bus=replace(spec, channel=channel))
         emulator_bus = can.Bus(interface="virtual", channel=channel)
         host_bus = can.Bus(interface="virtual", channel=channel)
-        emulator = ArmEmulator(plant, emulator_bus).start()
+        emulator = ArmEmulator(plant, emulator_bus, faults=parse_faults(spec.faults, experiment.source)).start()
         try:
             yield CanDevice(plant, host_bus), emulator
         finally:

@@ -86,6 +86,12 @@ class CanDevice(Device):
             codes = [f"{e['emcy']} ({e['description']})" for e in self.events]
             raise DeviceFault(f"drive fault on {', '.join(faulted) or 'a drive'}"
                               + (f"; EMCY {', '.join(codes)}" if codes else ""))
+        if self.armed and not fb.stale:
+            left = [(d, st) for d, st in zip(self.drives, fb.states) if st is not cia402.State.OPERATION_ENABLED]
+            if left:
+                d, st = left[0]
+                raise DeviceFault(f"{d.name()} left operation enabled: now '{st.value if st else 'unknown'}' "
+                                  f"(its own watchdog or a local stop)")
         if fb.stale:     # predict from the last good state: a held q would read as a velocity error
             last = self._last
             self._last = JointState(last.q + last.qd * self.plant.sample_period, last.qd, last.tau,

@@ -54,8 +54,12 @@ def statusword_of(state: State) -> int:
     return word
 
 
-def next_state(state: State, controlword: int, previous: int) -> State:
-    """The drive's transition for a controlword (CiA 402 figure 9; automatic ones excluded)."""
+def next_state(state: State, controlword: int, previous: int, quick_stop_option: int = 2) -> State:
+    """The drive's transition for a controlword (CiA 402 figure 9; automatic ones excluded).
+
+    Quick stop active returns to operation enabled (transition 16) only when the quick-stop
+    option code 0x605A is 5..8 ("stay in quick stop"); otherwise the stop runs to its end.
+    """
     if state is State.FAULT:
         rising_reset = controlword & FAULT_RESET and not previous & FAULT_RESET
         return State.SWITCH_ON_DISABLED if rising_reset else state
@@ -77,7 +81,7 @@ def next_state(state: State, controlword: int, previous: int) -> State:
             return State.SWITCHED_ON
         return state
     if low == 0x0F:                                      # enable operation (switch on + enable)
-        if state in (State.SWITCHED_ON, State.QUICK_STOP_ACTIVE):
+        if state is State.SWITCHED_ON or (state is State.QUICK_STOP_ACTIVE and 5 <= quick_stop_option <= 8):
             return State.OPERATION_ENABLED
         if state is State.READY_TO_SWITCH_ON:
             return State.SWITCHED_ON

@@ -12,6 +12,7 @@ Fault; the one safe sequence (zero torque, quick stop, drives disabled) then run
 from __future__ import annotations
 
 import os
+import queue
 import signal
 import threading
 import time
@@ -65,13 +66,13 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
     controller = controller or Controller(experiment, input_delay=device.input_delay)
     Controller(experiment, input_delay=device.input_delay).step(0, *table[0, :2], *table[0])  # load compiled code
     guard = TorqueGuard(experiment.torque_limit)
-    soft = SoftLimits(safety.soft_position, safety.soft_velocity)
+    soft = SoftLimits(safety.soft_position, safety.soft_velocity, safety.max_tracking_error)
     overruns = MissPolicy("overrun", safety.overrun_consecutive, safety.overrun_max, safety.window)
     stale_policy = MissPolicy("stale", safety.stale_consecutive, safety.stale_max, safety.window)
     error, z, torque = np.zeros((m, 2)), np.zeros((m, 2)), np.zeros((m, 2))
     saturated, stale = np.zeros(m, bool), np.zeros(m, bool)
     result = RunResult()
-    finished = []
+    finished = _TrialFigures(result)
     result.realtime = realtime.setup(safety.rt_priority, safety.rt_cpu, safety.rt_lock_memory)
     tau = np.zeros(2)
     bar = tqdm(total=trials, desc=f"run {experiment.controller.kind} ({device.name})", unit="trial",
@@ -104,7 +105,7 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
             error[j], z[j], torque[j], stale[j] = q_d - state.q, out.z, tau, state.stale
             stale_policy.record(state.stale)
             if not state.stale:
-                soft.check(state.q, state.qd)
+                soft.check(state.q, state.qd, error[j])
             device.check()
             end = time.perf_counter()
             missed = timing.record(woke - release, woke - woke_last, (t_exchange - woke, t_control - t_exchange,
@@ -120,7 +121,7 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
                 after = device.counters()
                 counters = {key: after[key] - before.get(key, 0) for key in after}
                 counters["rss_kib"] = _rss_kib()
-                finished.append((error.copy(), z.copy(), torque.copy(), saturated.copy(), int(stale.sum()),
+                finished.put((error.copy(), z.copy(), torque.copy(), saturated.copy(), int(stale.sum()),
                                  counters, timing))
                 before, timing = after, spare_timing
                 spare_timing = TrialTiming(m, period)
@@ -144,10 +145,31 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
             device.disarm()
         finally:
             device.close()
-    for error_, z_, torque_, saturated_, stale_count, counters, trial_timing in finished:
-        result.trials.append(TrialRecord(trial_metrics(error_, z_, torque_, saturated_), counters,
-                                         trial_timing.summary(), stale_count))
+    finished.close()
     return result
+
+
+class _TrialFigures:
+    """A worker that turns each finished trial's records into its figures, so that neither the
+    computation (ms) sits in a cycle nor the raw arrays pile up over a long run."""
+
+    def __init__(self, result: RunResult):
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._thread = threading.Thread(target=self._work, args=(result,), name="trial-figures", daemon=True)
+        self._thread.start()
+
+    def put(self, records) -> None:
+        self._queue.put(records)
+
+    def close(self) -> None:
+        self._queue.put(None)
+        self._thread.join()
+
+    def _work(self, result: RunResult) -> None:
+        while (item := self._queue.get()) is not None:
+            error, z, torque, saturated, stale_count, counters, timing = item
+            result.trials.append(TrialRecord(trial_metrics(error, z, torque, saturated), counters,
+                                             timing.summary(), stale_count))
 
 
 def _rss_kib() -> int:

@@ -24,10 +24,17 @@ class TorqueGuard:
 class SoftLimits:
     """Joint position and velocity bounds inside the hard ones: crossing one is a fault."""
 
-    def __init__(self, position: np.ndarray | None, velocity: np.ndarray | None):
+    def __init__(self, position: np.ndarray | None, velocity: np.ndarray | None,
+                 tracking_error: float | None = None):
         self.position, self.velocity = position, velocity      # (2, 2) [lo, hi] per joint; (2,)
+        self.tracking_error = tracking_error
 
-    def check(self, q: np.ndarray, qd: np.ndarray) -> None:
+    def check(self, q: np.ndarray, qd: np.ndarray, error: np.ndarray | None = None) -> None:
+        if self.tracking_error is not None and error is not None:
+            worst = float(np.abs(error).max())
+            if worst > self.tracking_error:
+                raise Fault("limit", f"tracking error {worst:.3f} rad exceeds {self.tracking_error:g} rad "
+                                     f"(joint {int(np.abs(error).argmax()) + 1}: jammed or running away?)")
         if self.position is not None:
             for j in range(2):
                 lo, hi = self.position[j]

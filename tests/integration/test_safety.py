@@ -1,0 +1,196 @@
+"""Safety by provoking the fault: what reaches the wire and the plant when things go wrong."""
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from dataclasses import replace
+
+import can
+import numpy as np
+import pytest
+import yaml
+
+from firmware_sim import ArmEmulator
+from firmware_sim.faults import FaultSpec
+from scara_hil.control import Controller
+from scara_hil.device.can_device import CanDevice
+from scara_hil.drive.cia402 import State
+from scara_hil.loop.run import run_trials
+from tests.conftest import PAPER, ROOT
+
+
+class Sniffer(can.Listener):
+    """Every RPDO1 the host puts on the wire: (node, controlword, target torque per mille)."""
+    def __init__(self):
+        self.rpdos = []
+
+    def on_message_received(self, msg):
+        if 0x201 <= msg.arbitration_id <= 0x27F and len(msg.data) == 4:
+            cw, torque = np.frombuffer(bytes(msg.data), "<u2")[0], np.frombuffer(bytes(msg.data), "<i2")[1]
+            self.rpdos.append((msg.arbitration_id - 0x200, int(cw), int(torque)))
+
+
+@pytest.fixture
+def bench(paper):
+    made = []
+
+    def make(faults=(), experiment=paper, **emulator):
+        channel = f"safety-{uuid.uuid4().hex[:8]}"
+        exp = replace(experiment, bus=replace(experiment.bus, channel=channel, boot_timeout=0.3,
+                                              feedback_timeout=0.1))     # behaviour, not timing
+        buses = [can.Bus(interface="virtual", channel=channel) for _ in range(3)]
+        emu = ArmEmulator(exp, buses[0], faults=[FaultSpec.from_dict(f) for f in faults], **emulator).start()
+        sniffer = Sniffer()
+        notifier = can.Notifier(buses[2], [sniffer], 0.1)
+        made.append((emu, buses, notifier))
+        return exp, emu, CanDevice(exp, buses[1]), sniffer
+    yield make
+    for emu, buses, notifier in made:
+        notifier.stop(1.0)
+        emu.stop()
+        for bus in buses:
+            bus.shutdown()
+
+
+class Scripted:
+    """A controller that says what the test wants at chosen cycles, the paper's otherwise."""
+    def __init__(self, experiment, device, script):
+        self.inner, self.script = Controller(experiment, input_delay=device.input_delay), script
+
+    def step(self, k, *args):
+        out = self.inner.step(k, *args)
+        value = self.script(k)
+        if value is not None:
+            out = replace(out, total=np.array(value, float))
+        return out
+
+
+def max_wire_torque(emulator):
+    return [d.max_torque for d in emulator.drives]
+
+
+def test_absurd_and_nan_commands_never_reach_the_wire_beyond_the_limits(bench, paper):
+    no_soft_limits = replace(paper.safety, soft_position=None, soft_velocity=None, max_tracking_error=None)
+    exp, emu, dev, sniffer = bench(experiment=replace(paper, safety=no_soft_limits))
+    script = lambda k: [1e9, -1e9] if 50 <= k < 60 else ([float("nan"), 0.0] if k == 80 else None)
+    result = run_trials(exp, dev, 1, pace=False, controller=Scripted(exp, dev, script))
+    assert result.fault is not None and result.fault.kind == "nan"
+    assert result.cycles == 80                    # the NaN cycle itself never completed
+    limits = dict(zip(exp.bus.nodes, max_wire_torque(emu)))
+    assert len(sniffer.rpdos) >= 80 * 2
+    assert all(abs(torque) <= limits[node] for node, _, torque in sniffer.rpdos)
+    assert any(abs(torque) == limits[node] for node, _, torque in sniffer.rpdos)    # clamped, not dropped
+    assert sniffer.rpdos[-1][2] == 0 and sniffer.rpdos[-2][2] == 0          # the safe end: zero torque
+    assert all(d.applied_torque == 0 and d.state is not State.OPERATION_ENABLED for d in emu.drives)
+
+
+def test_a_joint_driven_toward_its_limit_faults_before_it(bench, paper):
+    position_only = replace(paper.safety, soft_velocity=None, max_tracking_error=None)
+    exp, emu, dev, _ = bench(experiment=replace(paper, safety=position_only))
+    soft_high = exp.safety.soft_position[0, 1]
+    result = run_trials(exp, dev, 3, pace=False, controller=Scripted(exp, dev, lambda k: [60.0, 0.0]))
+    assert result.fault is not None and result.fault.kind == "limit"
+    assert "joint 1" in result.fault.reason and "soft limits" in result.fault.reason
+    q1 = emu.physics.state[0]
+    assert soft_high < q1 < soft_high + 0.1       # caught in the cycle it crossed (≈ q̇·T past it)
+    assert all(d.applied_torque == 0 for d in emu.drives)
+
+
+@pytest.mark.parametrize("fault, kind, reason", [
+    ({"kind": "drop", "ids": [0x182], "at": 100}, "stale", "consecutive stale"),
+    ({"kind": "corrupt", "ids": [0x281], "at": 100}, "stale", "consecutive stale"),
+    # A TPDO later than the feedback timeout lands in a later cycle: CANopen PDOs carry no
+    # sequence number, so the host sees stale cycles and old data, the drives miss SYNCs.
+    ({"kind": "delay", "ids": [0x181, 0x281], "delay_ms": 150, "at": 100}, ("stale", "limit"), ""),
+    # Silent drives: stale feedback or the missing heartbeat, whichever policy trips first.
+    ({"kind": "silence", "at": 100}, ("stale", "heartbeat"), ""),
+    ({"kind": "bus_off", "node": 2, "at": 100}, ("stale", "heartbeat"), ""),
+    ({"kind": "drive_fault", "node": 1, "code": 0x2310, "at": 100}, "drive", "0x2310"),
+    ({"kind": "encoder_glitch", "joint": 2, "counts": 600_000, "at": 100}, "limit", "joint 2"),
+    ({"kind": "stuck_joint", "joint": 1, "at": 100}, "limit", "tracking error"),
+])
+def test_each_injected_fault_ends_in_the_safe_state(bench, fault, kind, reason):
+    exp, emu, dev, sniffer = bench(faults=[fault])
+    result = run_trials(exp, dev, 3, pace=False)
+    kinds = kind if isinstance(kind, tuple) else (kind,)
+    assert result.fault is not None and result.fault.kind in kinds and reason in result.fault.reason, result.fault
+    assert 99 <= result.cycles <= 99 + 200           # caught soon after the fault began (SYNC 100 = cycle 99)
+    assert emu.injector.injected[fault["kind"]] > 0
+    # The plant gets no torque from any drive at the end, whatever state each one is in.
+    deadline = time.monotonic() + 2.0
+    while any(d.applied_torque for d in emu.drives) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert all(d.applied_torque == 0 for d in emu.drives)
+    assert all(d.state is not State.OPERATION_ENABLED for d in emu.drives)
+
+
+def test_a_drive_that_stops_on_its_own_is_a_fault_on_the_host(bench):
+    """A drive's watchdog quick-stops it (e.g. after a host stall): the host must not go on."""
+    exp, emu, dev, _ = bench()
+    exchange = dev.exchange
+
+    def stalling(tau, calls=[0]):
+        calls[0] += 1
+        if calls[0] == 150:
+            emu.drives[0]._abort_connection()          # what its SYNC watchdog does
+        return exchange(tau)
+    dev.exchange = stalling
+    result = run_trials(exp, dev, 2, pace=False)
+    assert result.fault.kind == "drive" and "joint 1" in result.fault.reason
+    assert "left operation enabled" in result.fault.reason and result.cycles == 149
+
+
+def test_a_silenced_emulator_is_a_fault_within_the_stale_policy(bench, paper):
+    stale_only = replace(paper.safety, heartbeat_timeout=0.0)     # the stale policy alone
+    exp, emu, dev, _ = bench(faults=[{"kind": "silence", "at": 200}], experiment=replace(paper, safety=stale_only))
+    result = run_trials(exp, dev, 2, pace=False)
+    assert result.fault.kind == "stale"
+    # SYNC 200 (cycle 199) is the first unanswered one; result.cycles counts completed cycles.
+    faulted_in = result.cycles - 199 + 1
+    assert faulted_in == exp.safety.stale_consecutive
+    print(f"\nsilenced at SYNC 200: host fault in the {faulted_in}th silent cycle ({result.fault.reason})")
+
+
+@pytest.fixture
+def udp_config(tmp_path):
+    data = yaml.safe_load(PAPER.read_text())
+    data["bus"].update(interface="udp_multicast", channel=f"239.75.{random.randint(1, 250)}.{random.randint(1, 250)}",
+                       options={"port": random.randint(40000, 60000)}, feedback_timeout=0.02,
+                       drive=str(ROOT / "drivers" / "scara_joint_drive.yaml"))
+    path = tmp_path / "udp.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def test_host_killed_mid_trial_drives_reach_zero_torque_within_the_timeout(udp_config):
+    from scara_hil.experiment import load_plant
+    plant = load_plant(udp_config)
+    bus = can.Bus(interface="udp_multicast", channel=plant.bus.channel, **plant.bus.options)
+    emu = ArmEmulator(plant, bus).start()
+    host = subprocess.Popen([sys.executable, "-m", "scara_hil.cli", "run", str(udp_config), "--trials", "20",
+                             "--no-progress", "--out", str(udp_config.parent / "run")],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env={**os.environ})
+    try:
+        deadline = time.monotonic() + 60
+        while not (emu.syncs > 600 and all(d.applied_torque for d in emu.drives)) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert emu.syncs > 600, host.stderr.read1().decode() if host.poll() is not None else "no SYNCs"
+        killed = time.monotonic()
+        os.kill(host.pid, signal.SIGKILL)
+        while any(d.applied_torque for d in emu.drives) and time.monotonic() < killed + 2.0:
+            time.sleep(0.001)
+        elapsed = time.monotonic() - killed
+        assert all(d.applied_torque == 0 for d in emu.drives)
+        assert all(d.aborted_at is not None for d in emu.drives)          # their own watchdog did it
+        budget = plant.safety.drive_sync_timeout + 4000 / 100000 + 0.05   # timeout + full ramp + ticks
+        print(f"\nhost SIGKILLed: drives at zero torque {elapsed * 1e3:.0f} ms later "
+              f"(SYNC timeout {plant.safety.drive_sync_timeout * 1e3:g} ms, budget {budget * 1e3:.0f} ms)")
+        assert elapsed < budget
+    finally:
+        host.kill()
+        host.wait()
+        emu.stop()
+        bus.shutdown()
