@@ -103,8 +103,8 @@ def test_a_joint_driven_toward_its_limit_faults_before_it(bench, paper):
     ({"kind": "drop", "ids": [0x182], "at": 100}, "stale", "consecutive stale"),
     ({"kind": "corrupt", "ids": [0x281], "at": 100}, "stale", "consecutive stale"),
     # A TPDO later than the feedback timeout lands in a later cycle: CANopen PDOs carry no
-    # sequence number, so the host sees stale cycles and old data, the drives miss SYNCs.
-    ({"kind": "delay", "ids": [0x181, 0x281], "delay_ms": 150, "at": 100}, ("stale", "limit"), ""),
+    # sequence number, so the host sees stale cycles and old data, the drives miss SYNCs and stop.
+    ({"kind": "delay", "ids": [0x181, 0x281], "delay_ms": 150, "at": 100}, ("stale", "limit", "drive"), ""),
     # Silent drives: stale feedback or the missing heartbeat, whichever policy trips first.
     ({"kind": "silence", "at": 100}, ("stale", "heartbeat"), ""),
     ({"kind": "bus_off", "node": 2, "at": 100}, ("stale", "heartbeat"), ""),
