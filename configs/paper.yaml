@@ -82,7 +82,10 @@ safety:                      # what ends a run in the safe state (zero torque, q
   heartbeat_timeout: 0.35    # s without a drive heartbeat (they beat every 0.1 s)
   host_heartbeat_ms: 20      # the drives consume it (0x1016) and stop when it is gone
   host_node_id: 127
-  drive_sync_timeout: 0.02   # s without SYNC or RPDO while enabled: the drive quick-stops (0x6007)
+  # s without SYNC or RPDO while enabled: the drive quick-stops (0x6007). In-process, the loop
+  # and the emulated drives share one interpreter whose stalls reach ~10 ms here; a rig with
+  # real drives uses 0.02 (configs/rig-socketcan.yaml).
+  drive_sync_timeout: 0.1
   realtime: {priority: 0, lock_memory: false, gc_freeze: true}   # priority > 0: SCHED_FIFO
 
 simulation:

@@ -41,6 +41,12 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", type=Path, help="default: logs/run/CONTROLLER")
     run.add_argument("--no-progress", action="store_true")
 
+    bench = commands.add_parser("bench", help="the loop's timing, the highest sustained rate, and the "
+                                              "controller and CAN path costs")
+    bench.add_argument("config", type=Path, nargs="?", default=Path("configs/paper.yaml"))
+    bench.add_argument("--seconds", type=int, default=5, help="length of the paced 400 Hz run")
+    bench.add_argument("--json", action="store_true", help="one JSON object instead of the table")
+
     exp = commands.add_parser("experiment", help="every run of the configuration's `runs`, "
                                                  "the paper's figures 4–7 and a report")
     exp.add_argument("config", type=Path)
@@ -112,13 +118,40 @@ def cmd_run(args) -> int:
     return 0
 
 
+def cmd_bench(args) -> int:
+    import json
+
+    from .experiment import load_experiment
+    from .loop.bench import bench
+
+    figures = bench(load_experiment(args.config), args.seconds)
+    if args.json:
+        print(json.dumps(figures, indent=1, default=str))
+        return 0
+    r = figures["ratios_to_period"]
+    print(f"period {figures['period_us']:.0f} µs (medians; ratio = share of the period)")
+    print(f"  controller step (adaptive)     {figures['controller_step_us']:8.1f} µs   {r['controller_step_us']:.3f}")
+    print(f"  host cycle work (CAN + control){figures['host_cycle_us']:8.1f} µs   {r['host_cycle_us']:.3f}")
+    print(f"  whole cycle via the emulator   {figures['whole_cycle_us']:8.1f} µs   {r['whole_cycle_us']:.3f}"
+          f"   (p99 {figures['whole_cycle_p99_us']:.0f} µs)")
+    print(f"  paced {args.seconds} s at 400 Hz: wake-up latency p99 {figures['latency_p99_us']:.0f} µs "
+          f"({r['latency_p99_us']:.2f}), max {figures['latency_max_us']:.0f} µs, overruns "
+          f"{figures['overruns']} of {figures['cycles']}{', fault: ' + figures['fault'] if figures['fault'] else ''}")
+    print(f"  highest sustained rate over the virtual bus: {figures['max_rate_hz']} Hz  "
+          + "  ".join(f"{k} Hz: {'ok' if v['sustained'] else 'no'} ({v['overruns']} overruns)"
+                      for k, v in figures["rates"].items()))
+    print(f"  real-time set-up: {figures['realtime'] or 'none asked'}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     import sys as _sys
 
     _sys.setswitchinterval(0.0005)   # hand the GIL over within a control period, not after 5 ms
     args = _parser().parse_args(argv)
     try:
-        return {"simulate": cmd_simulate, "experiment": cmd_experiment, "run": cmd_run}[args.command](args)
+        return {"simulate": cmd_simulate, "experiment": cmd_experiment, "run": cmd_run,
+                "bench": cmd_bench}[args.command](args)
     except ConfigError as exc:
         print(f"scara-hil: configuration refused: {exc}", file=sys.stderr)
         return 2

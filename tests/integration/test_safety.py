@@ -194,3 +194,55 @@ def test_host_killed_mid_trial_drives_reach_zero_torque_within_the_timeout(udp_c
         host.wait()
         emu.stop()
         bus.shutdown()
+
+
+def test_sigterm_takes_the_same_safe_path_and_exits_nonzero(udp_config):
+    from scara_hil.experiment import load_plant
+    plant = load_plant(udp_config)
+    bus = can.Bus(interface="udp_multicast", channel=plant.bus.channel, **plant.bus.options)
+    emu = ArmEmulator(plant, bus).start()
+    out = udp_config.parent / "run"
+    host = subprocess.Popen([sys.executable, "-m", "scara_hil.cli", "run", str(udp_config), "--trials", "20",
+                             "--no-progress", "--out", str(out)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env={**os.environ})
+    try:
+        deadline = time.monotonic() + 60
+        while emu.syncs < 600 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        host.send_signal(signal.SIGTERM)
+        stdout, stderr = host.communicate(timeout=30)
+        assert host.returncode == 143, stderr
+        assert "SIGTERM" in stderr and "stopped safely" in stderr and "Traceback" not in stderr
+        assert all(d.applied_torque == 0 and d.state is State.SWITCH_ON_DISABLED for d in emu.drives)
+        summary = yaml.safe_load((out / "summary.json").read_text())       # JSON is YAML
+        assert summary["stopped_by"].startswith("sigterm") and len(summary["trials"]) >= 1
+    finally:
+        host.kill()
+        emu.stop()
+        bus.shutdown()
+
+
+def test_recovery_resets_the_fault_and_holds_the_position_without_a_torque_jump(bench):
+    from scara_hil.device import DeviceFault
+    from scara_hil.loop.recovery import recover_and_hold
+    exp, emu, dev, _ = bench()
+    dev.open()
+    dev.arm()
+    tau = np.zeros(2)
+    ctrl = Controller(exp, input_delay=1)
+    table = exp.trajectory.sampled(exp.sample_period)
+    with pytest.raises(DeviceFault, match="0x2310"):
+        for k in range(400):
+            if k == 150:
+                emu.drives[1].emergency(0x2310, fault=True)
+            state = dev.exchange(tau)
+            tau = np.clip(ctrl.step(k, state.q, state.qd, *table[k]).total, -exp.torque_limit, exp.torque_limit)
+    assert emu.drives[1].state is State.FAULT
+    figures = recover_and_hold(exp, dev, 400)
+    assert all(d.state is State.OPERATION_ENABLED for d in emu.drives)
+    np.testing.assert_allclose(figures["first_torque"], figures["start_torque"])     # starts where it is
+    assert np.all(figures["max_step"] < 0.1 * exp.torque_limit)                      # no jump
+    assert np.all(figures["max_drift"] < 0.3)                                        # it holds
+    print(f"\nrecovery: first torque {figures['first_torque'].round(2).tolist()} N·m, largest step "
+          f"{figures['max_step'].round(2).tolist()} N·m, drift {figures['max_drift'].round(4).tolist()} rad")
+    dev.disarm()

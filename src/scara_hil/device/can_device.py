@@ -100,6 +100,14 @@ class CanDevice(Device):
             self._last = JointState(fb.q, fb.qd, fb.tau, fb.timestamp, False)
         return self._last
 
+    def recover(self) -> None:
+        """After a fault: fault reset where needed, then back to Operation Enabled (no NMT reset,
+        so the drives keep their configuration). The caller then holds the current position."""
+        self.check_emergencies()
+        for drive in self.drives:
+            drive.enable()
+        self.armed = True
+
     def disarm(self) -> None:
         """Zero torque for one cycle, then quick stop and disable each drive (best effort)."""
         if self.exchange_path is not None and self.armed:
