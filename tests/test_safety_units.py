@@ -48,7 +48,7 @@ def test_miss_policy_consecutive_and_window():
     with pytest.raises(Fault, match="2 consecutive overrun"):
         policy.record(True) or policy.record(True)
     window = MissPolicy("stale", consecutive=0, max_in_window=2, window=5)
-    for missed in (True, False, True, False, False, False, True):   # the first miss left the window
+    for missed in (True, False, False, False, False, True, False, True):   # the first miss has left
         window.record(missed)
     with pytest.raises(Fault, match="3 stale cycles in the last 5"):
         window.record(True)

@@ -241,8 +241,9 @@ def test_recovery_resets_the_fault_and_holds_the_position_without_a_torque_jump(
     figures = recover_and_hold(exp, dev, 400)
     assert all(d.state is State.OPERATION_ENABLED for d in emu.drives)
     np.testing.assert_allclose(figures["first_torque"], figures["start_torque"])     # starts where it is
+    assert figures["start_torque"][0] != 0 and figures["start_torque"][1] == 0     # joint 1 held its torque
     assert np.all(figures["max_step"] < 0.1 * exp.torque_limit)                      # no jump
-    assert np.all(figures["max_drift"] < 0.3)                                        # it holds
+    assert np.all(figures["max_drift"] < 0.5)          # it brakes from ~3 rad/s and holds
     print(f"\nrecovery: first torque {figures['first_torque'].round(2).tolist()} N·m, largest step "
           f"{figures['max_step'].round(2).tolist()} N·m, drift {figures['max_drift'].round(4).tolist()} rad")
     dev.disarm()

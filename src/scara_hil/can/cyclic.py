@@ -87,16 +87,18 @@ class CyclicExchange:
             if len(self._arrived) == self._expected:
                 self._done.set()
 
-    def cycle(self, torque_wire: list[int], controlword: int = cia402.ENABLE_OPERATION) -> Feedback:
-        """One period: command every drive, SYNC, and wait for every TPDO (at most `timeout`)."""
+    def cycle(self, torque_wire: list[int], controlword: int | list[int] = cia402.ENABLE_OPERATION) -> Feedback:
+        """One period: command every drive, SYNC, and wait for every TPDO (at most `timeout`).
+        controlword: one for all drives, or one per drive."""
+        words = controlword if isinstance(controlword, list) else [controlword] * len(self._rpdos)
         with self._lock:
             self._arrived.clear()
             for values in self._values:
                 values.clear()
             self._done.clear()
             self._waiting = True
-        for (cob, layout), torque in zip(self._rpdos, torque_wire):
-            self.bus.send(can.Message(arbitration_id=cob, data=layout.pack(controlword, torque),
+        for (cob, layout), torque, word in zip(self._rpdos, torque_wire, words):
+            self.bus.send(can.Message(arbitration_id=cob, data=layout.pack(word, torque),
                                       is_extended_id=False))
         self.bus.send(self._sync)
         sent_at = time.time()

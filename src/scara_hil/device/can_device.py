@@ -51,7 +51,7 @@ class CanDevice(Device):
         self._heartbeat = None
         self.events: list[dict] = []          # EMCY and other drive events, in order
         self.identities: list[dict] = []
-        self._last = JointState(np.zeros(2), np.zeros(2), np.zeros(2), 0.0, True)
+        self.last_state = JointState(np.zeros(2), np.zeros(2), np.zeros(2), 0.0, True)
         self.armed = False
 
     def open(self) -> None:
@@ -93,20 +93,43 @@ class CanDevice(Device):
                 raise DeviceFault(f"{d.name()} left operation enabled: now '{st.value if st else 'unknown'}' "
                                   f"(its own watchdog or a local stop)")
         if fb.stale:     # predict from the last good state: a held q would read as a velocity error
-            last = self._last
-            self._last = JointState(last.q + last.qd * self.plant.sample_period, last.qd, last.tau,
+            last = self.last_state
+            self.last_state = JointState(last.q + last.qd * self.plant.sample_period, last.qd, last.tau,
                                     fb.timestamp, True)
         else:
-            self._last = JointState(fb.q, fb.qd, fb.tau, fb.timestamp, False)
-        return self._last
+            self.last_state = JointState(fb.q, fb.qd, fb.tau, fb.timestamp, False)
+        return self.last_state
 
-    def recover(self) -> None:
-        """After a fault: fault reset where needed, then back to Operation Enabled (no NMT reset,
-        so the drives keep their configuration). The caller then holds the current position."""
+    def recover(self, hold_torque: np.ndarray, max_cycles: int = 100) -> None:
+        """After a fault, in cyclic operation (SYNC keeps coming, so no drive's watchdog trips):
+        each drive not enabled is walked up its state machine by controlword — fault reset
+        (a rising edge), shutdown, switch on, enable — with zero torque, while enabled drives
+        keep `hold_torque`. No NMT reset: the drives keep their configuration."""
         self.check_emergencies()
-        for drive in self.drives:
-            drive.enable()
-        self.armed = True
+        steps = {cia402.State.SWITCH_ON_DISABLED: cia402.SHUTDOWN, cia402.State.READY_TO_SWITCH_ON: cia402.SWITCH_ON,
+                 cia402.State.SWITCHED_ON: cia402.ENABLE_OPERATION, cia402.State.OPERATION_ENABLED: cia402.ENABLE_OPERATION,
+                 cia402.State.QUICK_STOP_ACTIVE: cia402.DISABLE_VOLTAGE}
+        hold = [max(-INT16, min(INT16, d.scaling.torque_to_wire(t))) for d, t in zip(self.drives, hold_torque)]
+        states = [d.state() for d in self.drives]
+        sent = [0] * len(self.drives)
+        for _ in range(max_cycles):
+            words, torques = [], []
+            for d, state in enumerate(states):
+                if state is cia402.State.FAULT:      # fault reset acts on a rising edge of bit 7
+                    word = 0 if sent[d] & cia402.FAULT_RESET else cia402.FAULT_RESET
+                else:
+                    word = steps.get(state, cia402.DISABLE_VOLTAGE)
+                words.append(word)
+                torques.append(hold[d] if state is cia402.State.OPERATION_ENABLED else 0)
+            sent = words
+            fb = self.exchange_path.cycle(torques, words)
+            if not fb.stale:
+                states = fb.states
+                self.last_state = JointState(fb.q, fb.qd, fb.tau, fb.timestamp, False)
+            if all(s is cia402.State.OPERATION_ENABLED for s in states):
+                self.armed = True
+                return
+        raise DriveError(f"recovery failed: drive states {[s.value if s else None for s in states]}")
 
     def disarm(self) -> None:
         """Zero torque for one cycle, then quick stop and disable each drive (best effort)."""

@@ -12,11 +12,12 @@ from ..safety.limits import TorqueGuard
 
 def recover_and_hold(experiment: Experiment, device, cycles: int, ramp: int = 40) -> dict:
     """Recover the device and hold for `cycles`; returns the torques commanded and the drift."""
-    device.recover()
+    device.recover(device.last_state.tau.copy())     # enabled drives keep the torque they had
+    start_torque = device.last_state.tau.copy()      # what every drive reports now: no step from it
     hold = Controller(experiment.with_controller("pd"), input_delay=device.input_delay)
     guard = TorqueGuard(experiment.torque_limit)
-    state = device.exchange(np.zeros(2))
-    target, start_torque = state.q.copy(), state.tau.copy()
+    state = device.exchange(start_torque)
+    target = state.q.copy()
     tau = start_torque
     torques, positions = [tau.copy()], [state.q.copy()]
     for k in range(cycles):
