@@ -75,6 +75,7 @@ class ArmEmulator:
 
     def stop(self) -> None:
         self._stop.set()
+        self.injector.cancel()
         for thread in (self._thread, getattr(self, "_watchdog", None)):
             if thread:
                 thread.join(1.0)

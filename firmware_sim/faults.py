@@ -81,6 +81,7 @@ class Injector:
         self._send = send
         self.sync = 0
         self.injected = {kind: 0 for kind in KINDS}
+        self._timers: list[threading.Timer] = []
         self._random = random.Random(faults[0].seed if faults else 0)
 
     def send(self, can_id: int, data: bytes, remote: bool = False) -> None:
@@ -95,10 +96,17 @@ class Injector:
             if f.kind in ("drop", "silence"):
                 return
             if f.kind == "delay":
-                threading.Timer(f.delay_ms / 1000.0, self._send, (can_id, data)).start()
+                timer = threading.Timer(f.delay_ms / 1000.0, self._send, (can_id, data))
+                self._timers = [t for t in self._timers if t.is_alive()] + [timer]
+                timer.start()
                 return
             data = bytes(data[:1])
         self._send(can_id, data, remote)
+
+    def cancel(self) -> None:
+        """Drop delayed frames still pending (the bus is about to close)."""
+        for timer in self._timers:
+            timer.cancel()
 
     def active(self, kind: str):
         return [f for f in self.faults if f.kind == kind and f.active(self.sync)]

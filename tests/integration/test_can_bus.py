@@ -179,7 +179,10 @@ def test_random_frames_crash_neither_side(rig, frames):
         if cob in (0x000,):            # NMT commands would (legitimately) stop or reset the drives
             continue
         r.injector.send(can.Message(arbitration_id=cob, data=data, is_extended_id=False))
-    r.device.exchange(np.zeros(2))     # whatever happened, the host still cycles or reports why
+    try:
+        r.device.exchange(np.zeros(2))   # whatever happened, the host still cycles or reports why
+    except DeviceFault as fault:         # e.g. a random RPDO disabled a drive: a clear fault
+        assert "joint" in str(fault)
     r.emulator.network.check()         # the emulator's dispatch thread raised nothing
     r.device.network.check()
     r.close()
