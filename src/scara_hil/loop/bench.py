@@ -74,6 +74,7 @@ def host_cycle_us(experiment: Experiment, cycles: int = 4000) -> dict:
             state = device.exchange(tau)
             tau = ctrl.step(k, state.q, state.qd, *table[k % len(table)]).total
             work.append(time.perf_counter() - start)
+        path.bus.shutdown()
         path.bus = real_bus
         device.disarm()
         device.close()
