@@ -72,7 +72,7 @@ safety:                      # what ends a run in the safe state (zero torque, q
   # On the virtual bus the emulated drives share this process (and its GIL) with the loop, and
   # single stalls of a few ms happen on a shared machine: an overrun skips the releases it
   # covered; only a run of them, or too many in a trial, is a fault.
-  overrun: {consecutive: 3, max_in_window: 40}   # cycles whose work ran past the next release
+  overrun: {consecutive: 8, max_in_window: 40}   # cycles whose work ran past the next release
   stale: {consecutive: 4, max_in_window: 40}     # cycles without complete, timely feedback
   window: 400                # cycles of the "in window" counts (one trial)
   soft_limits:               # inside the mechanical stops: crossing is a fault
@@ -83,9 +83,10 @@ safety:                      # what ends a run in the safe state (zero torque, q
   host_heartbeat_ms: 20      # the drives consume it (0x1016) and stop when it is gone
   host_node_id: 127
   # s without SYNC or RPDO while enabled: the drive quick-stops (0x6007). In-process, the loop
-  # and the emulated drives share one interpreter whose stalls reach ~10 ms here; a rig with
+  # and the emulated drives share one interpreter whose stalls reach 30 ms and, rarely, 100 ms
+  # and more on this shared machine (without SCHED_FIFO); a rig with
   # real drives uses 0.02 (configs/rig-socketcan.yaml).
-  drive_sync_timeout: 0.1
+  drive_sync_timeout: 0.25
   realtime: {priority: 0, lock_memory: false, gc_freeze: true}   # priority > 0: SCHED_FIFO
 
 simulation:
