@@ -21,6 +21,7 @@ def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace:
     with open_rig(experiment, rig, experiment.trials) as (device, _emulator):
         result = run_trials(experiment, device, experiment.trials, pace=pace, progress=progress)
         identities = getattr(device, "identities", [])
+        events = list(getattr(device, "events", []))
     elapsed = time.perf_counter() - started
     metrics = np.array([t.metrics for t in result.trials]).reshape(-1, 9)
     summary = make_summary(spec.kind, spec.lam, experiment.trajectory.period, metrics,
@@ -28,7 +29,7 @@ def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace:
                                                                      f"{experiment.bus.channel})" if rig == "can" else ""),
                            wall_time_s=elapsed, robot_time_s=len(metrics) * experiment.trajectory.period,
                            paced=pace, stopped_by=result.stopped_by, realtime=result.realtime,
-                           cycles=result.cycles,
+                           cycles=result.cycles, events=events,
                            drives=[{k: hex(v) for k, v in ident.items()} for ident in identities])
     for row, record in zip(summary["trials"], result.trials):
         row.update(frames_sent=record.counters.get("frames_sent", 0),
