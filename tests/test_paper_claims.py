@@ -1,5 +1,4 @@
 """The paper's experiment (configs/paper.yaml) shows what the paper claims, in simulation."""
-import math
 from dataclasses import replace
 
 import numpy as np

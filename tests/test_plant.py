@@ -19,7 +19,7 @@ def reference(model, q, qd, torques, d_cos, d_sin):
     there. Within a segment the direction of motion is frozen (a smooth right-hand side) and a
     terminal event at q̇_i = 0 starts the next segment with the new direction.
     """
-    viscous, coulomb = model.theta[6:8], model.theta[8:10]
+    coulomb = model.theta[8:10]
 
     def rhs(t, x, tau, direction):
         d1 = periodic_disturbance(t, 1.0, d_cos, d_sin)

@@ -135,9 +135,11 @@ def test_a_drive_that_stops_on_its_own_is_a_fault_on_the_host(bench):
     exp, emu, dev, _ = bench()
     exchange = dev.exchange
 
-    def stalling(tau, calls=[0]):
-        calls[0] += 1
-        if calls[0] == 150:
+    calls = {"n": 0}
+
+    def stalling(tau):
+        calls["n"] += 1
+        if calls["n"] == 150:
             emu.drives[0]._abort_connection()          # what its SYNC watchdog does
         return exchange(tau)
     dev.exchange = stalling

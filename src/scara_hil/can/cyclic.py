@@ -52,7 +52,6 @@ class CyclicExchange:
         self.bus, self.drives, self.timeout = bus, drives, timeout
         self.counters = Counters()
         self._rpdos = []                           # per drive: (cob_id, layout)
-        self._expected = 0
         self._slots: dict[int, tuple[int, object]] = {}   # TPDO cob id -> (drive, layout)
         for d, drive in enumerate(drives):
             spec = drive.description.rpdos[0]

@@ -97,8 +97,12 @@ class DriveClient:
         return cia402.state_of(self.read(0x6041))
 
     def enable(self, timeout: float = 0.5) -> None:
-        """Fault reset if needed, then shutdown → switch on → enable operation."""
-        if self.state() is State.FAULT:
+        """Fault reset if needed, then shutdown → switch on → enable operation. A drive already
+        enabled is left alone (shutdown would cut its torque)."""
+        state = self.state()
+        if state is State.OPERATION_ENABLED:
+            return
+        if state is State.FAULT:
             self.write(0x6040, 0, 0, verify=False)
             self._command(cia402.FAULT_RESET, State.SWITCH_ON_DISABLED, timeout)
         self._command(cia402.SHUTDOWN, State.READY_TO_SWITCH_ON, timeout)

@@ -24,12 +24,11 @@ class _UnknownFrames(can.Listener):
     """Counts frames nobody on the host listens for (other nodes, garbage): logged, not fatal."""
 
     def __init__(self, known: set[int]):
-        self.known, self.count, self.last = known, 0, None
+        self.known, self.count = known, 0
 
     def on_message_received(self, msg: can.Message) -> None:
         if msg.is_error_frame or msg.arbitration_id not in self.known:
             self.count += 1
-            self.last = msg
 
 
 class CanDevice(Device):

@@ -25,8 +25,7 @@ def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace:
     elapsed = time.perf_counter() - started
     metrics = np.array([t.metrics for t in result.trials]).reshape(-1, 9)
     summary = make_summary(spec.kind, spec.lam, experiment.trajectory.period, metrics,
-                           config=experiment.source, rig=f"{rig}" + (f" ({experiment.bus.interface}:"
-                                                                     f"{experiment.bus.channel})" if rig == "can" else ""),
+                           config=experiment.source, rig=_rig_name(experiment, rig),
                            wall_time_s=elapsed, robot_time_s=len(metrics) * experiment.trajectory.period,
                            paced=pace, stopped_by=result.stopped_by, realtime=result.realtime,
                            cycles=result.cycles, events=events,
@@ -46,3 +45,8 @@ def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace:
         plots.plot_rms(out / "rms_by_trial.png", {f"{spec.kind} ({rig})": summary,
                                                   "simulation": {"trials": trial_rows(reference)}})
     return summary
+
+
+def _rig_name(experiment: Experiment, rig: str) -> str:
+    bus = experiment.bus
+    return f"can ({bus.interface}:{bus.channel})" if rig == "can" else rig
