@@ -80,7 +80,8 @@ safety:                      # what ends a run in the safe state (zero torque, q
     velocity: [8.0, 8.0]     # rad/s (the trajectory peaks at 3.3)
     tracking_error: 0.5      # rad: PD alone stays below 0.34
   heartbeat_timeout: 0.35    # s without a drive heartbeat (they beat every 0.1 s)
-  host_heartbeat_ms: 20      # the drives consume it (0x1016) and stop when it is gone
+  host_heartbeat_ms: 20      # the drives consume it (0x1016) and stop when it is gone ...
+  host_heartbeat_timeout: 0.25   # ... this late (s); in-process, as drive_sync_timeout below
   host_node_id: 127
   # s without SYNC or RPDO while enabled: the drive quick-stops (0x6007). In-process, the loop
   # and the emulated drives share one interpreter whose stalls reach 30 ms and, rarely, 100 ms

@@ -45,6 +45,7 @@ safety:
   soft_limits: {position: [[-2.0, 2.0], [-2.5, 2.5]], velocity: [8.0, 8.0]}   # <- inside your stops
   heartbeat_timeout: 0.35
   host_heartbeat_ms: 20
+  host_heartbeat_timeout: 0.06
   drive_sync_timeout: 0.02
   realtime: {priority: 80, cpu: 1, lock_memory: true, gc_freeze: true}   # needs CAP_SYS_NICE / rtprio
 

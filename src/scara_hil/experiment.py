@@ -87,6 +87,7 @@ class SafetySpec:
     max_tracking_error: float | None   # rad: a larger |e| (a jammed joint, a runaway) is a fault
     heartbeat_timeout: float     # s without a drive heartbeat: fault (0: not watched)
     host_heartbeat_ms: int       # host heartbeat the drives consume (0x1016); 0: none
+    host_heartbeat_timeout: float  # s: a drive stops when the host heartbeat is this late
     host_node_id: int            # the host's node id for that heartbeat
     drive_sync_timeout: float    # s without SYNC or RPDO while enabled: the drive aborts (0x6007)
     rt_priority: int             # SCHED_FIFO priority (0: none)
@@ -215,6 +216,7 @@ def _read_safety(section: Section) -> SafetySpec:
         max_tracking_error=soft.number("tracking_error", positive=True) if soft.has("tracking_error") else None,
         heartbeat_timeout=section.number("heartbeat_timeout", 0.35, nonnegative=True),
         host_heartbeat_ms=section.integer("host_heartbeat_ms", 20, minimum=0),
+        host_heartbeat_timeout=section.number("host_heartbeat_timeout", 0.06, positive=True),
         host_node_id=section.integer("host_node_id", 0x7F, minimum=1),
         drive_sync_timeout=section.number("drive_sync_timeout", 0.02, positive=True),
         rt_priority=rt.integer("priority", 0, minimum=0),

@@ -62,7 +62,7 @@ class CanDevice(Device):
             drive.configure(float(limit), self.plant.sample_period, self.spec.heartbeat_ms)
         safety = self.plant.safety
         if safety.host_heartbeat_ms:
-            consumer_ms = 3 * safety.host_heartbeat_ms
+            consumer_ms = int(round(safety.host_heartbeat_timeout * 1000))
             self._heartbeat = self.network.send_periodic(0x700 + safety.host_node_id, [0x05],
                                                          safety.host_heartbeat_ms / 1000.0)
             for drive in self.drives:
