@@ -58,7 +58,7 @@ def test_trial_timing_statistics():
     timing = TrialTiming(10, 0.0025)
     for i in range(10):
         slack = -0.006 if i in (3, 4) else 0.001          # cycles 3 and 4 ran 6 ms late
-        timing.record(50e-6 * (i + 1), 0.0025, (1e-4, 2e-5, 1e-5), slack)
+        timing.record(50e-6 * (i + 1), 0.0025, (1e-4, 2e-5, 1e-5, 3e-6), slack)
     summary = timing.summary()
     assert summary["overruns"] == 2 and summary["longest_overrun_run"] == 2
     assert summary["skipped_releases"] == 2 * 2          # each late by more than two periods

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 import can
@@ -10,6 +11,7 @@ import can
 from .can.drive_client import DriveError
 from .config_reader import ConfigError
 from .experiment import CONTROLLERS
+from .log import LogError
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -38,7 +40,9 @@ def _parser() -> argparse.ArgumentParser:
                           "direct: the plant stepped in this process")
     run.add_argument("--no-pacing", action="store_true", help="do not wait for the wall clock "
                      "(with the emulator's sync clock: as fast as the bus allows)")
-    run.add_argument("--out", type=Path, help="default: logs/run/CONTROLLER")
+    run.add_argument("--out", type=Path, help="the run's folder (trial_NNNN.mcap, summary.json); "
+                                               "default: logs/RUN_ID, RUN_ID = UTC time and controller")
+    run.add_argument("--no-log", action="store_true", help="no MCAP trial logs (summary.json only)")
     run.add_argument("--no-progress", action="store_true")
 
     bench = commands.add_parser("bench", help="the loop's timing, the highest sustained rate, and the "
@@ -100,9 +104,9 @@ def cmd_run(args) -> int:
     from .loop.report import run_and_report
 
     experiment = _load(args).with_controller(args.controller, args.lam)
-    out = args.out or Path("logs/run") / experiment.controller.kind
+    out = args.out or Path("logs") / f"{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}-{experiment.controller.kind}"
     summary = run_and_report(experiment, out, rig=args.rig, pace=not args.no_pacing,
-                             progress=not args.no_progress)
+                             progress=not args.no_progress, log=not args.no_log)
     trials = summary["trials"]
     if trials:
         last, ref = trials[-1], summary["simulation_reference"]
@@ -154,6 +158,9 @@ def main(argv: list[str] | None = None) -> int:
                 "bench": cmd_bench}[args.command](args)
     except ConfigError as exc:
         print(f"scara-hil: configuration refused: {exc}", file=sys.stderr)
+        return 2
+    except LogError as exc:
+        print(f"scara-hil: {exc}", file=sys.stderr)
         return 2
     except DriveError as exc:
         print(f"scara-hil: drives not ready: {exc}", file=sys.stderr)

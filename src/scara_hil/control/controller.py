@@ -77,3 +77,8 @@ class Controller:
                                     np.asarray(qdd_des, float), m.tau_o, m.d0_hat, m.theta_hat, m.ye_buffer, self._out)
         out = self._out.copy()
         return TorqueComponents(out[0], out[1], out[2], out[3], z)
+
+    def learning_state(self, j: int) -> tuple[float, np.ndarray, np.ndarray]:
+        """Slot j's d̂0⁺, θ̂⁺ and τ_o⁺, copied (for the log, which reads them later)."""
+        m = self.memory
+        return float(m.d0_hat[j]), m.theta_hat[j].copy(), m.tau_o[j].copy()

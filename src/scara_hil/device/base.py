@@ -52,6 +52,9 @@ class Device(ABC):
     def check(self) -> None:
         """Watchdogs between cycles (heartbeats, EMCY); raise safety.Fault when one trips."""
 
+    def record_frames(self, tap) -> None:
+        """Hand `tap` (a can.Listener) every bus frame in both directions; no bus, no frames."""
+
     def counters(self) -> dict:
         """Running totals (frames sent and received, stale cycles, ...), for per-trial figures."""
         return {}

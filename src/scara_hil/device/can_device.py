@@ -27,7 +27,7 @@ class _UnknownFrames(can.Listener):
         self.known, self.count = known, 0
 
     def on_message_received(self, msg: can.Message) -> None:
-        if msg.is_error_frame or msg.arbitration_id not in self.known:
+        if msg.is_rx and (msg.is_error_frame or msg.arbitration_id not in self.known):
             self.count += 1
 
 
@@ -35,8 +35,9 @@ class CanDevice(Device):
     name = "can"
     input_delay = 1          # CST: a target torque received before SYNC k acts from SYNC k on
 
-    def __init__(self, plant: Plant, bus: can.BusABC):
+    def __init__(self, plant: Plant, bus: can.BusABC, *, echoes_own_frames: bool = False):
         self.plant, self.bus = plant, bus
+        self.echoes_own_frames = echoes_own_frames
         self.spec = plant.bus
         self.description = DriveDescription.load(self.spec.drive)
         self.network = canopen.Network(bus)
@@ -70,6 +71,13 @@ class CanDevice(Device):
         for drive in self.drives:
             drive.start()
         self.exchange_path = CyclicExchange(self.network, self.bus, self.drives, self.spec.feedback_timeout)
+
+    def record_frames(self, tap: can.Listener) -> None:
+        """Hand `tap` every frame in both directions: the bus echoes the host's own frames,
+        or (interfaces that cannot) the host's sends are tapped."""
+        self.network.notifier.add_listener(tap)
+        if not self.echoes_own_frames:
+            tap.tap_sends(self.bus)
 
     def arm(self) -> None:
         for drive in self.drives:

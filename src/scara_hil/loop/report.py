@@ -1,6 +1,13 @@
-"""`scara-hil run`: trials through the rig, then summary.json and plots like simulate's."""
+"""`scara-hil run`: trials through the rig, each logged to its own MCAP file, then summary.json
+and plots like simulate's.
+
+Each finished trial's figures are appended to trials.jsonl as the trial ends, so a long run
+holds nothing per trial in memory and a crash loses no finished trial's figures.
+"""
 from __future__ import annotations
 
+import contextlib
+import json
 import time
 from pathlib import Path
 
@@ -8,35 +15,53 @@ import numpy as np
 
 from ..analysis import plots
 from ..analysis.summary import make_summary, trial_rows, write_summary
+from ..control.controller import gains_for
 from ..experiment import Experiment
+from ..log import FrameTap, RunLog, run_metadata
 from ..rig import open_rig
 from ..sim import simulate
-from .run import run_trials
+from .run import TrialRecord, run_trials
+
+TRIAL_ROWS = "trials.jsonl"
 
 
 def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace: bool = True,
-                   progress: bool = False) -> dict:
+                   progress: bool = False, log: bool = True) -> dict:
     spec = experiment.controller
+    out = Path(out)
     started = time.perf_counter()
-    with open_rig(experiment, rig, experiment.trials) as (device, _emulator):
-        result = run_trials(experiment, device, experiment.trials, pace=pace, progress=progress)
+    rig_name = _rig_name(experiment, rig)
+    with contextlib.ExitStack() as stack:
+        device, _emulator = stack.enter_context(open_rig(experiment, rig, experiment.trials, echo_own_frames=log))
+        run_log = None
+        if log:
+            metadata = run_metadata(experiment, out.name, rig_name, gains_for(experiment, device.input_delay))
+            config = Path(experiment.source)
+            run_log = stack.enter_context(RunLog(out, experiment.samples_per_trial, metadata,
+                                                 {config.name: config.read_bytes()}))
+            device.record_frames(FrameTap(run_log))
+        rows_file = stack.enter_context(open(_fresh(out / TRIAL_ROWS), "w"))
+
+        def keep_row(record: TrialRecord) -> None:
+            rows_file.write(json.dumps(_trial_line(record)) + "\n")
+            rows_file.flush()
+        result = run_trials(experiment, device, experiment.trials, pace=pace, progress=progress,
+                            log=run_log, on_trial=keep_row)
         identities = getattr(device, "identities", [])
         events = list(getattr(device, "events", []))
     elapsed = time.perf_counter() - started
-    metrics = np.array([t.metrics for t in result.trials]).reshape(-1, 9)
+    lines = [json.loads(line) for line in (out / TRIAL_ROWS).read_text().splitlines()]
+    metrics = np.array([line["metrics"] for line in lines]).reshape(-1, 9)
     summary = make_summary(spec.kind, spec.lam, experiment.trajectory.period, metrics,
-                           config=experiment.source, rig=_rig_name(experiment, rig),
+                           config=experiment.source, rig=rig_name,
                            wall_time_s=elapsed, robot_time_s=len(metrics) * experiment.trajectory.period,
                            paced=pace, stopped_by=result.stopped_by, realtime=result.realtime,
                            cycles=result.cycles, events=events,
-                           drives=[{k: hex(v) for k, v in ident.items()} for ident in identities])
-    for row, record in zip(summary["trials"], result.trials):
-        row.update(frames_sent=record.counters.get("frames_sent", 0),
-                   frames_received=record.counters.get("frames_received", 0),
-                   stale_cycles=record.stale_cycles, overruns=record.overruns, timing=record.timing,
-                   rss_kib=record.counters.get("rss_kib"),
-                   bus_events={k: v for k, v in record.counters.items()
-                               if k not in ("frames_sent", "frames_received", "stale_cycles", "rss_kib") and v})
+                           drives=[{k: hex(v) for k, v in ident.items()} for ident in identities],
+                           logs={"files": [p.name for p in run_log.files], "messages": run_log.messages,
+                                 "dropped_records": run_log.dropped, "error": run_log.error} if run_log else None)
+    for row, line in zip(summary["trials"], lines):
+        row.update(line["figures"])
     reference = simulate(experiment, trials=max(1, len(metrics)), record=False).metrics
     summary["simulation_reference"] = trial_rows(reference)[-1]
     summary["exit_code"] = result.fault.exit_code if result.fault else 0
@@ -45,6 +70,21 @@ def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace:
         plots.plot_rms(out / "rms_by_trial.png", {f"{spec.kind} ({rig})": summary,
                                                   "simulation": {"trials": trial_rows(reference)}})
     return summary
+
+
+def _trial_line(record: TrialRecord) -> dict:
+    counters = record.counters
+    return {"metrics": record.metrics.tolist(), "figures": {
+        "frames_sent": counters.get("frames_sent", 0), "frames_received": counters.get("frames_received", 0),
+        "stale_cycles": record.stale_cycles, "overruns": record.overruns, "timing": record.timing,
+        "rss_kib": counters.get("rss_kib"),
+        "bus_events": {k: v for k, v in counters.items()
+                       if k not in ("frames_sent", "frames_received", "stale_cycles", "rss_kib") and v}}}
+
+
+def _fresh(path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return path
 
 
 def _rig_name(experiment: Experiment, rig: str) -> str:

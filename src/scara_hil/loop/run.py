@@ -16,6 +16,7 @@ import queue
 import signal
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import can
@@ -27,6 +28,7 @@ from ..can.drive_client import DriveError
 from ..control import Controller
 from ..device import Device, DeviceFault
 from ..experiment import Experiment
+from ..log import RunLog
 from ..safety.faults import Fault
 from ..safety.limits import MissPolicy, SoftLimits, TorqueGuard
 from . import realtime
@@ -58,8 +60,12 @@ class RunResult:
 
 
 def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: bool = True,
-               progress: bool = False, controller: Controller | None = None) -> RunResult:
-    """Open, arm and run `trials` periods; always disarm and close, whatever happens."""
+               progress: bool = False, controller: Controller | None = None, log: RunLog | None = None,
+               on_trial: Callable[[TrialRecord], None] | None = None) -> RunResult:
+    """Open, arm and run `trials` periods; always disarm and close, whatever happens.
+
+    log: every cycle, its timing and the run's events go to the trial logs (never blocking);
+    on_trial: gets each finished trial's figures (default: kept in RunResult.trials)."""
     m, period = experiment.samples_per_trial, experiment.sample_period
     safety = experiment.safety
     table = experiment.trajectory.sampled(period)
@@ -72,7 +78,9 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
     error, z, torque = np.zeros((m, 2)), np.zeros((m, 2)), np.zeros((m, 2))
     saturated, stale = np.zeros(m, bool), np.zeros(m, bool)
     result = RunResult()
-    finished = _TrialFigures(result)
+    finished = _TrialFigures(on_trial or result.trials.append)
+    put = log.put if log is not None else None
+    events_seen = 0
     result.realtime = realtime.setup(safety.rt_priority, safety.rt_cpu, safety.rt_lock_memory)
     tau = np.zeros(2)
     bar = tqdm(total=trials, desc=f"run {experiment.controller.kind} ({device.name})", unit="trial",
@@ -81,11 +89,14 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
     device.open()
     try:
         device.arm()
+        if log is not None:
+            log.event("armed", f"{device.name} armed; realtime {result.realtime or 'not asked'}")
         if safety.rt_gc_freeze:
             realtime.freeze_collector()
         before = device.counters()
         timing, spare_timing = TrialTiming(m, period), TrialTiming(m, period)
         start = time.perf_counter()
+        epoch_ns = time.time_ns() - int(start * 1e9)     # perf_counter → wall clock, for log times
         woke_last = start
         slot = 0                     # release index: k·T after start, minus skipped releases
         for k in range(trials * m):
@@ -96,6 +107,8 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
                 if delay > 0:
                     time.sleep(delay)
             woke = time.perf_counter()
+            if log is not None:
+                log.cycle = k
             state = device.exchange(tau)
             t_exchange = time.perf_counter()
             q_d, qd_d, qdd_d = table[j]
@@ -107,9 +120,20 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
             if not state.stale:
                 soft.check(state.q, state.qd, error[j])
             device.check()
+            t_checks = time.perf_counter()
+            t_ns = epoch_ns + int(woke * 1e9)
+            if put is not None:
+                put(("cycle", k, t_ns, (state.q, state.qd, state.tau, state.stale), (q_d, qd_d, qdd_d),
+                     (out.tau_fb, out.tau_ce, out.tau_o, out.total, out.z), tau, bool(saturated[j]),
+                     controller.learning_state(j)))
+                events_seen = _log_new_events(log, device, events_seen)
+                if log.error:
+                    raise Fault("log", log.error)
             end = time.perf_counter()
-            missed = timing.record(woke - release, woke - woke_last, (t_exchange - woke, t_control - t_exchange,
-                                                                       end - t_control), release + period - end)
+            phases = (t_exchange - woke, t_control - t_exchange, t_checks - t_control, end - t_checks)
+            missed = timing.record(woke - release, woke - woke_last, phases, release + period - end)
+            if put is not None:
+                put(("timing", k, t_ns, woke - release, woke - woke_last, phases, release + period - end, missed))
             slot += 1
             if pace:
                 overruns.record(missed)
@@ -130,9 +154,7 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
         result.fault = fault
     except KeyboardInterrupt:
         result.fault = Fault("interrupt", "Ctrl-C")
-    except DeviceFault as exc:
-        result.fault = Fault("drive", str(exc))
-    except DriveError as exc:
+    except (DeviceFault, DriveError) as exc:
         result.fault = Fault("drive", str(exc))
     except can.CanError as exc:
         result.fault = Fault("bus", str(exc))
@@ -145,17 +167,30 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
             device.disarm()
         finally:
             device.close()
+            if log is not None:      # after the safe sequence: nothing may delay it
+                if result.fault is not None:
+                    log.event("fault", str(result.fault), kind=result.fault.kind, exit_code=result.fault.exit_code)
+                _log_new_events(log, device, events_seen)
+                log.event("disarmed", "zero torque, quick stop, drives disabled")
     finished.close()
     return result
+
+
+def _log_new_events(log: RunLog, device: Device, seen: int) -> int:
+    """Drive events (EMCY) the device collected since `seen`, into the log."""
+    events = getattr(device, "events", ())
+    for event in events[seen:]:
+        log.event("emcy" if "emcy" in event else "drive", event.get("description", ""), **event)
+    return len(events)
 
 
 class _TrialFigures:
     """A worker that turns each finished trial's records into its figures, so that neither the
     computation (ms) sits in a cycle nor the raw arrays pile up over a long run."""
 
-    def __init__(self, result: RunResult):
+    def __init__(self, sink: Callable[[TrialRecord], None]):
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
-        self._thread = threading.Thread(target=self._work, args=(result,), name="trial-figures", daemon=True)
+        self._thread = threading.Thread(target=self._work, args=(sink,), name="trial-figures", daemon=True)
         self._thread.start()
 
     def put(self, records) -> None:
@@ -165,11 +200,10 @@ class _TrialFigures:
         self._queue.put(None)
         self._thread.join()
 
-    def _work(self, result: RunResult) -> None:
+    def _work(self, sink: Callable[[TrialRecord], None]) -> None:
         while (item := self._queue.get()) is not None:
             error, z, torque, saturated, stale_count, counters, timing = item
-            result.trials.append(TrialRecord(trial_metrics(error, z, torque, saturated), counters,
-                                             timing.summary(), stale_count))
+            sink(TrialRecord(trial_metrics(error, z, torque, saturated), counters, timing.summary(), stale_count))
 
 
 def _rss_kib() -> int:

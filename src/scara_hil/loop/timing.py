@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-PHASES = ("exchange", "control", "log")
+PHASES = ("exchange", "control", "checks", "log")
 # Log buckets: 4 per octave from 1 µs to ~1 s; the last bucket takes everything above.
 BUCKET_EDGES_US = 2.0 ** (np.arange(0, 81) / 4.0)
 

@@ -1,0 +1,230 @@
+"""One MCAP file per trial, written by a thread so that the control loop never waits on disk.
+
+The loop `put`s plain tuples (see schemas) into a bounded queue and returns at once; when the
+queue is full the record is dropped and counted, and the drop is written as an event. Each
+trial is written as `trial_NNNN.mcap.part`, flushed (chunk closed, OS buffers written) at least
+every `flush_interval`, then finished, fsynced and renamed to `trial_NNNN.mcap`: after a crash
+the .part holds everything up to its last flush (`scara-hil replay` recovers it).
+"""
+from __future__ import annotations
+
+import json
+import logging
+import os
+import queue
+import shutil
+import threading
+import time
+from pathlib import Path
+
+from mcap.writer import CompressionType, Writer
+
+from . import schemas
+
+log = logging.getLogger("scara_hil.log")
+PROFILE = "scara-hil"
+_STOP = object()
+
+
+class LogError(RuntimeError):
+    """The log cannot be written (before the run) or read (replay): said in plain words."""
+
+
+def trial_path(folder: Path, trial: int) -> Path:
+    return folder / f"trial_{trial:04d}.mcap"
+
+
+class TrialFile:
+    """One trial's MCAP file: registered channels, the run's metadata and configuration."""
+
+    def __init__(self, path: Path, metadata: dict[str, str], attachments: dict[str, bytes]):
+        self.path, self.part = path, path.with_name(path.name + ".part")
+        self._stream = open(self.part, "wb")
+        self._writer = Writer(self._stream, compression=CompressionType.ZSTD)
+        self._writer.start(profile=PROFILE, library="scara-hil")
+        self._channels = {}
+        for topic in schemas.CHANNELS:
+            schema_id = self._writer.register_schema(schemas.CHANNELS[topic][0], "jsonschema", schemas.schema(topic))
+            self._channels[topic] = self._writer.register_channel(topic, "json", schema_id)
+        self._sequence = dict.fromkeys(self._channels, 0)
+        self._writer.add_metadata("scara_hil.trial", metadata)
+        now = time.time_ns()
+        for name, data in attachments.items():
+            self._writer.add_attachment(now, now, name, "application/yaml", data)
+        self.messages = 0
+        self.flush()
+
+    def write(self, topic: str, log_time: int, data: bytes) -> None:
+        self._sequence[topic] += 1
+        self._writer.add_message(self._channels[topic], log_time, data, log_time, self._sequence[topic])
+        self.messages += 1
+
+    def flush(self) -> None:
+        self._writer.flush()
+
+    def finish(self) -> None:
+        self._writer.finish()
+        self._stream.flush()
+        os.fsync(self._stream.fileno())
+        self._stream.close()
+        self.part.replace(self.path)
+        directory = os.open(self.path.parent, os.O_RDONLY)
+        try:
+            os.fsync(directory)
+        finally:
+            os.close(directory)
+
+
+class RunLog:
+    """The run's trial logs under `folder`, fed by `put` from the loop and by the frame tap.
+
+    `cycle` is the loop's current cycle: frames that arrive meanwhile are stamped with it.
+    Records go to the file of the trial their cycle belongs to (k < 0: start-up, trial 1).
+    """
+
+    def __init__(self, folder: Path, samples_per_trial: int, metadata: dict[str, str],
+                 attachments: dict[str, bytes] | None = None, *, queue_size: int = 65536,
+                 flush_interval: float = 1.0):
+        self.folder, self.samples_per_trial = Path(folder), samples_per_trial
+        self.metadata, self.attachments = metadata, attachments or {}
+        self.flush_interval = flush_interval
+        self.cycle = -1
+        self.dropped = 0
+        self.error: str | None = None        # set by the writer thread when writing failed
+        self.files: list[Path] = []
+        self.messages = 0
+        self._queue: queue.Queue = queue.Queue(queue_size)
+        self._thread: threading.Thread | None = None
+        self._reported_drops = 0
+
+    def open(self, min_free_bytes: int = 64 << 20) -> RunLog:
+        """Check that the folder can take the run, then start the writer: a clear error now
+        rather than a silent loss later."""
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            for stale in [*self.folder.glob("trial_*.mcap"), *self.folder.glob("trial_*.mcap.part")]:
+                stale.unlink()
+            probe = self.folder / ".write-probe"
+            probe.write_bytes(b"x")
+            probe.unlink()
+        except OSError as exc:
+            raise LogError(f"cannot write the run's logs in {self.folder}: {exc.strerror or exc}") from None
+        free = shutil.disk_usage(self.folder).free
+        if free < min_free_bytes:
+            raise LogError(f"only {free >> 20} MiB free in {self.folder}; the run's logs need at least "
+                           f"{min_free_bytes >> 20} MiB")
+        self._thread = threading.Thread(target=self._work, name="mcap-writer", daemon=True)
+        self._thread.start()
+        return self
+
+    def put(self, record: tuple) -> None:
+        """Hand a record to the writer; never blocks (a full queue drops and counts)."""
+        try:
+            self._queue.put_nowait(record)
+        except queue.Full:
+            self.dropped += 1
+
+    def event(self, kind: str, message: str, /, **fields) -> None:
+        self.put(("event", self.cycle, time.time_ns(), kind, message, fields))
+
+    def close(self) -> None:
+        """Write what is queued, finish the open trial file (fsync, rename), stop the thread."""
+        if self._thread is None:
+            return
+        self._queue.put(_STOP)
+        self._thread.join()
+        self._thread = None
+        if self.dropped:
+            log.warning("the log dropped %d records (writer queue full)", self.dropped)
+
+    def __enter__(self):
+        return self.open()
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def _work(self) -> None:
+        current: TrialFile | None = None
+        trial = 0
+        next_flush = time.monotonic() + self.flush_interval
+        try:
+            while True:
+                try:
+                    record = self._queue.get(timeout=max(0.0, next_flush - time.monotonic()))
+                except queue.Empty:
+                    record = None
+                if record is _STOP:
+                    break
+                if record is not None:
+                    wanted = max(record[1], 0) // self.samples_per_trial + 1
+                    if current is None or wanted > trial:
+                        if current is not None:
+                            current.finish()
+                        trial = wanted
+                        current = self._open_trial(trial)
+                    for topic, log_time, data in schemas.encode(record):
+                        current.write(topic, log_time, data)
+                        self.messages += 1
+                if time.monotonic() >= next_flush:
+                    if current is not None:
+                        self._note_drops(current)
+                        current.flush()
+                    next_flush = time.monotonic() + self.flush_interval
+            if current is not None:
+                self._note_drops(current)
+                current.finish()
+        except OSError as exc:
+            self.error = f"writing {current.part if current else self.folder} failed: {exc.strerror or exc}"
+            log.error("%s", self.error)
+            while self._queue.get() is not _STOP:     # keep the loop's puts cheap until close()
+                pass
+
+    def _open_trial(self, trial: int) -> TrialFile:
+        path = trial_path(self.folder, trial)
+        self.files.append(path)
+        return TrialFile(path, {**self.metadata, "trial": str(trial)}, self.attachments)
+
+    def _note_drops(self, current: TrialFile) -> None:
+        if self.dropped > self._reported_drops:
+            new = self.dropped - self._reported_drops
+            self._reported_drops = self.dropped
+            log.warning("log queue full: %d records dropped (%d in all)", new, self.dropped)
+            for topic, t, data in schemas.encode(("event", self.cycle, time.time_ns(), "log_drop",
+                                                  f"{new} records dropped (queue full)", {"total": self.dropped})):
+                current.write(topic, t, data)
+
+
+def run_metadata(experiment, run_id: str, rig: str, gains) -> dict[str, str]:
+    """What a reader needs to interpret a trial without the configuration at hand."""
+    from importlib import metadata as importlib_metadata
+
+    spec = experiment.controller
+    versions = {}
+    for package in ("scara-hil", "numpy", "numba", "python-can", "canopen", "mcap"):
+        try:
+            versions[package] = importlib_metadata.version(package)
+        except importlib_metadata.PackageNotFoundError:
+            versions[package] = "not installed"
+    gain_values = {name: (value.tolist() if hasattr(value, "tolist") else value)
+                   for name, value in gains._asdict().items()}
+    return {
+        "run_id": run_id, "rig": rig, "controller": spec.kind, "lambda": repr(float(spec.lam)),
+        "alpha": repr(gains.alpha), "samples_per_trial": str(experiment.samples_per_trial),
+        "sample_period": repr(experiment.sample_period), "trajectory_period": repr(experiment.trajectory.period),
+        "torque_limit": json.dumps([float(x) for x in experiment.torque_limit]),
+        "gains": json.dumps(gain_values), "git_revision": _git_revision(), "versions": json.dumps(versions),
+        "config": experiment.source,
+    }
+
+
+def _git_revision() -> str:
+    import subprocess
+
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
+                             cwd=Path(__file__).resolve().parent)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
+                               text=True, timeout=5, cwd=Path(__file__).resolve().parent).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return (out.stdout.strip() + ("-dirty" if dirty else "")) if out.returncode == 0 else "unknown"
