@@ -45,6 +45,22 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--no-log", action="store_true", help="no MCAP trial logs (summary.json only)")
     run.add_argument("--no-progress", action="store_true")
 
+    rep = commands.add_parser("replay", help="a run's figures from its trial logs; export them; "
+                                             "send its CAN frames again")
+    rep.add_argument("path", type=Path, nargs="?", help="a trial file (.mcap, or the .part a crash left) "
+                                                        "or a run folder")
+    rep.add_argument("--report", type=Path, metavar="DIR", help="write summary.json and the plots to DIR")
+    rep.add_argument("--compare", type=Path, nargs=2, metavar=("RUN_A", "RUN_B"), help="two runs side by side")
+    rep.add_argument("--csv", type=Path, metavar="DIR", help="one CSV per channel in DIR")
+    rep.add_argument("--candump", type=Path, metavar="FILE", help="the CAN frames in candump -L format")
+    rep.add_argument("--candump-channel", default="can0", help="interface name written in the candump file")
+    rep.add_argument("--can-out", metavar="INTERFACE:CHANNEL", help="send the logged frames onto this bus "
+                                                                    "at their recorded timing")
+    rep.add_argument("--speed", type=float, default=1.0, help="--can-out time scale (2 = twice as fast)")
+    rep.add_argument("--direction", choices=("all", "rx", "tx"), default="all",
+                     help="--can-out: all frames, those the host received (rx) or sent (tx)")
+    rep.add_argument("--no-progress", action="store_true")
+
     bench = commands.add_parser("bench", help="the loop's timing, the highest sustained rate, and the "
                                               "controller and CAN path costs")
     bench.add_argument("config", type=Path, nargs="?", default=Path("configs/paper.yaml"))
@@ -122,6 +138,56 @@ def cmd_run(args) -> int:
     return 0
 
 
+def cmd_replay(args) -> int:
+    from .analysis import replay as R
+    from .log import run_paths
+
+    progress = not args.no_progress
+    if args.compare:
+        a, b = (R.replay(p, progress=progress) for p in args.compare)
+        for note in a.notes + b.notes:
+            print(f"note: {note}", file=sys.stderr)
+        print("\n".join(R.compare(a, b, tuple(p.name for p in args.compare), args.report)))
+        return 0
+    if args.path is None:
+        print("scara-hil replay: give a trial file or run folder, or --compare RUN_A RUN_B", file=sys.stderr)
+        return 2
+    result = R.replay(args.path, progress=progress)
+    for note in result.notes:
+        print(f"note: {note}", file=sys.stderr)
+    summary = result.summary
+    print(f"{summary['controller']} (λ = {summary['lambda']:g}) run {summary['run_id']} on {summary['rig']}, "
+          f"git {summary['git_revision'][:12]}")
+    print("\n".join(R.table(summary)))
+    if args.report:
+        R.write_report(result, args.report, summary["controller"])
+        print(f"wrote {args.report}/summary.json and plots")
+    paths = run_paths(args.path)
+    if args.csv:
+        from .log.export import write_csv
+        written = write_csv(paths, args.csv, progress=progress)
+        print(f"wrote {len(written)} CSV files to {args.csv}/")
+    if args.candump:
+        from .log.export import write_candump
+        count = write_candump(paths, args.candump, args.candump_channel, progress=progress)
+        print(f"wrote {count} frames to {args.candump}")
+    if args.can_out:
+        from .log.resend import resend
+        interface, _, channel = args.can_out.partition(":")
+        if not channel:
+            print(f"scara-hil replay: --can-out wants INTERFACE:CHANNEL (e.g. socketcan:vcan0), got "
+                  f"{args.can_out!r}", file=sys.stderr)
+            return 2
+        if args.speed <= 0:
+            print(f"scara-hil replay: --speed must be positive, got {args.speed:g}", file=sys.stderr)
+            return 2
+        with can.Bus(interface=interface, channel=channel) as bus:
+            sent = resend(paths, bus, speed=args.speed, direction=args.direction, progress=progress)
+        print(f"sent {sent['frames_sent']} frames to {args.can_out} (latest {sent['max_late_s'] * 1e3:.1f} ms "
+              f"behind the recorded timing)")
+    return 0
+
+
 def cmd_bench(args) -> int:
     import json
 
@@ -154,7 +220,7 @@ def main(argv: list[str] | None = None) -> int:
     _sys.setswitchinterval(0.0005)   # hand the GIL over within a control period, not after 5 ms
     args = _parser().parse_args(argv)
     try:
-        return {"simulate": cmd_simulate, "experiment": cmd_experiment, "run": cmd_run,
+        return {"simulate": cmd_simulate, "experiment": cmd_experiment, "run": cmd_run, "replay": cmd_replay,
                 "bench": cmd_bench}[args.command](args)
     except ConfigError as exc:
         print(f"scara-hil: configuration refused: {exc}", file=sys.stderr)

@@ -68,3 +68,26 @@ def plot_envelope(path: Path, runs: dict[str, dict], period: float) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def plot_timing(path: Path, runs: dict[str, dict]) -> None:
+    """The loop's wake-up latency (p99 and max) and overruns per trial, one colour per run."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharex=True)
+    for i, (label, summary) in enumerate(runs.items()):
+        rows = [t for t in summary["trials"] if t.get("timing", {}).get("latency_us")]
+        trials = [t["index"] for t in rows]
+        axes[0].semilogy(trials, [t["timing"]["latency_us"]["p99"] for t in rows], color=f"C{i}",
+                         label=f"{label}: p99")
+        axes[0].semilogy(trials, [t["timing"]["latency_us"]["max"] for t in rows], ":", color=f"C{i}",
+                         label=f"{label}: max")
+        axes[1].plot(trials, [t["overruns"] for t in rows], ".-", color=f"C{i}", label=label)
+    axes[0].set_ylabel("wake-up latency (µs)")
+    axes[1].set_ylabel("overruns per trial")
+    for ax in axes:
+        ax.set_xlabel("trial")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=8)
+    fig.suptitle("Loop timing by trial")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -21,6 +21,9 @@ from mcap.stream_reader import CRCValidationError, StreamReader
 from .schemas import CHANNELS
 from .writer import PROFILE, LogError
 
+REQUIRED_METADATA = ("run_id", "rig", "controller", "lambda", "trial", "samples_per_trial", "sample_period",
+                     "trajectory_period", "config", "git_revision")
+REQUIRED_CHANNELS = ("/joint_state", "/error", "/torque", "/timing")
 TRIAL_FILE = re.compile(r"trial_(\d{4,})\.mcap(\.part)?$")
 _READ_ERRORS = (McapError, orjson.JSONDecodeError, struct.error, zstandard.ZstdError, CRCValidationError, ValueError, EOFError,
                 UnicodeDecodeError)
@@ -88,14 +91,22 @@ def read_trial(path: Path) -> TrialLog:
             if header is None:
                 raise LogError(f"{path}: not an MCAP file ({_describe(exc)})") from None
             damage = _describe(exc)
+    if header.profile == PROFILE and metadata is None:
+        raise LogError(f"{path}: cut before its metadata was written: nothing to recover")
     if header.profile != PROFILE or metadata is None:
         raise LogError(f"{path}: an MCAP file from another program (library {header.library!r}, "
                        f"profile {header.profile!r}), not a scara-hil trial log")
-    missing = [t for t in ("/joint_state", "/error", "/torque", "/timing") if t not in messages]
+    lacking = [key for key in REQUIRED_METADATA if key not in metadata]
+    if lacking:
+        raise LogError(f"{path}: its metadata lacks {', '.join(lacking)}; not a complete scara-hil trial log")
+    finished = damage is None and not path.name.endswith(".part")
+    if not finished and not any(t in messages for t in REQUIRED_CHANNELS):
+        for topic in REQUIRED_CHANNELS:      # cut before its first chunk: a trial with no cycles
+            messages[topic], log_times[topic] = [], []
+    missing = [t for t in REQUIRED_CHANNELS if t not in messages]
     if missing:
         raise LogError(f"{path}: no {', '.join(missing)} channel{'s' if len(missing) > 1 else ''}; "
                        f"a trial log needs them to compute its figures")
-    finished = damage is None and not path.name.endswith(".part")
     return TrialLog(path, metadata, messages, finished, damage, log_times)
 
 

@@ -1,0 +1,173 @@
+"""`scara-hil replay`: a run's figures recomputed from its trial logs alone.
+
+The figures come from the logged cycles through the same functions the run used
+(trial_metrics, TrialTiming), so a replay reproduces the run's summary.json exactly; a file cut
+by a crash yields the cycles up to its last flush, reported as a partial trial. One trial is
+held in memory at a time (the first and last are kept for their plots).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from ..log import TrialLog, read_trial, run_paths
+from ..loop.timing import TrialTiming
+from . import plots
+from .metrics import trial_metrics
+from .summary import make_summary, trial_rows, write_summary
+
+
+@dataclass
+class TrialArrays:
+    """What a trial plot needs: time within the trial, error and torque command per cycle."""
+    trial: int
+    t: np.ndarray
+    error: np.ndarray
+    torque: np.ndarray
+
+
+@dataclass
+class Replay:
+    summary: dict
+    first: TrialArrays | None = None
+    last: TrialArrays | None = None
+    notes: list[str] = field(default_factory=list)      # recovered files, damage, partial trials
+
+
+def replay(path: Path, *, progress: bool = False) -> Replay:
+    """Figures of every trial under `path` (a trial file or a run folder)."""
+    paths = run_paths(path)
+    complete_metrics, rows, partial, notes = [], [], [], []
+    first = last = None
+    metadata = None
+    for file in tqdm(paths, desc=f"replay {Path(path).name}", unit="trial", disable=not progress, leave=False):
+        log = read_trial(file)
+        metadata = metadata or log.metadata
+        metrics, figures = trial_figures(log)
+        if not log.finished:
+            notes.append(_recovery_note(log))
+        arrays = _arrays(log)
+        if log.complete:
+            complete_metrics.append(metrics)
+            rows.append(figures)
+            first = arrays if first is None else first
+            last = arrays
+        else:
+            partial.append({**trial_rows(metrics[None])[0], **figures})
+            notes.append(f"trial {log.trial}: {log.cycles} of {log.samples_per_trial} cycles "
+                         f"(a partial trial: not among the trials' figures)")
+    period = float(metadata["trajectory_period"])
+    metrics = np.array(complete_metrics).reshape(-1, 9)
+    summary = make_summary(metadata["controller"], float(metadata["lambda"]), period, metrics,
+                           rig=metadata["rig"], config=metadata["config"], run_id=metadata["run_id"],
+                           git_revision=metadata["git_revision"], replayed_from=str(path),
+                           robot_time_s=len(metrics) * period)
+    for row, figures in zip(summary["trials"], rows):
+        row.update(figures)
+    summary["partial_trials"] = partial
+    summary["notes"] = notes
+    return Replay(summary, first, last, notes)
+
+
+def trial_figures(log: TrialLog) -> tuple[np.ndarray, dict]:
+    """(metrics row, per-trial extras of run's summary.json) from one trial's log."""
+    error = log.values("/error", "e").reshape(-1, 2)
+    z = log.values("/error", "z").reshape(-1, 2)
+    torque = log.values("/torque", "command").reshape(-1, 2)
+    saturated = log.values("/torque", "saturated").astype(bool)
+    stale = log.values("/joint_state", "stale").astype(bool)
+    metrics = trial_metrics(error, z, torque, saturated) if len(error) else np.zeros(9)
+    timing = TrialTiming(max(1, len(log.messages["/timing"])), float(log.metadata["sample_period"]))
+    for m in log.messages["/timing"]:
+        timing.record(m["latency_us"] / 1e6, m["interval_us"] / 1e6,
+                      (m["exchange_us"] / 1e6, m["control_us"] / 1e6, m["checks_us"] / 1e6, m["log_us"] / 1e6),
+                      m["slack_us"] / 1e6)
+    frames = log.messages.get("/can", [])
+    summary = timing.summary()
+    return metrics, {"index": log.trial, "cycles": log.cycles, "stale_cycles": int(stale.sum()), "overruns": summary["overruns"],
+                     "frames_sent": sum(f["direction"] == "tx" for f in frames),
+                     "frames_received": sum(f["direction"] == "rx" for f in frames),
+                     "events": [e for e in log.messages.get("/events", []) if e["kind"] not in ("armed", "disarmed")],
+                     "timing": summary}
+
+
+def write_report(result: Replay, out: Path, label: str) -> None:
+    """summary.json and the plots: error and torque over the first and last trial, RMS error
+    and max |z| by trial, and the loop's latency tail by trial."""
+    out.mkdir(parents=True, exist_ok=True)
+    write_summary(out / "summary.json", result.summary)
+    for arrays in {id(a): a for a in (result.first, result.last) if a is not None}.values():
+        plots.plot_trial(out / f"trial_{arrays.trial:03d}.png", arrays.t, arrays.error, arrays.torque,
+                         f"{label}: trial {arrays.trial} (replayed)")
+    if result.summary["trials"]:
+        plots.plot_rms(out / "rms_by_trial.png", {label: result.summary})
+        plots.plot_envelope(out / "max_z_by_trial.png", {label: result.summary}, 1.0)
+        plots.plot_timing(out / "timing_by_trial.png", {label: result.summary})
+
+
+def compare(a: Replay, b: Replay, labels: tuple[str, str], out: Path | None) -> list[str]:
+    """Two runs side by side: the last trial's figures, their ratio, and overlaid plots."""
+    lines = [f"{'':28s}{labels[0]:>18s}{labels[1]:>18s}{'B/A':>8s}"]
+
+    def row(name, va, vb, fmt="{:.3g}"):
+        ratio = f"{vb / va:.2f}" if va else "-"
+        lines.append(f"{name:28s}{fmt.format(va):>18s}{fmt.format(vb):>18s}{ratio:>8s}")
+    sa, sb = a.summary, b.summary
+    row("trials", len(sa["trials"]), len(sb["trials"]), "{:d}")
+    if sa["trials"] and sb["trials"]:
+        la, lb = sa["trials"][-1], sb["trials"][-1]
+        for j in range(2):
+            row(f"last trial RMS e{j + 1} (rad)", la["rms_error_rad"][j], lb["rms_error_rad"][j])
+            row(f"last trial max |z{j + 1}|", la["max_abs_z"][j], lb["max_abs_z"][j])
+            row(f"last trial peak τ{j + 1} (N·m)", la["peak_torque_nm"][j], lb["peak_torque_nm"][j])
+        row("overruns (all trials)", sum(t["overruns"] for t in sa["trials"]),
+            sum(t["overruns"] for t in sb["trials"]), "{:d}")
+        row("stale cycles (all trials)", sum(t["stale_cycles"] for t in sa["trials"]),
+            sum(t["stale_cycles"] for t in sb["trials"]), "{:d}")
+    if out is not None and sa["trials"] and sb["trials"]:
+        out.mkdir(parents=True, exist_ok=True)
+        runs = {labels[0]: sa, labels[1]: sb}
+        plots.plot_rms(out / "compare_rms_by_trial.png", runs, title="RMS error by trial: A vs B")
+        plots.plot_timing(out / "compare_timing_by_trial.png", runs)
+        (out / "compare.txt").write_text("\n".join(lines) + "\n")
+    return lines
+
+
+def table(summary: dict, limit: int = 12) -> list[str]:
+    """The per-trial figures as text; long runs show their first and last trials."""
+    head = (f"{'trial':>5s} {'cycles':>6s} {'RMS e1':>9s} {'RMS e2':>9s} {'max|e|':>9s} {'max|z|':>9s} "
+            f"{'peak τ1':>8s} {'peak τ2':>8s} {'sat':>4s} {'overrun':>7s} {'stale':>5s}")
+    trials = summary["trials"] + summary.get("partial_trials", [])
+    shown = trials if len(trials) <= limit else trials[:limit // 2] + [None] + trials[-limit // 2:]
+    lines = [head]
+    for t in shown:
+        if t is None:
+            lines.append(f"{'…':>5s} ({len(trials) - limit} more in summary.json)")
+            continue
+        lines.append(f"{t['index']:5d} {t['cycles']:6d} {t['rms_error_rad'][0]:9.3g} {t['rms_error_rad'][1]:9.3g} "
+                     f"{max(t['max_error_rad']):9.3g} {max(t['max_abs_z']):9.3g} {t['peak_torque_nm'][0]:8.3g} "
+                     f"{t['peak_torque_nm'][1]:8.3g} {t['saturated_samples']:4d} {t['overruns']:7d} "
+                     f"{t['stale_cycles']:5d}" + ("  partial" if t in summary.get("partial_trials", []) else ""))
+    complete = summary["trials"]
+    if len(complete) >= 2:
+        r0, r1 = np.array(complete[0]["rms_error_rad"]), np.array(complete[-1]["rms_error_rad"])
+        lines.append(f"convergence: RMS error fell {r0[0] / r1[0]:.0f}× (joint 1) and {r0[1] / r1[1]:.0f}× "
+                     f"(joint 2) from trial {complete[0]['index']} to trial {complete[-1]['index']}")
+    return lines
+
+
+def _arrays(log: TrialLog) -> TrialArrays:
+    m, period = log.samples_per_trial, float(log.metadata["sample_period"])
+    cycles = log.values("/error", "cycle")
+    return TrialArrays(log.trial, (cycles % m) * period, log.values("/error", "e").reshape(-1, 2),
+                       log.values("/torque", "command").reshape(-1, 2))
+
+
+def _recovery_note(log: TrialLog) -> str:
+    frames = len(log.messages.get("/can", []))
+    why = f" ({log.damage})" if log.damage else ""
+    return (f"{log.path.name}: recovered {log.cycles} cycles and {frames} CAN frames from an unfinished file{why}; "
+            f"what came after its last flush (at most the flush interval, 1 s) is lost")

@@ -1,0 +1,193 @@
+"""The trial log: what goes in comes out, a crash keeps what was flushed, bad input is refused
+in plain words, a full disk is a fault and a full queue is counted."""
+import os
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from mcap.writer import Writer
+
+from scara_hil.device.direct import DirectDevice
+from scara_hil.log import LogError, RunLog, read_trial, schemas, trial_files
+from scara_hil.log.writer import TrialFile
+from scara_hil.loop.run import run_trials
+
+M = 40          # cycles per trial in the synthetic logs
+META = {"run_id": "t", "rig": "test", "controller": "learning", "lambda": "0.0", "alpha": "1.0",
+        "samples_per_trial": str(M), "sample_period": "0.0025", "trajectory_period": "0.1",
+        "torque_limit": "[1, 1]", "gains": "{}", "git_revision": "x", "versions": "{}", "config": "c.yaml"}
+
+
+def cycle_record(k: int):
+    rng = np.random.default_rng(k)
+    pair = lambda: rng.normal(size=2)            # noqa: E731
+    return ("cycle", k, 10**18 + k * 2_500_000, (pair(), pair(), pair(), bool(k % 7 == 0)), (pair(), pair(), pair()),
+            (pair(), pair(), pair(), pair(), pair()), pair(), bool(k % 5 == 0), (float(k), rng.normal(size=10), pair()))
+
+
+def timing_record(k: int):
+    return ("timing", k, 10**18 + k * 2_500_000, 1e-5 * (k % 9), 2.5e-3, (1e-4, 2e-5, 3e-6, 4e-6),
+            1e-3 - 1e-3 * (k % 13 == 0) * 2, k % 13 == 0)
+
+
+def write_run(folder: Path, trials: int, **options) -> RunLog:
+    with RunLog(folder, M, META, {"c.yaml": b"a: 1\n"}, **options) as log:
+        for k in range(trials * M):
+            log.cycle = k
+            log.put(cycle_record(k))
+            log.put(("frame", k, 10**18 + k, 0x181, bytes([k % 256, 1, 2]), True, False, False))
+            log.put(timing_record(k))
+        log.event("fault", "test: a fault", kind="test", exit_code=3)
+    return log
+
+
+def test_every_record_comes_back_exactly(tmp_path):
+    log = write_run(tmp_path, 2)
+    assert [p.name for p in trial_files(tmp_path)] == ["trial_0001.mcap", "trial_0002.mcap"]
+    assert log.dropped == 0 and not list(tmp_path.glob("*.part"))
+    second = read_trial(tmp_path / "trial_0002.mcap")
+    assert second.finished and second.complete and second.trial == 2
+    for i, message in enumerate(second.messages["/error"]):
+        k = M + i
+        _, _, _, (q, qd, _, _), (q_d, qd_d, _), parts, _, _, _ = cycle_record(k)
+        assert message["cycle"] == k
+        assert message["e"] == (q_d - q).tolist() and message["ed"] == (qd_d - qd).tolist()   # bit for bit
+        assert message["z"] == parts[4].tolist()
+    learning = second.messages["/learning"][3]
+    assert learning["theta_hat"] == cycle_record(M + 3)[8][1].tolist()
+    assert [f["data"] for f in second.messages["/can"]][:2] == [bytes([40, 1, 2]).hex(), bytes([41, 1, 2]).hex()]
+    assert second.messages["/events"][-1]["kind"] == "fault"
+    overruns = [m["cycle"] for m in second.messages["/timing"] if m["overrun"]]
+    assert overruns == [k for k in range(M, 2 * M) if k % 13 == 0]
+
+
+def test_metadata_and_configuration_travel_with_each_trial(tmp_path):
+    write_run(tmp_path, 1)
+    from mcap.reader import make_reader
+    with open(tmp_path / "trial_0001.mcap", "rb") as f:
+        reader = make_reader(f)
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+        attachments = {a.name: a.data for a in reader.iter_attachments()}
+        schemas = {s.name for s in reader.get_summary().schemas.values()}
+    assert meta["scara_hil.trial"]["trial"] == "1" and meta["scara_hil.trial"]["controller"] == "learning"
+    assert attachments == {"c.yaml": b"a: 1\n"}
+    assert "scara_hil.CanFrame" in schemas and "scara_hil.Learning" in schemas
+
+
+def cut_file(tmp_path: Path, groups: int = 8) -> tuple[Path, list[int]]:
+    """A trial written in `groups` flushes of 5 cycles: the file, its size once opened, and where
+    each group's chunk ends."""
+    trial = TrialFile(tmp_path / "trial_0001.mcap", {**META, "trial": "1"}, {})
+    opened = os.path.getsize(trial.part)            # header and metadata, flushed when opened
+    for g in range(groups):
+        for k in range(g * 5, g * 5 + 5):
+            for topic, t, data in schemas.encode(cycle_record(k)) + schemas.encode(timing_record(k)):
+                trial.write(topic, t, data)
+        trial.flush()
+    trial.finish()
+    from mcap.reader import make_reader
+    with open(trial.path, "rb") as f:
+        chunks = make_reader(f).get_summary().chunk_indexes
+    return trial.path, opened, sorted(c.chunk_start_offset + c.chunk_length for c in chunks)
+
+
+@settings(max_examples=25, deadline=None)
+@given(fraction=st.floats(0.0, 1.0))
+def test_a_file_cut_anywhere_gives_every_cycle_flushed_before_the_cut(tmp_path_factory, fraction):
+    path, opened, chunk_ends = cut_file(tmp_path_factory.mktemp("cut"))
+    data = path.read_bytes()
+    cut = opened + int(fraction * (len(data) - 1 - opened))
+    part = path.with_name("trial_0001.mcap.part")
+    part.write_bytes(data[:cut])
+    recovered = read_trial(part)
+    assert not recovered.finished
+    assert recovered.cycles == 5 * sum(end <= cut for end in chunk_ends)
+
+
+def test_unwritable_folder_and_full_disk_are_refused_before_the_run(tmp_path, monkeypatch):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    with pytest.raises(LogError, match="cannot write the run's logs"):
+        RunLog(blocker / "run", M, META).open()
+    import shutil
+    usage = shutil.disk_usage(tmp_path)
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: usage._replace(free=10 << 20))
+    with pytest.raises(LogError, match="only 10 MiB free"):
+        RunLog(tmp_path / "run", M, META).open()
+
+
+def test_a_disk_that_fills_during_the_run_is_a_fault_and_the_rig_stops(tmp_path, paper):
+    """/dev/full answers every write with ENOSPC, as a full disk does."""
+    exp = replace(paper, trials=3)
+    log = RunLog(tmp_path, exp.samples_per_trial, META).open()
+    (tmp_path / "trial_0001.mcap.part").symlink_to("/dev/full")
+    device = DirectDevice(exp)
+    result = run_trials(exp, device, 3, pace=False, log=log)
+    log.close()
+    assert result.fault is not None and result.fault.kind == "log"
+    assert "No space left on device" in result.fault.reason
+    assert result.cycles < 3 * exp.samples_per_trial
+
+
+def test_a_full_queue_drops_counts_and_says_so(tmp_path):
+    log = RunLog(tmp_path, M, META, queue_size=5)      # writer not started yet: nothing drains the queue
+    for k in range(20):
+        log.put(cycle_record(k))
+    assert log.dropped == 15
+    log.open()
+    log.close()
+    trial = read_trial(tmp_path / "trial_0001.mcap")
+    assert trial.cycles == 5
+    drops = [e for e in trial.messages["/events"] if e["kind"] == "log_drop"]
+    assert drops and drops[-1]["fields"]["total"] == 15
+
+
+def replay_cli(*args):
+    return subprocess.run([sys.executable, "-m", "scara_hil.cli", "replay", "--no-progress", *map(str, args)],
+                          capture_output=True, text=True, timeout=60)
+
+
+def foreign_mcap(path: Path, profile: str = "ros2", channels=("/chatter",), metadata=None) -> Path:
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start(profile=profile, library="someone-else")
+        sid = w.register_schema("std_msgs/String", "jsonschema", b"{}")
+        for topic in channels:
+            w.register_channel(topic, "json", sid)
+        if metadata:
+            w.add_metadata("scara_hil.trial", metadata)
+        w.finish()
+    return path
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda d: (d / "trial_0001.mcap").write_bytes(b"hello, not a log" * 10) and d / "trial_0001.mcap",
+     "not an MCAP file"),
+    (lambda d: foreign_mcap(d / "x.mcap"), "an MCAP file from another program"),
+    (lambda d: foreign_mcap(d / "x.mcap", "scara-hil", ("/joint_state", "/torque", "/timing"), {**META, "trial": "1"}),
+     "no /error channel"),
+    (lambda d: (d / "empty").mkdir() or d / "empty", "no trial logs"),
+    (lambda d: d / "nowhere", "no such file or folder"),
+    (lambda d: (d / "trial_0001.mcap").write_bytes(b"") or d / "trial_0001.mcap", "empty file"),
+])
+def test_bad_input_is_one_clear_line_never_a_traceback(tmp_path, make, message):
+    result = replay_cli(make(tmp_path))
+    assert result.returncode == 2, result.stderr
+    assert message in result.stderr and "Traceback" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+
+
+def test_a_truncated_file_is_replayed_with_a_note_of_what_was_lost(tmp_path):
+    path, _, chunk_ends = cut_file(tmp_path)
+    data = path.read_bytes()
+    cut = tmp_path / "cut"
+    cut.mkdir()
+    (cut / "trial_0001.mcap").write_bytes(data[:chunk_ends[3] + 100])
+    result = replay_cli(cut)
+    assert result.returncode == 0, result.stderr
+    assert "recovered 20 cycles" in result.stderr and "20 of 40 cycles" in result.stderr
