@@ -15,6 +15,7 @@ import yaml
 
 from firmware_sim import ArmEmulator
 from firmware_sim.faults import FaultSpec
+from scara_hil.analysis.replay import replay
 from scara_hil.control import Controller
 from scara_hil.device.can_device import CanDevice
 from scara_hil.drive.cia402 import State
@@ -197,6 +198,14 @@ def test_host_killed_mid_trial_drives_reach_zero_torque_within_the_timeout(udp_c
         print(f"\nhost SIGKILLed: drives at zero torque {elapsed * 1e3:.0f} ms later "
               f"(SYNC timeout {plant.safety.drive_sync_timeout * 1e3:g} ms, budget {budget * 1e3:.0f} ms)")
         assert elapsed < budget
+        # The logs: every cycle but those of the last flush interval, recovered from the .part.
+        cycles_run = emu.syncs        # final: the drives' watchdogs tripped, no SYNC came since
+        replayed = replay(udp_config.parent / "run")
+        logged = sum(t["cycles"] for t in replayed.summary["trials"] + replayed.summary["partial_trials"])
+        print(f"replay recovered {logged} of the {cycles_run} cycles before the kill "
+              f"({logged / cycles_run:.1%}; lost {(cycles_run - logged) * plant.sample_period:.2f} s)")
+        assert any(".part: recovered" in note for note in replayed.notes)
+        assert cycles_run - 1 / plant.sample_period <= logged <= cycles_run
     finally:
         host.kill()
         host.wait()

@@ -84,7 +84,7 @@ class RunLog:
 
     def __init__(self, folder: Path, samples_per_trial: int, metadata: dict[str, str],
                  attachments: dict[str, bytes] | None = None, *, queue_size: int = 65536,
-                 flush_interval: float = 1.0):
+                 flush_interval: float = 0.5):
         self.folder, self.samples_per_trial = Path(folder), samples_per_trial
         self.metadata, self.attachments = metadata, attachments or {}
         self.flush_interval = flush_interval

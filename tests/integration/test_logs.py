@@ -1,0 +1,145 @@
+"""The logs of a run over the virtual bus: they reproduce the run's summary, hold the frames that
+crossed the wire, and can be exported and sent again."""
+import re
+import uuid
+from collections import defaultdict
+from dataclasses import replace
+
+import can
+import pytest
+
+from firmware_sim import ArmEmulator
+from scara_hil.analysis.replay import replay
+from scara_hil.analysis.summary import read_summary
+from scara_hil.control.controller import gains_for
+from scara_hil.device.can_device import CanDevice
+from scara_hil.log import FrameTap, RunLog, read_trial, run_metadata, trial_files
+from scara_hil.log.export import write_candump, write_csv
+from scara_hil.log.resend import resend
+from scara_hil.loop.report import run_and_report
+from scara_hil.loop.run import run_trials
+
+SUMMARY_KEYS = ("rms_error_rad", "max_error_rad", "max_abs_z", "peak_torque_nm", "saturated_samples",
+                "overruns", "stale_cycles", "timing")
+
+
+@pytest.fixture(scope="module")
+def paced_run(tmp_path_factory, paper):
+    out = tmp_path_factory.mktemp("run")
+    summary = run_and_report(replace(paper, trials=3), out)
+    return out, summary
+
+
+def test_replaying_a_runs_logs_gives_the_runs_own_figures(paced_run):
+    out, _ = paced_run
+    run = read_summary(out / "summary.json")
+    replayed = replay(out).summary
+    assert len(replayed["trials"]) == len(run["trials"]) == 3 and not replayed["partial_trials"]
+    for ours, theirs in zip(run["trials"], replayed["trials"]):
+        for key in SUMMARY_KEYS:
+            assert ours[key] == theirs[key], key
+    assert {k for k in run["trials"][0]} >= {"index", *SUMMARY_KEYS}
+    assert replayed["controller"] == run["controller"] and replayed["lambda"] == run["lambda"]
+
+
+def test_a_run_leaves_finished_files_and_no_part(paced_run):
+    out, summary = paced_run
+    assert [p.name for p in trial_files(out)] == [f"trial_{k:04d}.mcap" for k in (1, 2, 3)]
+    assert not list(out.glob("*.part")) and summary["logs"]["dropped_records"] == 0
+    last = read_trial(out / "trial_0003.mcap")
+    kinds = [e["kind"] for e in last.messages["/events"]]
+    assert kinds[-1] == "disarmed"
+    first = read_trial(out / "trial_0001.mcap")
+    assert [e["kind"] for e in first.messages["/events"]][0] == "armed"
+    assert first.metadata["controller"] == "learning" and first.metadata["git_revision"]
+
+
+@pytest.fixture
+def logged_rig(paper, tmp_path):
+    """The emulator, the host and a third bus that hears everything, on one virtual channel."""
+    channel = f"logs-{uuid.uuid4().hex[:8]}"
+    exp = replace(paper, trials=2, bus=replace(paper.bus, channel=channel, boot_timeout=0.3, feedback_timeout=0.1))
+    emulator_bus, sniffer = (can.Bus(interface="virtual", channel=channel) for _ in range(2))
+    host_bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=True)
+    device = CanDevice(exp, host_bus, echoes_own_frames=True)
+    metadata = run_metadata(exp, "logs", "test", gains_for(exp, device.input_delay))
+    with RunLog(tmp_path / "run", exp.samples_per_trial, metadata) as log:
+        device.record_frames(FrameTap(log))
+        emu = ArmEmulator(exp, emulator_bus).start()      # after the tap: its boot-up is logged too
+        result = run_trials(exp, device, 2, pace=False, log=log)
+    heard = []
+    while (msg := sniffer.recv(0)) is not None:
+        heard.append(msg)
+    emu.stop()
+    for bus in (emulator_bus, sniffer, host_bus):
+        bus.shutdown()
+    assert result.fault is None
+    yield exp, tmp_path / "run", heard
+
+
+def by_id(frames):
+    out = defaultdict(list)
+    for can_id, data in frames:
+        out[can_id].append(data)
+    return out
+
+
+def logged_frames(folder):
+    return [f for path in trial_files(folder) for f in read_trial(path).messages["/can"]]
+
+
+def test_the_log_holds_every_frame_that_crossed_the_wire(logged_rig):
+    exp, folder, heard = logged_rig
+    logged = by_id((f["id"], f["data"]) for f in logged_frames(folder))
+    wire = by_id((m.arbitration_id, bytes(m.data).hex()) for m in heard)
+    assert set(logged) == set(wire)
+    for can_id, sequence in wire.items():
+        if 0x700 <= can_id <= 0x77F:          # heartbeats go on after the host stops listening
+            assert logged[can_id] == sequence[:len(logged[can_id])] and len(sequence) - len(logged[can_id]) <= 3
+        else:                                 # same frames, same order, no gaps
+            assert logged[can_id] == sequence, hex(can_id)
+
+
+def test_each_cycle_has_its_commands_sync_and_feedback(logged_rig):
+    exp, folder, _ = logged_rig
+    per_cycle = defaultdict(lambda: defaultdict(set))
+    for f in logged_frames(folder):
+        per_cycle[f["cycle"]][f["direction"]].add(f["id"])
+    for k in range(2 * exp.samples_per_trial):
+        assert {0x201, 0x202, 0x80} <= per_cycle[k]["tx"], k
+    late = [k for k in range(2 * exp.samples_per_trial) if not {0x181, 0x182, 0x281, 0x282} <= per_cycle[k]["rx"]]
+    assert len(late) <= 0.02 * 2 * exp.samples_per_trial    # a TPDO may land in the next cycle on a busy machine
+
+
+def test_candump_export_reads_back_as_the_logged_frames(logged_rig, tmp_path):
+    _, folder, _ = logged_rig
+    path = tmp_path / "frames.log"
+    count = write_candump(trial_files(folder), path, "vcan0")
+    line = re.compile(r"^\((\d+\.\d{6})\) vcan0 ([0-9A-F]{3})#([0-9A-F]*)( [TR])?$")     # candump -L
+    parsed = [line.match(text) for text in path.read_text().splitlines()]
+    assert all(parsed) and len(parsed) == count
+    frames = logged_frames(folder)
+    assert [(int(m[2], 16), m[3].lower()) for m in parsed] == [(f["id"], f["data"]) for f in frames]
+    assert all(abs(float(m[1]) - f["timestamp"]) < 1e-6 for m, f in zip(parsed, frames))
+
+
+def test_csv_export_has_one_file_per_channel_with_every_cycle(logged_rig, tmp_path):
+    exp, folder, _ = logged_rig
+    written = write_csv(trial_files(folder), tmp_path / "csv")
+    names = {p.name for p in written}
+    assert {"joint_state.csv", "error.csv", "torque.csv", "timing.csv", "can.csv", "events.csv"} <= names
+    rows = (tmp_path / "csv" / "error.csv").read_text().splitlines()
+    assert rows[0].startswith("trial,log_time_ns,cycle,e_0,e_1,ed_0,ed_1,z_0,z_1")
+    assert len(rows) == 1 + 2 * exp.samples_per_trial
+
+
+def test_can_out_sends_the_recorded_frames_again_in_order(logged_rig):
+    _, folder, _ = logged_rig
+    channel = f"out-{uuid.uuid4().hex[:8]}"
+    with can.Bus(interface="virtual", channel=channel) as out, can.Bus(interface="virtual", channel=channel) as rx:
+        sent = resend(trial_files(folder), out, speed=100.0, direction="rx")
+        received = []
+        while (msg := rx.recv(0)) is not None:
+            received.append((msg.arbitration_id, bytes(msg.data).hex()))
+    expected = [(f["id"], f["data"]) for f in logged_frames(folder) if f["direction"] == "rx"]
+    assert sent["frames_sent"] == len(expected) and received == expected
