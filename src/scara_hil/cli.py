@@ -215,9 +215,6 @@ def cmd_bench(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    import sys as _sys
-
-    _sys.setswitchinterval(0.0005)   # hand the GIL over within a control period, not after 5 ms
     args = _parser().parse_args(argv)
     try:
         return {"simulate": cmd_simulate, "experiment": cmd_experiment, "run": cmd_run, "replay": cmd_replay,

@@ -1,7 +1,8 @@
 """One MCAP file per trial, written by a thread so that the control loop never waits on disk.
 
 The loop `put`s plain tuples (see schemas) into a bounded queue and returns at once; when the
-queue is full the record is dropped and counted, and the drop is written as an event. Each
+queue is full the record is dropped and counted, and the drop is written as an event. The
+writer drains the queue in batches and does the encoding and compression off the cycle. Each
 trial is written as `trial_NNNN.mcap.part`, flushed (chunk closed, OS buffers written) at least
 every `flush_interval`, then finished, fsynced and renamed to `trial_NNNN.mcap`: after a crash
 the .part holds everything up to its last flush (`scara-hil replay` recovers it).
@@ -11,10 +12,10 @@ from __future__ import annotations
 import json
 import logging
 import os
-import queue
 import shutil
 import threading
 import time
+from collections import deque
 from pathlib import Path
 
 from mcap.writer import CompressionType, Writer
@@ -23,7 +24,6 @@ from . import schemas
 
 log = logging.getLogger("scara_hil.log")
 PROFILE = "scara-hil"
-_STOP = object()
 
 
 class LogError(RuntimeError):
@@ -84,16 +84,22 @@ class RunLog:
 
     def __init__(self, folder: Path, samples_per_trial: int, metadata: dict[str, str],
                  attachments: dict[str, bytes] | None = None, *, queue_size: int = 65536,
-                 flush_interval: float = 0.5):
+                 flush_interval: float = 0.5, drain_interval: float = 0.05):
         self.folder, self.samples_per_trial = Path(folder), samples_per_trial
         self.metadata, self.attachments = metadata, attachments or {}
-        self.flush_interval = flush_interval
+        self.queue_size, self.flush_interval, self.drain_interval = queue_size, flush_interval, drain_interval
         self.cycle = -1
         self.dropped = 0
         self.error: str | None = None        # set by the writer thread when writing failed
         self.files: list[Path] = []
         self.messages = 0
-        self._queue: queue.Queue = queue.Queue(queue_size)
+        # A deque's append and popleft are atomic: a put takes no lock and wakes no thread. The
+        # loop wakes the writer once per cycle (end_cycle), so that it encodes while the loop
+        # sleeps, not while it computes; otherwise it drains every drain_interval.
+        self._pending: deque = deque()
+        self._drop_lock = threading.Lock()
+        self._wake = threading.Event()
+        self._stop = False
         self._thread: threading.Thread | None = None
         self._reported_drops = 0
 
@@ -113,16 +119,23 @@ class RunLog:
         if free < min_free_bytes:
             raise LogError(f"only {free >> 20} MiB free in {self.folder}; the run's logs need at least "
                            f"{min_free_bytes >> 20} MiB")
+        self._stop = False
         self._thread = threading.Thread(target=self._work, name="mcap-writer", daemon=True)
         self._thread.start()
         return self
 
     def put(self, record: tuple) -> None:
         """Hand a record to the writer; never blocks (a full queue drops and counts)."""
-        try:
-            self._queue.put_nowait(record)
-        except queue.Full:
-            self.dropped += 1
+        if len(self._pending) < self.queue_size:
+            self._pending.append(record)
+        else:
+            with self._drop_lock:
+                self.dropped += 1
+
+    def end_cycle(self, record: tuple) -> None:
+        """Put the cycle's last record and wake the writer: the loop is about to sleep."""
+        self.put(record)
+        self._wake.set()
 
     def event(self, kind: str, message: str, /, **fields) -> None:
         self.put(("event", self.cycle, time.time_ns(), kind, message, fields))
@@ -131,7 +144,8 @@ class RunLog:
         """Write what is queued, finish the open trial file (fsync, rename), stop the thread."""
         if self._thread is None:
             return
-        self._queue.put(_STOP)
+        self._stop = True
+        self._wake.set()
         self._thread.join()
         self._thread = None
         if self.dropped:
@@ -146,16 +160,13 @@ class RunLog:
     def _work(self) -> None:
         current: TrialFile | None = None
         trial = 0
+        pending = self._pending
         next_flush = time.monotonic() + self.flush_interval
         try:
             while True:
-                try:
-                    record = self._queue.get(timeout=max(0.0, next_flush - time.monotonic()))
-                except queue.Empty:
-                    record = None
-                if record is _STOP:
-                    break
-                if record is not None:
+                stopping = self._stop       # read first: what was put before close() is written
+                while pending:
+                    record = pending.popleft()
                     wanted = max(record[1], 0) // self.samples_per_trial + 1
                     if current is None or wanted > trial:
                         if current is not None:
@@ -165,19 +176,25 @@ class RunLog:
                     for topic, log_time, data in schemas.encode(record):
                         current.write(topic, log_time, data)
                         self.messages += 1
+                if stopping:
+                    break
                 if time.monotonic() >= next_flush:
                     if current is not None:
                         self._note_drops(current)
                         current.flush()
                     next_flush = time.monotonic() + self.flush_interval
+                self._wake.wait(self.drain_interval)
+                self._wake.clear()
             if current is not None:
                 self._note_drops(current)
                 current.finish()
         except OSError as exc:
             self.error = f"writing {current.part if current else self.folder} failed: {exc.strerror or exc}"
             log.error("%s", self.error)
-            while self._queue.get() is not _STOP:     # keep the loop's puts cheap until close()
-                pass
+            while not self._stop:           # keep the loop's puts cheap until close()
+                pending.clear()
+                self._wake.wait(self.drain_interval)
+                self._wake.clear()
 
     def _open_trial(self, trial: int) -> TrialFile:
         path = trial_path(self.folder, trial)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import os
 import queue
 import signal
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -33,6 +34,10 @@ from ..safety.faults import Fault
 from ..safety.limits import MissPolicy, SoftLimits, TorqueGuard
 from . import realtime
 from .timing import TrialTiming
+
+# Other threads (bus dispatch, emulator, log writer) hand the GIL back within this, not after
+# Python's default 5 ms: the loop waits at most this long for it when it wakes.
+GIL_SWITCH_INTERVAL = 0.0005
 
 
 @dataclass
@@ -86,6 +91,8 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
     bar = tqdm(total=trials, desc=f"run {experiment.controller.kind} ({device.name})", unit="trial",
                disable=not progress, leave=False)
     restore = _fault_on_sigterm()
+    switch_interval = sys.getswitchinterval()
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL)
     device.open()
     try:
         device.arm()
@@ -133,7 +140,8 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
             phases = (t_exchange - woke, t_control - t_exchange, t_checks - t_control, end - t_checks)
             missed = timing.record(woke - release, woke - woke_last, phases, release + period - end)
             if put is not None:
-                put(("timing", k, t_ns, woke - release, woke - woke_last, phases, release + period - end, missed))
+                log.end_cycle(("timing", k, t_ns, woke - release, woke - woke_last, phases, release + period - end,
+                               missed))
             slot += 1
             if pace:
                 overruns.record(missed)
@@ -160,6 +168,7 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
         result.fault = Fault("bus", str(exc))
     finally:
         restore()
+        sys.setswitchinterval(switch_interval)
         if safety.rt_gc_freeze:
             realtime.release_collector()
         bar.close()

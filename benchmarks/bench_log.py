@@ -1,0 +1,118 @@
+"""The MCAP writer's throughput, and whether logging disturbs the 400 Hz loop.
+
+    python benchmarks/bench_log.py [--seconds S] [--repeats R]
+
+1. Throughput: one run's worth of records (per cycle: the cycle, its timing and 7 CAN frames,
+   as the loop and the frame tap hand them over) written as fast as the writer thread can:
+   messages per second, bytes per message with zstd, the compression ratio. Median of R.
+2. Disturbance: paced runs over the virtual bus with the emulator, alternately with and
+   without logging, R each: median over the runs of the per-trial medians of latency p99,
+   the phases, overruns and stale cycles, and the ratios logged / unlogged.
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from scara_hil.control.controller import gains_for
+from scara_hil.experiment import load_experiment
+from scara_hil.log import FrameTap, RunLog, run_metadata, schemas
+from scara_hil.loop.run import run_trials
+from scara_hil.rig import open_rig
+
+CONFIG = Path(__file__).resolve().parents[1] / "configs" / "paper.yaml"
+FRAMES = [(0x201, 4, False), (0x202, 4, False), (0x80, 0, False), (0x181, 6, True), (0x281, 8, True),
+          (0x182, 6, True), (0x282, 8, True)]
+
+
+def records(cycles: int):
+    rng = np.random.default_rng(0)
+    pair = lambda: rng.normal(size=2)        # noqa: E731
+    for k in range(cycles):
+        t = 1_800_000_000_000_000_000 + k * 2_500_000
+        yield ("cycle", k, t, (pair(), pair(), pair(), False), (pair(), pair(), pair()),
+               (pair(), pair(), pair(), pair(), pair()), pair(), False, (0.01, rng.normal(size=10), pair()))
+        yield ("timing", k, t, 1e-4, 2.5e-3, (5e-4, 7e-6, 2e-5, 3e-6), 1.9e-3, False)
+        for can_id, size, rx in FRAMES:
+            yield ("frame", k, t, can_id, rng.bytes(size), rx, False, False)
+
+
+def throughput(experiment, cycles: int) -> dict:
+    items = list(records(cycles))
+    raw = sum(len(data) for item in items for _, _, data in schemas.encode(item))
+    with tempfile.TemporaryDirectory() as folder:
+        log = RunLog(Path(folder), experiment.samples_per_trial, _metadata(experiment), queue_size=len(items) + 1)
+        for item in items:          # queued before the writer starts: its own pace is measured
+            log.put(item)
+        started = time.perf_counter()
+        log.open(min_free_bytes=0)
+        log.close()
+        elapsed = time.perf_counter() - started
+        size = sum(p.stat().st_size for p in Path(folder).glob("*.mcap"))
+    return {"messages_per_s": log.messages / elapsed, "cycles_per_s": cycles / elapsed,
+            "bytes_per_message": size / log.messages, "compression_ratio": raw / size,
+            "messages_per_cycle": log.messages / cycles}
+
+
+def paced(experiment, seconds: int, logged: bool) -> dict:
+    exp = replace(experiment, trials=seconds)
+    with tempfile.TemporaryDirectory() as folder, open_rig(exp, "can", seconds, echo_own_frames=logged) as (device, _):
+        log = None
+        if logged:
+            log = RunLog(Path(folder), exp.samples_per_trial, _metadata(exp, device.input_delay)).open()
+            device.record_frames(FrameTap(log))
+        try:
+            result = run_trials(exp, device, seconds, log=log)
+        finally:
+            if log:
+                log.close()
+    trials = result.trials[1:] or result.trials          # the first trial includes warm-up
+    med = lambda f: statistics.median(f(t) for t in trials)    # noqa: E731
+    return {"latency_p99_us": med(lambda t: t.timing["latency_us"]["p99"]),
+            "exchange_us": med(lambda t: t.timing["phases_us"]["exchange"]["p50"]),
+            "control_us": med(lambda t: t.timing["phases_us"]["control"]["p50"]),
+            "log_us": med(lambda t: t.timing["phases_us"]["log"]["p50"]),
+            "overruns": sum(t.overruns for t in result.trials), "stale": sum(t.stale_cycles for t in result.trials),
+            "cycles": result.cycles, "fault": result.stopped_by, "dropped": log.dropped if log else 0}
+
+
+def _metadata(experiment, input_delay: int = 1) -> dict:
+    return run_metadata(experiment, "bench", "bench", gains_for(experiment, input_delay))
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=int, default=20, help="length of each paced run")
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    paper = load_experiment(CONFIG)
+    rates = [throughput(paper, 4000) for _ in range(args.repeats)]
+    best = {k: statistics.median(r[k] for r in rates) for k in rates[0]}
+    cycle_rate = best["cycles_per_s"] * paper.sample_period
+    print(f"writer: {best['messages_per_s']:,.0f} messages/s ({best['messages_per_cycle']:.0f} per cycle: "
+          f"{best['cycles_per_s']:,.0f} cycles/s = {cycle_rate:.1f}× the 400 Hz loop), "
+          f"{best['bytes_per_message']:.1f} bytes/message with zstd (compression {best['compression_ratio']:.1f}×); "
+          f"median of {args.repeats}")
+    runs = {True: [], False: []}
+    for _ in range(args.repeats):
+        for logged in (False, True):
+            runs[logged].append(paced(paper, args.seconds, logged))
+    print(f"paced {args.seconds} s at 400 Hz over the virtual bus with the emulator, {args.repeats} runs each "
+          f"(medians over runs of per-trial medians):")
+    print(f"  {'':16s}{'no log':>10s}{'logged':>10s}{'ratio':>8s}")
+    for key in ("latency_p99_us", "exchange_us", "control_us", "log_us", "overruns", "stale"):
+        a = statistics.median(r[key] for r in runs[False])
+        b = statistics.median(r[key] for r in runs[True])
+        print(f"  {key:16s}{a:10.1f}{b:10.1f}{(b / a if a else float('nan')):8.2f}")
+    faults = [r["fault"] for rs in runs.values() for r in rs if r["fault"]]
+    print(f"  faults: {faults or 'none'}; records dropped: {sum(r['dropped'] for r in runs[True])}")
+
+
+if __name__ == "__main__":
+    main()
