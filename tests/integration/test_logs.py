@@ -1,16 +1,19 @@
 """The logs of a run over the virtual bus: they reproduce the run's summary, hold the frames that
 crossed the wire, and can be exported and sent again."""
 import re
+import subprocess
+import sys
 import uuid
 from collections import defaultdict
 from dataclasses import replace
 
 import can
+import numpy as np
 import pytest
 
 from firmware_sim import ArmEmulator
 from scara_hil.analysis.replay import replay
-from scara_hil.analysis.summary import read_summary
+from scara_hil.analysis.summary import read_summary, trial_rows
 from scara_hil.control.controller import gains_for
 from scara_hil.device.can_device import CanDevice
 from scara_hil.log import FrameTap, RunLog, read_trial, run_metadata, trial_files
@@ -18,6 +21,8 @@ from scara_hil.log.export import write_candump, write_csv
 from scara_hil.log.resend import resend
 from scara_hil.loop.report import run_and_report
 from scara_hil.loop.run import run_trials
+from scara_hil.sim import simulate
+from tests.conftest import PAPER
 
 SUMMARY_KEYS = ("rms_error_rad", "max_error_rad", "max_abs_z", "peak_torque_nm", "saturated_samples",
                 "overruns", "stale_cycles", "timing")
@@ -143,3 +148,47 @@ def test_can_out_sends_the_recorded_frames_again_in_order(logged_rig):
             received.append((msg.arbitration_id, bytes(msg.data).hex()))
     expected = [(f["id"], f["data"]) for f in logged_frames(folder) if f["direction"] == "rx"]
     assert sent["frames_sent"] == len(expected) and received == expected
+
+
+def test_simulate_a_direct_run_and_its_replay_agree(paper, tmp_path):
+    """Three paths to the same figures: the compiled simulation, the loop through the direct
+    device (logged), and the replay of those logs."""
+    exp = replace(paper, trials=3)
+    simulated = trial_rows(simulate(exp, record=False).metrics)
+    run = run_and_report(exp, tmp_path, rig="direct", pace=False)
+    replayed = replay(tmp_path).summary
+    for sim, ran, again in zip(simulated, run["trials"], replayed["trials"], strict=True):
+        for key in ("rms_error_rad", "max_error_rad", "max_abs_z", "peak_torque_nm"):
+            np.testing.assert_allclose(ran[key], sim[key], rtol=1e-9, err_msg=key)
+            assert again[key] == ran[key]
+
+
+def cli(*args):
+    return subprocess.run([sys.executable, "-m", "scara_hil.cli", *map(str, args)], capture_output=True,
+                          text=True, timeout=120)
+
+
+def test_compare_sets_two_runs_side_by_side(paced_run, tmp_path):
+    out, _ = paced_run
+    result = cli("replay", "--no-progress", "--compare", out, out, "--report", tmp_path)
+    assert result.returncode == 0, result.stderr
+    rms_rows = [line for line in result.stdout.splitlines() if line.startswith("last trial RMS")]
+    assert len(rms_rows) == 2 and all(line.rstrip().endswith("1.00") for line in rms_rows)
+    assert (tmp_path / "compare_rms_by_trial.png").stat().st_size > 10_000
+
+
+def test_replay_report_writes_the_summary_and_plots(paced_run, tmp_path):
+    out, _ = paced_run
+    result = cli("replay", "--no-progress", out, "--report", tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert "convergence: RMS error fell" in result.stdout
+    assert read_summary(tmp_path / "summary.json")["trials"] == replay(out).summary["trials"]
+    for name in ("trial_001.png", "trial_003.png", "rms_by_trial.png", "max_z_by_trial.png", "timing_by_trial.png"):
+        assert (tmp_path / name).stat().st_size > 10_000, name
+
+
+def test_an_unwritable_run_folder_is_refused_before_the_drives_move(tmp_path):
+    (tmp_path / "taken").write_text("a file where the run folder should go")
+    result = cli("run", PAPER, "--trials", "1", "--no-progress", "--out", tmp_path / "taken")
+    assert result.returncode == 2 and "cannot write the run's logs" in result.stderr, result.stderr
+    assert "Traceback" not in result.stderr

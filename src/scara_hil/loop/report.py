@@ -17,7 +17,7 @@ from ..analysis import plots
 from ..analysis.summary import make_summary, trial_rows, write_summary
 from ..control.controller import gains_for
 from ..experiment import Experiment
-from ..log import FrameTap, RunLog, run_metadata
+from ..log import FrameTap, LogError, RunLog, run_metadata
 from ..rig import open_rig
 from ..sim import simulate
 from .run import TrialRecord, run_trials
@@ -40,7 +40,7 @@ def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace:
             run_log = stack.enter_context(RunLog(out, experiment.samples_per_trial, metadata,
                                                  {config.name: config.read_bytes()}))
             device.record_frames(FrameTap(run_log))
-        rows_file = stack.enter_context(open(_fresh(out / TRIAL_ROWS), "w"))
+        rows_file = stack.enter_context(_rows_file(out / TRIAL_ROWS))
 
         def keep_row(record: TrialRecord) -> None:
             rows_file.write(json.dumps(_trial_line(record)) + "\n")
@@ -82,9 +82,12 @@ def _trial_line(record: TrialRecord) -> dict:
                        if k not in ("frames_sent", "frames_received", "stale_cycles", "rss_kib") and v}}}
 
 
-def _fresh(path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    return path
+def _rows_file(path: Path):
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        return open(path, "w")
+    except OSError as exc:
+        raise LogError(f"cannot write the run's figures in {path.parent}: {exc.strerror or exc}") from None
 
 
 def _rig_name(experiment: Experiment, rig: str) -> str:
