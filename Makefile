@@ -1,5 +1,6 @@
 # Two commands do all the set-up on a fresh machine:
-#   make demo   the paper's experiment through the emulated CAN drives (logs/run/), then every
+#   make demo   the paper's experiment through the emulated CAN drives (logs/run/: MCAP trial
+#               logs, summary.json, the replayed report), then every
 #               run of the paper in simulation with figures 4-7 and a report (logs/paper/)
 #   make test   runs the test suite
 PYTHON ?= python3
@@ -16,6 +17,7 @@ $(STAMP): pyproject.toml
 .PHONY: demo test bench clean
 demo: $(STAMP)
 	$(BIN)/scara-hil run configs/paper.yaml --out logs/run/learning
+	$(BIN)/scara-hil replay logs/run/learning --report logs/run/learning/replay --no-progress
 	$(BIN)/scara-hil experiment configs/paper.yaml --out logs/paper
 
 test: $(STAMP)
