@@ -11,7 +11,7 @@ STAMP  := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[test]'
+	$(BIN)/pip install --quiet -e '.[test,vcan]'
 	touch $(STAMP)
 
 .PHONY: demo test bench clean
@@ -20,8 +20,12 @@ demo: $(STAMP)
 	$(BIN)/scara-hil replay logs/run/learning --report logs/run/learning/replay --no-progress
 	$(BIN)/scara-hil experiment configs/paper.yaml --out logs/paper
 
+# The vcan stage (tests/vcan/ on kernel SocketCAN, natively or in a micro-VM) runs where the
+# machine allows it; VCAN_STAGE=required (CI) makes "cannot run here" a failure.
+VCAN_STAGE ?= if-possible
 test: $(STAMP)
 	$(BIN)/python -m pytest
+	.ci/vcan-stage $(if $(filter required,$(VCAN_STAGE)),,--if-possible)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_simulate.py

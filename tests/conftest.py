@@ -1,4 +1,5 @@
 """Shared fixtures: the paper's configuration and helpers to write variants of it."""
+import os
 from pathlib import Path
 
 import pytest
@@ -8,6 +9,8 @@ from scara_hil.experiment import load_experiment
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "configs" / "paper.yaml"
+# tests/vcan/ needs a kernel SocketCAN interface: .ci/vcan-stage sets SCARA_HIL_VCAN and runs it.
+collect_ignore = [] if os.environ.get("SCARA_HIL_VCAN") else ["vcan"]
 
 
 @pytest.fixture(scope="session")

@@ -43,6 +43,10 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", type=Path, help="the run's folder (trial_NNNN.mcap, summary.json); "
                                                "default: logs/RUN_ID, RUN_ID = UTC time and controller")
     run.add_argument("--no-log", action="store_true", help="no MCAP trial logs (summary.json only)")
+    run.add_argument("--dry-run", action="store_true", help="start-up to Operation Enabled, 1 s at zero "
+                                                           "torque, and back to disabled; no trials")
+    run.add_argument("--override-doctor", action="store_true", help="arm a rig even when `scara-hil doctor` "
+                                                                    "fails (said in the output and summary.json)")
     run.add_argument("--no-progress", action="store_true")
 
     rep = commands.add_parser("replay", help="a run's figures from its trial logs; export them; "
@@ -60,6 +64,10 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--direction", choices=("all", "rx", "tx"), default="all",
                      help="--can-out: all frames, those the host received (rx) or sent (tx)")
     rep.add_argument("--no-progress", action="store_true")
+
+    doc = commands.add_parser("doctor", help="is the rig ready to arm? interface, drives, heartbeats, limits, "
+                                             "real-time set-up, each explained")
+    doc.add_argument("config", type=Path)
 
     bench = commands.add_parser("bench", help="the loop's timing, the highest sustained rate, and the "
                                               "controller and CAN path costs")
@@ -82,7 +90,7 @@ def _load(args):
     from .experiment import load_experiment
 
     experiment = load_experiment(args.config)
-    if args.trials is not None:
+    if getattr(args, "trials", None) is not None:
         if args.trials < 1:
             raise ConfigError(str(args.config), "trials", f"--trials must be at least 1, got {args.trials}")
         experiment = replace(experiment, trials=args.trials)
@@ -120,9 +128,28 @@ def cmd_run(args) -> int:
     from .loop.report import run_and_report
 
     experiment = _load(args).with_controller(args.controller, args.lam)
+    doctor = None
+    if args.rig == "can" and experiment.bus.interface != "virtual":
+        from .doctor import diagnose
+        checks = diagnose(experiment)
+        failed = [c for c in checks if not c.ok]
+        doctor = {"passed": not failed, "overridden": bool(failed and args.override_doctor),
+                  "checks": [c.__dict__ for c in checks]}
+        if failed:
+            print("scara-hil doctor:\n" + "\n".join(c.line() for c in checks), file=sys.stderr)
+            if not args.override_doctor:
+                print("scara-hil: not arming: the rig failed its checks (--override-doctor to arm anyway)",
+                      file=sys.stderr)
+                return 4
+            print("scara-hil: WARNING: arming although doctor failed (--override-doctor)", file=sys.stderr)
+    if args.dry_run:
+        from .doctor import dry_run
+        changes = dry_run(experiment)
+        print("dry run: start-up, Operation Enabled at zero torque for 1 s, disabled:\n  " + "\n  ".join(changes))
+        return 0
     out = args.out or Path("logs") / f"{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}-{experiment.controller.kind}"
     summary = run_and_report(experiment, out, rig=args.rig, pace=not args.no_pacing,
-                             progress=not args.no_progress, log=not args.no_log)
+                             progress=not args.no_progress, log=not args.no_log, doctor=doctor)
     trials = summary["trials"]
     if trials:
         last, ref = trials[-1], summary["simulation_reference"]
@@ -188,6 +215,18 @@ def cmd_replay(args) -> int:
     return 0
 
 
+def cmd_doctor(args) -> int:
+    from .doctor import diagnose
+
+    experiment = _load(args)
+    checks = diagnose(experiment)
+    print(f"scara-hil doctor {args.config} ({experiment.bus.interface}:{experiment.bus.channel}):")
+    print("\n".join(c.line() for c in checks))
+    failed = [c for c in checks if not c.ok]
+    print(f"{len(failed)} of {len(checks)} checks failed: not ready to arm" if failed else "ready to arm")
+    return 4 if failed else 0
+
+
 def cmd_bench(args) -> int:
     import json
 
@@ -218,7 +257,7 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         return {"simulate": cmd_simulate, "experiment": cmd_experiment, "run": cmd_run, "replay": cmd_replay,
-                "bench": cmd_bench}[args.command](args)
+                "doctor": cmd_doctor, "bench": cmd_bench}[args.command](args)
     except ConfigError as exc:
         print(f"scara-hil: configuration refused: {exc}", file=sys.stderr)
         return 2

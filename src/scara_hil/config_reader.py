@@ -21,7 +21,9 @@ class ConfigError(ValueError):
         super().__init__(f"{source}: {key}: {message}" if key else f"{source}: {message}")
 
 
-def load_yaml(path: str | Path) -> "Section":
+def load_yaml(path: str | Path, _depth: int = 0) -> "Section":
+    """A configuration file; `extends: OTHER.yaml` takes OTHER (relative to this file) as the
+    base and overrides it key by key."""
     path = Path(path)
     try:
         text = path.read_text()
@@ -33,7 +35,36 @@ def load_yaml(path: str | Path) -> "Section":
         raise ConfigError(str(path), "", f"not valid YAML: {exc}") from None
     if not isinstance(data, dict):
         raise ConfigError(str(path), "", "the top level must be a mapping")
+    if "extends" in data:
+        base = data.pop("extends")
+        if not isinstance(base, str):
+            raise ConfigError(str(path), "extends", "must name a configuration file")
+        if _depth > 8:
+            raise ConfigError(str(path), "extends", "more than 8 levels (a cycle?)")
+        data = _merged(load_yaml(path.parent / base, _depth + 1)._data, data)
     return Section(data, str(path), "")
+
+
+def config_files(path: str | Path) -> list[Path]:
+    """The file and every file it `extends`, in that order (to keep beside a run's logs)."""
+    files = [Path(path)]
+    while len(files) < 10:
+        try:
+            base = (yaml.safe_load(files[-1].read_text()) or {}).get("extends")
+        except (OSError, yaml.YAMLError, AttributeError):
+            break
+        if not isinstance(base, str):
+            break
+        files.append(files[-1].parent / base)
+    return files
+
+
+def _merged(base: dict, override: dict) -> dict:
+    """`override` on top of `base`: mappings merge key by key, anything else replaces."""
+    out = dict(base)
+    for key, value in override.items():
+        out[key] = _merged(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
 
 
 class Section:

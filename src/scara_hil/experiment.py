@@ -90,6 +90,7 @@ class SafetySpec:
     host_heartbeat_timeout: float  # s: a drive stops when the host heartbeat is this late
     host_node_id: int            # the host's node id for that heartbeat
     drive_sync_timeout: float    # s without SYNC or RPDO while enabled: the drive aborts (0x6007)
+    max_error_frames: int        # SocketCAN error frames tolerated (0: count only); bus-off is a fault
     rt_priority: int             # SCHED_FIFO priority (0: none)
     rt_cpu: int | None           # CPU to pin the loop to
     rt_lock_memory: bool         # mlockall
@@ -219,6 +220,7 @@ def _read_safety(section: Section) -> SafetySpec:
         host_heartbeat_timeout=section.number("host_heartbeat_timeout", 0.06, positive=True),
         host_node_id=section.integer("host_node_id", 0x7F, minimum=1),
         drive_sync_timeout=section.number("drive_sync_timeout", 0.02, positive=True),
+        max_error_frames=section.integer("max_error_frames", 0, minimum=0),
         rt_priority=rt.integer("priority", 0, minimum=0),
         rt_cpu=rt.integer("cpu", None, minimum=0) if rt.has("cpu") else None,
         rt_lock_memory=rt.boolean("lock_memory", False),

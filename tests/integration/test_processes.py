@@ -57,5 +57,23 @@ def test_run_against_the_emulator_in_another_process(bus_config, tmp_path):
 
 def test_no_drives_on_the_bus_is_a_clear_error(bus_config, tmp_path):
     proc = run_host(bus_config, tmp_path / "none")
-    assert proc.returncode == 3
-    assert "never booted" in proc.stderr and "Traceback" not in proc.stderr
+    assert proc.returncode == 4                       # doctor, before arming
+    assert "[FAIL] drives" in proc.stderr and "never booted" in proc.stderr and "not arming" in proc.stderr
+    assert "Traceback" not in proc.stderr and not (tmp_path / "none").exists()
+
+
+def test_doctor_explains_a_ready_rig_and_a_dry_run_goes_up_and_back(bus_config, tmp_path):
+    emulator = start_emulator(bus_config)
+    try:
+        doctor = subprocess.run([sys.executable, "-m", "scara_hil.cli", "doctor", str(bus_config)],
+                                capture_output=True, text=True, timeout=60)
+        dry = subprocess.run([sys.executable, "-m", "scara_hil.cli", "run", str(bus_config), "--dry-run"],
+                             capture_output=True, text=True, timeout=60)
+    finally:
+        emulator.send_signal(signal.SIGTERM)
+        emulator.wait(10)
+    assert doctor.returncode == 0, doctor.stdout + doctor.stderr
+    for check in ("[ok] drives", "[ok] heartbeats", "[ok] torque limits", "ready to arm"):
+        assert check in doctor.stdout, doctor.stdout
+    assert dry.returncode == 0, dry.stderr
+    assert "unknown -> operation enabled" in dry.stdout

@@ -264,3 +264,64 @@ def test_recovery_resets_the_fault_and_holds_the_position_without_a_torque_jump(
     print(f"\nrecovery: first torque {figures['first_torque'].round(2).tolist()} N·m, largest step "
           f"{figures['max_step'].round(2).tolist()} N·m, drift {figures['max_drift'].round(4).tolist()} rad")
     dev.disarm()
+
+
+class FullTxQueue:
+    """The host bus's send refusing `refusals` frames with ENOBUFS, as a full SocketCAN queue does."""
+    def __init__(self, bus, refusals):
+        self.send, self.refusals, self.bus = bus.send, refusals, bus
+        bus.send = self
+
+    def __call__(self, msg, timeout=None):
+        if self.refusals > 0:
+            self.refusals -= 1
+            import errno
+            raise can.CanOperationError("Failed to transmit: No buffer space available", errno.ENOBUFS)
+        self.send(msg, timeout)
+
+
+def test_a_full_tx_queue_is_retried_and_a_lost_cycle_sends_no_sync(bench):
+    exp, emu, dev, sniffer = bench()
+    dev.open()
+    dev.arm()
+    try:
+        for _ in range(5):
+            dev.exchange(np.zeros(2))
+        syncs = emu.syncs
+        FullTxQueue(dev.bus, 3)                 # brief: retried within the cycle
+        assert not dev.exchange(np.zeros(2)).stale
+        assert emu.syncs == syncs + 1 and dev.counters()["tx_queue_full"] == 3
+        FullTxQueue(dev.bus, 10**6)            # stays full: the cycle's commands cannot go out
+        state = dev.exchange(np.array([5.0, 1.0]))
+        assert state.stale and dev.counters()["tx_lost_cycles"] == 1
+        dev.bus.send = dev.bus.send.send
+        assert emu.syncs == syncs + 1           # no SYNC went out: no drive applied a stale target
+        assert not dev.exchange(np.zeros(2)).stale and emu.syncs == syncs + 2
+    finally:
+        dev.disarm()
+        dev.close()
+
+
+def test_error_frames_are_events_and_bus_off_is_a_fault(bench):
+    exp, emu, dev, _ = bench()
+    other = can.Bus(interface="virtual", channel=exp.bus.channel)
+    try:
+        class BusOffAt:
+            def __init__(self, inner):
+                self.inner = inner
+
+            def step(self, k, *args):
+                if k == 100:
+                    other.send(can.Message(arbitration_id=0x004, data=[0, 0x20, 0, 0, 0, 0, 0, 0], is_error_frame=True))
+                if k == 200:
+                    other.send(can.Message(arbitration_id=0x040, data=bytes(8), is_error_frame=True))
+                return self.inner.step(k, *args)
+        controller = BusOffAt(Controller(exp, input_delay=1))
+        result = run_trials(exp, dev, 3, pace=False, controller=controller)
+    finally:
+        other.shutdown()
+    assert result.fault is not None and result.fault.kind == "bus" and "bus-off" in result.fault.reason
+    assert 200 <= result.cycles <= 205
+    described = [e["description"] for e in dev.events if "bus_error" in e]
+    assert described[0] == "bus error: controller problem (tx error passive)" and "bus-off" in described[1]
+    assert all(d.applied_torque == 0 and d.state is State.SWITCH_ON_DISABLED for d in emu.drives)

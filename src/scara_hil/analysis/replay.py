@@ -170,4 +170,4 @@ def _recovery_note(log: TrialLog) -> str:
     frames = len(log.messages.get("/can", []))
     why = f" ({log.damage})" if log.damage else ""
     return (f"{log.path.name}: recovered {log.cycles} cycles and {frames} CAN frames from an unfinished file{why}; "
-            f"what came after its last flush (at most the flush interval, 1 s) is lost")
+            f"what came after its last flush (at most {log.metadata.get('flush_interval_s', '0.5')} s) is lost")

@@ -3,10 +3,12 @@ TPDOs (statusword, position, velocity, torque), decoded with precompiled layouts
 
 TPDOs are collected by canopen's dispatch thread into per-drive slots; the control thread
 waits for all of them, up to the feedback timeout. Missing, late, short or out-of-range
-feedback makes the cycle stale and is counted, never raised.
+feedback makes the cycle stale and is counted, never raised. A full tx queue (ENOBUFS) is
+retried briefly; if a command still cannot go out, no SYNC is sent and the cycle is stale.
 """
 from __future__ import annotations
 
+import errno
 import threading
 import time
 from dataclasses import dataclass, field
@@ -20,6 +22,7 @@ from ..drive.cia402 import State
 from .drive_client import DriveClient
 
 SYNC_ID = 0x80
+TX_RETRY_S = 0.0005     # how long a full tx queue may hold a cycle's commands back
 
 
 @dataclass
@@ -31,6 +34,8 @@ class Counters:
     malformed_frames: int = 0
     late_frames: int = 0
     unknown_frames: int = 0
+    tx_queue_full: int = 0        # sends refused by a full tx queue (ENOBUFS), each retried
+    tx_lost_cycles: int = 0       # cycles whose commands could not be sent: no SYNC, a stale cycle
 
     def as_dict(self) -> dict:
         return dict(self.__dict__)
@@ -96,17 +101,37 @@ class CyclicExchange:
                 values.clear()
             self._done.clear()
             self._waiting = True
-        for (cob, layout), torque, word in zip(self._rpdos, torque_wire, words):
-            self.bus.send(can.Message(arbitration_id=cob, data=layout.pack(word, torque),
-                                      is_extended_id=False))
-        self.bus.send(self._sync)
+        commands = [can.Message(arbitration_id=cob, data=layout.pack(word, torque), is_extended_id=False)
+                    for (cob, layout), torque, word in zip(self._rpdos, torque_wire, words)]
+        # Every drive's command, or no SYNC: a drive must not apply a stale target as if current.
+        sent = all(self._send(msg) for msg in commands) and self._send(self._sync)
         sent_at = time.time()
-        self.counters.frames_sent += len(self._rpdos) + 1
-        complete = self._done.wait(self.timeout)
+        if sent:
+            self.counters.frames_sent += len(self._rpdos) + 1
+            complete = self._done.wait(self.timeout)
+        else:
+            self.counters.tx_lost_cycles += 1
+            complete = False
         with self._lock:
             self._waiting = False
             values = [dict(v) for v in self._values]
         return self._decode(values, complete, sent_at)
+
+    def _send(self, msg: can.Message) -> bool:
+        """Send, retrying while the tx queue is full (ENOBUFS) for up to TX_RETRY_S; False if it
+        stays full. Any other bus error is raised."""
+        deadline = time.perf_counter() + TX_RETRY_S
+        while True:
+            try:
+                self.bus.send(msg)
+                return True
+            except can.CanOperationError as exc:
+                if exc.error_code != errno.ENOBUFS and "buffer full" not in str(exc):
+                    raise
+                self.counters.tx_queue_full += 1
+                if time.perf_counter() > deadline:
+                    return False
+                time.sleep(TX_RETRY_S / 10)
 
     def _decode(self, values, complete, sent_at) -> Feedback:
         n = len(self.drives)

@@ -8,6 +8,7 @@ import can
 import canopen
 import numpy as np
 
+from ..can.bus_errors import BusErrorMonitor
 from ..can.cyclic import CyclicExchange, any_fault
 from ..can.drive_client import DriveClient, DriveError
 from ..drive import cia402
@@ -27,7 +28,7 @@ class _UnknownFrames(can.Listener):
         self.known, self.count = known, 0
 
     def on_message_received(self, msg: can.Message) -> None:
-        if msg.is_rx and (msg.is_error_frame or msg.arbitration_id not in self.known):
+        if msg.is_rx and not msg.is_error_frame and msg.arbitration_id not in self.known:
             self.count += 1
 
 
@@ -46,10 +47,12 @@ class CanDevice(Device):
         known = {0x80} | {base + n for n in self.spec.nodes for base in (0x80, 0x180, 0x280, 0x380, 0x480,
                                                                            0x580, 0x700)}
         self._unknown = _UnknownFrames(known)
-        self.network.notifier = can.Notifier(bus, self.network.listeners + [self._unknown], 0.1)
+        self.bus_errors = BusErrorMonitor(plant.safety.max_error_frames)
+        self.network.notifier = can.Notifier(bus, self.network.listeners + [self._unknown, self.bus_errors], 0.1)
         self.exchange_path: CyclicExchange | None = None
         self._heartbeat = None
-        self.events: list[dict] = []          # EMCY and other drive events, in order
+        self.events: list[dict] = []          # EMCY and CiA 402 state changes, in order
+        self._states: list = [None] * len(self.drives)
         self.identities: list[dict] = []
         self.last_state = JointState(np.zeros(2), np.zeros(2), np.zeros(2), 0.0, True)
         self.armed = False
@@ -87,10 +90,12 @@ class CanDevice(Device):
     def exchange(self, tau: np.ndarray) -> JointState:
         wire = [max(-INT16, min(INT16, d.scaling.torque_to_wire(t))) for d, t in zip(self.drives, tau)]
         fb = self.exchange_path.cycle(wire, cia402.ENABLE_OPERATION if self.armed else cia402.SHUTDOWN)
+        if not fb.stale and fb.states != self._states:
+            self._note_state_changes(fb.states, fb.timestamp)
         if any_fault(fb.states):
             self.check_emergencies()
             faulted = [d.name() for d, s in zip(self.drives, fb.states) if s in (cia402.State.FAULT,)]
-            codes = [f"{e['emcy']} ({e['description']})" for e in self.events]
+            codes = [f"{e['emcy']} ({e['description']})" for e in self.events if "emcy" in e]
             raise DeviceFault(f"drive fault on {', '.join(faulted) or 'a drive'}"
                               + (f"; EMCY {', '.join(codes)}" if codes else ""))
         if self.armed and not fb.stale:
@@ -153,15 +158,28 @@ class CanDevice(Device):
                 log.warning("%s", exc)
 
     def check(self) -> None:
-        """Drive heartbeats must keep coming; EMCY frames become events (faults come with the
-        statusword's fault bit, in exchange)."""
+        """Drive heartbeats must keep coming; EMCY and error frames become events (drive faults
+        come with the statusword's fault bit, in exchange; bus-off is a fault here)."""
         self.check_emergencies()
+        if self.bus_errors.count:
+            self.events.extend(self.bus_errors.take_events())
+            self.bus_errors.check()
         now = time.time()
         timeout = self.plant.safety.heartbeat_timeout
         for drive in self.drives:
             if timeout and drive.last_heartbeat is not None and now - drive.last_heartbeat > timeout:
                 raise Fault("heartbeat", f"{drive.name()}: no heartbeat for {now - drive.last_heartbeat:.3f} s "
                                          f"(timeout {timeout:g} s)")
+
+    def _note_state_changes(self, states: list, timestamp: float) -> None:
+        """CiA 402 state changes seen in the statuswords, as events (for the log and summary)."""
+        for drive, before, after in zip(self.drives, self._states, states):
+            if before is not after:
+                self.events.append({"t": timestamp, "node": drive.node_id, "state": after.value if after else None,
+                                    "was": before.value if before else None,
+                                    "description": f"{drive.name()}: {before.value if before else 'unknown'} -> "
+                                                   f"{after.value if after else 'unknown'}"})
+        self._states = list(states)
 
     def check_emergencies(self) -> None:
         for drive in self.drives:
@@ -178,4 +196,5 @@ class CanDevice(Device):
     def counters(self) -> dict:
         out = self.exchange_path.counters.as_dict() if self.exchange_path else {}
         out["unknown_frames"] = self._unknown.count
+        out["error_frames"] = self.bus_errors.count
         return out

@@ -91,7 +91,7 @@ class RunLog:
         self.cycle = -1
         self.dropped = 0
         self.error: str | None = None        # set by the writer thread when writing failed
-        self.files: list[Path] = []
+        self.trials = 0                      # trial files opened (no per-trial state is kept)
         self.messages = 0
         # A deque's append and popleft are atomic: a put takes no lock and wakes no thread. The
         # loop wakes the writer once per cycle (end_cycle), so that it encodes while the loop
@@ -198,8 +198,9 @@ class RunLog:
 
     def _open_trial(self, trial: int) -> TrialFile:
         path = trial_path(self.folder, trial)
-        self.files.append(path)
-        return TrialFile(path, {**self.metadata, "trial": str(trial)}, self.attachments)
+        self.trials += 1
+        return TrialFile(path, {**self.metadata, "trial": str(trial), "flush_interval_s": repr(self.flush_interval)},
+                         self.attachments)
 
     def _note_drops(self, current: TrialFile) -> None:
         if self.dropped > self._reported_drops:

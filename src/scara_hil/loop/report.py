@@ -15,6 +15,7 @@ import numpy as np
 
 from ..analysis import plots
 from ..analysis.summary import make_summary, trial_rows, write_summary
+from ..config_reader import config_files
 from ..control.controller import gains_for
 from ..experiment import Experiment
 from ..log import FrameTap, LogError, RunLog, run_metadata
@@ -26,7 +27,7 @@ TRIAL_ROWS = "trials.jsonl"
 
 
 def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace: bool = True,
-                   progress: bool = False, log: bool = True) -> dict:
+                   progress: bool = False, log: bool = True, doctor: dict | None = None) -> dict:
     spec = experiment.controller
     out = Path(out)
     started = time.perf_counter()
@@ -36,10 +37,11 @@ def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace:
         run_log = None
         if log:
             metadata = run_metadata(experiment, out.name, rig_name, gains_for(experiment, device.input_delay))
-            config = Path(experiment.source)
-            run_log = stack.enter_context(RunLog(out, experiment.samples_per_trial, metadata,
-                                                 {config.name: config.read_bytes()}))
+            configs = {path.name: path.read_bytes() for path in config_files(experiment.source)}
+            run_log = stack.enter_context(RunLog(out, experiment.samples_per_trial, metadata, configs))
             device.record_frames(FrameTap(run_log))
+            if doctor and doctor["overridden"]:
+                run_log.event("doctor_overridden", "armed although doctor failed", **doctor)
         rows_file = stack.enter_context(_rows_file(out / TRIAL_ROWS))
 
         def keep_row(record: TrialRecord) -> None:
@@ -57,8 +59,8 @@ def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace:
                            wall_time_s=elapsed, robot_time_s=len(metrics) * experiment.trajectory.period,
                            paced=pace, stopped_by=result.stopped_by, realtime=result.realtime,
                            cycles=result.cycles, events=events,
-                           drives=[{k: hex(v) for k, v in ident.items()} for ident in identities],
-                           logs={"files": [p.name for p in run_log.files], "messages": run_log.messages,
+                           drives=[{k: hex(v) for k, v in ident.items()} for ident in identities], doctor=doctor,
+                           logs={"trial_files": run_log.trials, "messages": run_log.messages,
                                  "dropped_records": run_log.dropped, "error": run_log.error} if run_log else None)
     for row, line in zip(summary["trials"], lines):
         row.update(line["figures"])

@@ -189,7 +189,9 @@ def _log_new_events(log: RunLog, device: Device, seen: int) -> int:
     """Drive events (EMCY) the device collected since `seen`, into the log."""
     events = getattr(device, "events", ())
     for event in events[seen:]:
-        log.event("emcy" if "emcy" in event else "drive", event.get("description", ""), **event)
+        kind = ("emcy" if "emcy" in event else "drive_state" if "state" in event
+                else "bus_error" if "bus_error" in event else "drive")
+        log.event(kind, event.get("description", ""), **event)
     return len(events)
 
 

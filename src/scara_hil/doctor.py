@@ -1,0 +1,162 @@
+"""`scara-hil doctor`: is this rig ready to arm? Each check says what it found in plain words.
+
+The interface (exists, up, bitrate, controller state, tx queue), the drives (boot, identity,
+configuration by SDO with read-back, heartbeats), the limits the drives will enforce against
+the configuration's, and the real-time set-up. `scara-hil run` runs it before arming a rig.
+"""
+from __future__ import annotations
+
+import json
+import subprocess
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import can
+
+from .can.drive_client import DriveError
+from .experiment import Experiment
+from .loop import realtime
+
+MIN_TXQUEUELEN = 100       # frames: a few cycles' worth of RPDOs and SYNCs, with room for SDO
+
+
+@dataclass
+class Check:
+    name: str
+    ok: bool
+    detail: str
+
+    def line(self) -> str:
+        return f"  [{'ok' if self.ok else 'FAIL'}] {self.name}: {self.detail}"
+
+
+def diagnose(experiment: Experiment) -> list[Check]:
+    spec = experiment.bus
+    checks = interface_checks(spec.interface, spec.channel, spec.bitrate)
+    if all(c.ok for c in checks):
+        checks += drive_checks(experiment)
+    safety = experiment.safety
+    granted = realtime.setup(safety.rt_priority, safety.rt_cpu, safety.rt_lock_memory)
+    refused = {k: v.get("why", "") for k, v in granted.items() if not v["granted"]}
+    checks.append(Check("real-time set-up", not refused,
+                        "none asked" if not granted else
+                        f"refused: {refused} (run as root or raise RLIMIT_RTPRIO / RLIMIT_MEMLOCK)" if refused else
+                        f"granted: {', '.join(granted)}"))
+    return checks
+
+
+def interface_checks(interface: str, channel: str, bitrate: int) -> list[Check]:
+    if interface != "socketcan":
+        return [Check("interface", True, f"{interface}:{channel} (no kernel interface to inspect)")]
+    sys_path = Path("/sys/class/net") / channel
+    if not sys_path.exists():
+        return [Check("interface", False, f"{channel} does not exist. For a USB or PCIe adapter, is it plugged "
+                                          f"in and its driver loaded (ip link)? For a test bus: "
+                                          f"ip link add dev {channel} type vcan")]
+    flags = int((sys_path / "flags").read_text(), 16)
+    checks = [Check("interface up", bool(flags & 1),
+                    "up" if flags & 1 else f"{channel} is down: ip link set {channel} up (after setting its bitrate)")]
+    info = _link_details(channel)
+    kind = info.get("linkinfo", {}).get("info_kind", "?")
+    data = info.get("linkinfo", {}).get("info_data", {})
+    if kind == "vcan":
+        checks.append(Check("bitrate and state", True, "virtual CAN (vcan): no bit timing, always error-active"))
+    else:
+        rate = data.get("bittiming", {}).get("bitrate")
+        state = data.get("state", "unknown")
+        checks.append(Check("bitrate", rate == bitrate,
+                            f"{rate} bit/s" if rate == bitrate else
+                            f"{rate} bit/s, the configuration says {bitrate}: ip link set {channel} down; "
+                            f"ip link set {channel} type can bitrate {bitrate} restart-ms 100; ip link set {channel} up"))
+        checks.append(Check("controller state", state == "ERROR-ACTIVE",
+                            "error-active" if state == "ERROR-ACTIVE" else
+                            f"{state.lower()}: the controller has seen errors (termination? bitrate of the other "
+                            f"nodes? wiring?); bus-off needs restart-ms or ip link set {channel} type can restart"))
+    queue = int((sys_path / "tx_queue_len").read_text())
+    checks.append(Check("tx queue", queue >= MIN_TXQUEUELEN,
+                        f"txqueuelen {queue}" if queue >= MIN_TXQUEUELEN else
+                        f"txqueuelen {queue} is short: a stall would drop commands (ENOBUFS); "
+                        f"ip link set {channel} txqueuelen 1000"))
+    return checks
+
+
+def drive_checks(experiment: Experiment) -> list[Check]:
+    """Start the drives as a run would (boot, identity, SDO set-up), check heartbeats and
+    limits, then leave them disabled."""
+    from .rig import open_rig
+
+    checks = []
+    with open_rig(experiment, "can", 1) as (device, _):
+        try:
+            device.open()
+        except DriveError as exc:
+            return [Check("drives", False, str(exc))]
+        except can.CanError as exc:
+            return [Check("drives", False, f"the bus refused a frame: {exc}")]
+        try:
+            ids = ", ".join(f"{d.name()}: vendor {i['vendor_id']:#x}, product {i['product_code']:#x}"
+                            for d, i in zip(device.drives, device.identities))
+            checks.append(Check("drives", True, f"booted, identity as expected, configured ({ids})"))
+            checks.append(_heartbeats(device, experiment.bus.heartbeat_ms / 1000.0))
+            checks.append(_limits(device, experiment))
+        finally:
+            device.disarm()
+            device.close()
+    return checks
+
+
+def _heartbeats(device, period: float) -> Check:
+    since = time.time()
+    deadline = time.monotonic() + 3 * period + 0.1
+    while time.monotonic() < deadline:
+        if all(d.last_heartbeat and d.last_heartbeat >= since for d in device.drives):
+            return Check("heartbeats", True, f"every drive beats (every {period * 1e3:g} ms)")
+        time.sleep(period / 10)
+    silent = [d.name() for d in device.drives if not (d.last_heartbeat and d.last_heartbeat >= since)]
+    return Check("heartbeats", False, f"none from {', '.join(silent)} within {3 * period:g} s (0x1017 set to "
+                                      f"{period * 1e3:g} ms)")
+
+
+def _limits(device, experiment: Experiment) -> Check:
+    """The torque each drive will enforce (0x6072 × 0x6076, read back) against the configuration's."""
+    mismatched, found = [], []
+    for drive, limit in zip(device.drives, experiment.torque_limit):
+        enforced = drive.read(0x6072) / 1000.0 * drive.read(0x6076) / 1000.0
+        step = drive.read(0x6076) / 1e6
+        found.append(f"{drive.name()} {enforced:g} N·m")
+        if abs(enforced - limit) > step:
+            mismatched.append(f"{drive.name()} enforces {enforced:g} N·m, the configuration says {limit:g}")
+    return Check("torque limits", not mismatched, "; ".join(mismatched) or ", ".join(found))
+
+
+def _link_details(channel: str) -> dict:
+    try:
+        out = subprocess.run(["ip", "-details", "-json", "link", "show", channel], capture_output=True, text=True,
+                             timeout=5)
+        return json.loads(out.stdout)[0] if out.returncode == 0 else {}
+    except (OSError, ValueError, IndexError, subprocess.SubprocessError):
+        return {}
+
+
+def dry_run(experiment: Experiment, seconds: float = 1.0) -> list[str]:
+    """Start-up to Operation Enabled, `seconds` of zero-torque cycles, and back to disabled:
+    the whole path except the torque. Returns the CiA 402 state changes the host saw."""
+    import numpy as np
+
+    from .rig import open_rig
+
+    period = experiment.sample_period
+    with open_rig(experiment, "can", 1) as (device, _):
+        device.open()
+        try:
+            device.arm()
+            start = time.perf_counter()
+            for k in range(int(seconds / period)):
+                time.sleep(max(0.0, start + k * period - time.perf_counter()))
+                device.exchange(np.zeros(2))
+                device.check()
+        finally:
+            device.disarm()
+            device.close()
+    return [e["description"] for e in device.events]

@@ -1,0 +1,162 @@
+"""The stack on a real kernel SocketCAN interface (vcan0): firmware-sim and scara-hil as separate
+processes, candump (can-utils) recording the bus, and the faults that need separate processes.
+
+Run by .ci/vcan-stage (natively where the kernel has vcan, otherwise in a micro-VM)."""
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+
+import can
+import pytest
+
+from firmware_sim import ArmEmulator
+from scara_hil.analysis.replay import replay
+from scara_hil.experiment import load_plant
+from scara_hil.log import read_trial, trial_files
+from tests.conftest import ROOT
+
+CONFIG = ROOT / "configs" / "ci-vcan.yaml"
+CHANNEL = os.environ.get("SCARA_HIL_VCAN", "vcan0")
+CANDUMP_LINE = re.compile(r"^\((\d+\.\d+)\) (\S+) ([0-9A-F]{3,8})#([0-9A-F]*)")
+
+
+def start_emulator(*extra):
+    proc = subprocess.Popen([sys.executable, "-m", "firmware_sim.cli", str(CONFIG), "--interface", "socketcan",
+                             "--channel", CHANNEL, *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    line = proc.stdout.readline()
+    assert "firmware-sim: drives [1, 2]" in line, line + proc.stderr.read()
+    return proc
+
+
+def host(out, *extra, **popen):
+    return subprocess.Popen([sys.executable, "-m", "scara_hil.cli", "run", str(CONFIG), "--no-progress",
+                             "--out", str(out), *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            **popen)
+
+
+def stop(proc, sig=signal.SIGTERM, timeout=30):
+    if proc.poll() is None:
+        proc.send_signal(sig)
+    try:
+        return proc.wait(timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        return proc.wait()
+
+
+@pytest.fixture(scope="module")
+def learning_run(tmp_path_factory):
+    """A full learning run over vcan0, recorded by candump from before the host starts."""
+    out = tmp_path_factory.mktemp("vcan-run")
+    capture = out / "candump.log"
+    dump = subprocess.Popen(["candump", "-L", CHANNEL], stdout=open(capture, "w"), stderr=subprocess.PIPE)
+    emulator = start_emulator()
+    started = time.monotonic()
+    try:
+        run = host(out / "run")
+        stdout, stderr = run.communicate(timeout=1800)
+    finally:
+        stop(emulator)
+        stop(dump, signal.SIGINT)
+    return out, run.returncode, stdout, stderr, time.monotonic() - started
+
+
+def test_kernel_and_interface(capsys):
+    details = subprocess.run(["ip", "-details", "link", "show", CHANNEL], capture_output=True, text=True)
+    assert details.returncode == 0 and "vcan" in details.stdout, details.stderr
+    with capsys.disabled():
+        print(f"\nkernel {os.uname().release}; {CHANNEL}: {details.stdout.split(chr(10))[0].strip()}")
+
+
+def test_a_learning_run_over_vcan_converges(learning_run, capsys):
+    out, code, stdout, stderr, wall = learning_run
+    assert code == 0, stderr
+    summary = json.loads((out / "run" / "summary.json").read_text())
+    assert summary["rig"] == f"can (socketcan:{CHANNEL})" and summary["stopped_by"] is None
+    rms = [t["rms_error_rad"] for t in summary["trials"]]
+    assert len(rms) == 8
+    assert rms[-1][0] < rms[0][0] / 10 and rms[-1][1] < rms[0][1] / 3, rms
+    timing = [t["timing"] for t in summary["trials"]]
+    with capsys.disabled():
+        print(f"\nvcan run, {len(rms)} trials at {1 / load_plant(CONFIG).sample_period:g} Hz in {wall:.0f} s: RMS error "
+              f"trial 1 {rms[0][0]:.3g}, {rms[0][1]:.3g} rad -> trial {len(rms)} {rms[-1][0]:.3g}, {rms[-1][1]:.3g} rad "
+              f"({rms[0][0] / rms[-1][0]:.0f}x, {rms[0][1] / rms[-1][1]:.0f}x)")
+        print(f"loop timing in the VM (per trial, median): latency p99 "
+              f"{sorted(t['latency_us']['p99'] for t in timing)[len(timing) // 2]:.0f} µs, max "
+              f"{max(t['latency_us']['max'] for t in timing):.0f} µs; overruns "
+              f"{sum(t['overruns'] for t in timing)} of {sum(t['cycles'] for t in timing)} cycles; stale "
+              f"{sum(t['stale_cycles'] for t in summary['trials'])}")
+
+
+def test_candump_saw_the_frames_of_the_log_in_the_same_order(learning_run, capsys):
+    """candump decodes the kernel's view; the MCAP log holds the host's. From the log's first
+    frame to its last they must be the same frames in the same order, with no gaps."""
+    out, code, *_ = learning_run
+    assert code == 0
+    dumped = []
+    for line in (out / "candump.log").read_text().splitlines():
+        match = CANDUMP_LINE.match(line)
+        assert match, line
+        dumped.append((int(match[3], 16), match[4].lower()))
+    logged = [(f["id"], f["data"]) for path in trial_files(out / "run") for f in read_trial(path).messages["/can"]]
+    assert logged, "no frames in the log"
+    start = dumped.index(logged[0])
+    window = dumped[start:start + len(logged)]
+    mismatches = sum(a != b for a, b in zip(window, logged)) + abs(len(window) - len(logged))
+    with capsys.disabled():
+        print(f"\ncandump vs MCAP log: {len(logged)} frames compared, mismatches: {mismatches}")
+    assert mismatches == 0
+
+
+def test_host_killed_the_drives_stop_on_their_own(tmp_path, capsys):
+    plant = load_plant(CONFIG)
+    bus = can.Bus(interface="socketcan", channel=CHANNEL)
+    emu = ArmEmulator(plant, bus).start()
+    run = host(tmp_path / "run", "--trials", "50")
+    try:
+        deadline = time.monotonic() + 300
+        while not (emu.syncs > 300 and all(d.applied_torque for d in emu.drives)) and time.monotonic() < deadline:
+            assert run.poll() is None, run.stderr.read()
+            time.sleep(0.01)
+        killed = time.monotonic()
+        run.kill()
+        while any(d.applied_torque for d in emu.drives) and time.monotonic() < killed + 10:
+            time.sleep(0.001)
+        elapsed = time.monotonic() - killed
+        assert all(d.applied_torque == 0 for d in emu.drives) and all(d.aborted_at is not None for d in emu.drives)
+        with capsys.disabled():
+            print(f"\nhost SIGKILLed over vcan: drives at zero torque {elapsed * 1e3:.0f} ms later "
+                  f"(SYNC timeout {plant.safety.drive_sync_timeout * 1e3:g} ms)")
+        assert elapsed < plant.safety.drive_sync_timeout + 0.5
+        recovered = replay(tmp_path / "run")
+        assert any(".part: recovered" in note for note in recovered.notes)
+    finally:
+        stop(run, signal.SIGKILL)
+        emu.stop()
+        bus.shutdown()
+
+
+def test_emulator_killed_the_host_stops_safely_with_its_logs_readable(tmp_path):
+    emulator = start_emulator()
+    run = host(tmp_path / "run", "--trials", "50")
+    try:
+        deadline = time.monotonic() + 300
+        while not list((tmp_path / "run").glob("trial_0002.mcap*")) and time.monotonic() < deadline:
+            assert run.poll() is None, run.stderr.read()
+            time.sleep(0.05)
+        emulator.kill()
+        stdout, stderr = run.communicate(timeout=120)
+    finally:
+        stop(emulator, signal.SIGKILL)
+        stop(run, signal.SIGKILL)
+    assert run.returncode == 3, stderr
+    assert "stopped safely" in stderr and "Traceback" not in stderr
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["stopped_by"].split(":")[0] in ("stale", "heartbeat", "drive")
+    replayed = replay(tmp_path / "run").summary
+    assert replayed["trials"] and not list((tmp_path / "run").glob("*.part"))
+    assert replayed["trials"][0]["rms_error_rad"] == summary["trials"][0]["rms_error_rad"]
