@@ -1,25 +1,26 @@
 # The CI stage on a real kernel SocketCAN interface (vcan0), run inside a micro-VM whose
-# processor is emulated (qemu TCG, no KVM here): Python runs several times slower than on the
-# host, so this stage trades the paper's 2.5 ms for a period the VM can hold. Everything else
-# is the paper's experiment (configs/paper.yaml).
+# processor is emulated (qemu TCG: KVM hangs on this machine). There a cycle's bus exchange
+# takes ~12 ms of wall time instead of ~0.5 ms, so no wall-clock period near the paper's
+# 2.5 ms can be held. The stage therefore runs unpaced (`scara-hil run --no-pacing`) on the
+# emulator's sync clock: each SYNC advances the plant exactly one 2.5 ms period, so the
+# experiment in robot time is the paper's, whatever the VM's speed. Everything else is
+# configs/paper.yaml.
 extends: paper.yaml
 
-sample_period: 0.005         # s (200 Hz): the VM holds it (see README, "The vcan stage")
 trials: 8
 
 bus:
   interface: socketcan
   channel: vcan0
-  feedback_timeout: 0.003    # s after SYNC: firmware-sim answers from its own process
+  feedback_timeout: 0.1      # s after SYNC: the emulated processor answers in ~10 ms, not 0.1 ms
   emulator:
     clock: sync              # each SYNC advances the plant one period, whatever the VM's speed
 
 safety:
-  # The VM's stalls are longer than the host's: policies that measure more than they judge.
-  overrun: {consecutive: 20, max_in_window: 100}
+  # Unpaced, overruns do not apply; timeouts in the VM's wall time, ~50x the host's.
+  overrun: {consecutive: 0, max_in_window: 0}
   stale: {consecutive: 10, max_in_window: 100}
-  window: 200
-  heartbeat_timeout: 1.0
+  heartbeat_timeout: 2.0
   host_heartbeat_ms: 50
   host_heartbeat_timeout: 1.0
   drive_sync_timeout: 1.0

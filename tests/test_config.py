@@ -6,6 +6,7 @@ import pytest
 
 from scara_hil.config_reader import ConfigError
 from scara_hil.experiment import load_experiment
+from tests.conftest import PAPER
 
 
 def refused(path, key, *fragments):
@@ -92,3 +93,21 @@ def test_cli_refuses_with_a_message_not_a_traceback(write_config, tmp_path):
     assert proc.returncode == 2
     assert "robot.link1.mass" in proc.stderr and "Traceback" not in proc.stderr
     assert not (tmp_path / "out").exists()     # refused before anything ran
+
+
+def test_a_configuration_extends_another_and_keeps_its_relative_paths(tmp_path):
+    (tmp_path / "sub").mkdir()
+    derived = tmp_path / "sub" / "derived.yaml"
+    derived.write_text(f"extends: {PAPER}\nsample_period: 0.005\nbus: {{channel: vcan9}}\ncontroller: {{beta: 0.3}}\n")
+    exp = load_experiment(derived)
+    base = load_experiment(PAPER)
+    assert exp.sample_period == 0.005 and exp.bus.channel == "vcan9" and exp.controller.beta == 0.3
+    assert exp.bus.interface == base.bus.interface and exp.controller.L.tolist() == base.controller.L.tolist()
+    assert exp.bus.drive == base.bus.drive         # the base's ../drivers/…, from the base's folder
+
+
+def test_extends_a_missing_file_names_it(tmp_path):
+    derived = tmp_path / "derived.yaml"
+    derived.write_text("extends: nowhere.yaml\n")
+    with pytest.raises(ConfigError, match="nowhere.yaml: cannot read"):
+        load_experiment(derived)

@@ -41,7 +41,8 @@ def load_yaml(path: str | Path, _depth: int = 0) -> "Section":
             raise ConfigError(str(path), "extends", "must name a configuration file")
         if _depth > 8:
             raise ConfigError(str(path), "extends", "more than 8 levels (a cycle?)")
-        data = _merged(load_yaml(path.parent / base, _depth + 1)._data, data)
+        base_path = path.parent / base
+        data = _merged(_anchored(load_yaml(base_path, _depth + 1)._data, base_path.parent), data)
     return Section(data, str(path), "")
 
 
@@ -57,6 +58,19 @@ def config_files(path: str | Path) -> list[Path]:
             break
         files.append(files[-1].parent / base)
     return files
+
+
+# Keys whose values are paths relative to the file that names them.
+PATH_KEYS = (("bus", "drive"), ("trajectory", "file"))
+
+
+def _anchored(data: dict, folder: Path) -> dict:
+    """A base file's relative paths made absolute, so they keep pointing where the base meant."""
+    for section, key in PATH_KEYS:
+        value = data.get(section, {}).get(key) if isinstance(data.get(section), dict) else None
+        if isinstance(value, str) and not Path(value).is_absolute():
+            data[section] = {**data[section], key: str((folder / value).resolve())}
+    return data
 
 
 def _merged(base: dict, override: dict) -> dict:

@@ -9,13 +9,14 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import can
 import pytest
 
 from firmware_sim import ArmEmulator
 from scara_hil.analysis.replay import replay
-from scara_hil.experiment import load_plant
+from scara_hil.experiment import load_experiment, load_plant
 from scara_hil.log import read_trial, trial_files
 from tests.conftest import ROOT
 
@@ -34,7 +35,7 @@ def start_emulator(*extra):
 
 def host(out, *extra, **popen):
     return subprocess.Popen([sys.executable, "-m", "scara_hil.cli", "run", str(CONFIG), "--no-progress",
-                             "--out", str(out), *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                             "--no-pacing", "--out", str(out), *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             **popen)
 
 
@@ -51,7 +52,9 @@ def stop(proc, sig=signal.SIGTERM, timeout=30):
 @pytest.fixture(scope="module")
 def learning_run(tmp_path_factory):
     """A full learning run over vcan0, recorded by candump from before the host starts."""
-    out = tmp_path_factory.mktemp("vcan-run")
+    out = Path(os.environ["SCARA_HIL_VCAN_OUT"]) if os.environ.get("SCARA_HIL_VCAN_OUT") else \
+        tmp_path_factory.mktemp("vcan-run")
+    out.mkdir(parents=True, exist_ok=True)
     capture = out / "candump.log"
     dump = subprocess.Popen(["candump", "-L", CHANNEL], stdout=open(capture, "w"), stderr=subprocess.PIPE)
     emulator = start_emulator()
@@ -78,17 +81,19 @@ def test_a_learning_run_over_vcan_converges(learning_run, capsys):
     summary = json.loads((out / "run" / "summary.json").read_text())
     assert summary["rig"] == f"can (socketcan:{CHANNEL})" and summary["stopped_by"] is None
     rms = [t["rms_error_rad"] for t in summary["trials"]]
-    assert len(rms) == 8
-    assert rms[-1][0] < rms[0][0] / 10 and rms[-1][1] < rms[0][1] / 3, rms
+    assert len(rms) == load_experiment(CONFIG).trials
+    assert rms[-1][0] < rms[0][0] / 10 and rms[-1][1] < rms[0][1] / 10, rms
     timing = [t["timing"] for t in summary["trials"]]
     with capsys.disabled():
-        print(f"\nvcan run, {len(rms)} trials at {1 / load_plant(CONFIG).sample_period:g} Hz in {wall:.0f} s: RMS error "
+        print(f"\nvcan run, {len(rms)} trials ({summary['cycles']} cycles, unpaced) in {summary['wall_time_s']:.0f} s "
+              f"= {summary['cycles'] / summary['wall_time_s']:.0f} cycles/s: RMS error "
               f"trial 1 {rms[0][0]:.3g}, {rms[0][1]:.3g} rad -> trial {len(rms)} {rms[-1][0]:.3g}, {rms[-1][1]:.3g} rad "
               f"({rms[0][0] / rms[-1][0]:.0f}x, {rms[0][1] / rms[-1][1]:.0f}x)")
-        print(f"loop timing in the VM (per trial, median): latency p99 "
-              f"{sorted(t['latency_us']['p99'] for t in timing)[len(timing) // 2]:.0f} µs, max "
-              f"{max(t['latency_us']['max'] for t in timing):.0f} µs; overruns "
-              f"{sum(t['overruns'] for t in timing)} of {sum(t['cycles'] for t in timing)} cycles; stale "
+        phases = {p: sorted(t["phases_us"][p]["p50"] for t in timing)[len(timing) // 2] for p in timing[0]["phases_us"]}
+        print(f"loop timing in the VM (median of the trials' medians): cycle work "
+              f"{sorted(t['work_us']['p50'] for t in timing)[len(timing) // 2]:.0f} µs "
+              f"({', '.join(f'{p} {v:.0f}' for p, v in phases.items())}); p99 "
+              f"{sorted(t['work_us']['p99'] for t in timing)[len(timing) // 2]:.0f} µs; stale cycles "
               f"{sum(t['stale_cycles'] for t in summary['trials'])}")
 
 
