@@ -97,24 +97,43 @@ def test_a_learning_run_over_vcan_converges(learning_run, capsys):
               f"{sum(t['stale_cycles'] for t in summary['trials'])}")
 
 
-def test_candump_saw_the_frames_of_the_log_in_the_same_order(learning_run, capsys):
-    """candump decodes the kernel's view; the MCAP log holds the host's. From the log's first
-    frame to its last they must be the same frames in the same order, with no gaps."""
-    out, code, *_ = learning_run
-    assert code == 0
-    dumped = []
-    for line in (out / "candump.log").read_text().splitlines():
+def candump_frames(path):
+    """candump -L lines decoded here, independently of python-can: (µs timestamp, id, data hex)."""
+    frames = []
+    for line in path.read_text().splitlines():
         match = CANDUMP_LINE.match(line)
         assert match, line
-        dumped.append((int(match[3], 16), match[4].lower()))
-    logged = [(f["id"], f["data"]) for path in trial_files(out / "run") for f in read_trial(path).messages["/can"]]
+        frames.append((round(float(match[1]) * 1e6), int(match[3], 16), match[4].lower()))
+    return frames
+
+
+def test_candump_saw_the_frames_of_the_log_in_the_same_order(learning_run, capsys):
+    """candump is the kernel's view, the MCAP log the host's, and both sockets get each frame's
+    kernel timestamp (candump truncates it to the µs, the log keeps it as a float: ±2 µs). Over the log's span (the doctor's
+    start-up before it is in the capture only) each id's frames must be the same, in the same
+    order, at the same time, with none missing on either side. Frames two CPUs queued at once
+    can reach two sockets in either order: that is counted, not failed."""
+    out, code, *_ = learning_run
+    assert code == 0
+    logged = [(f["timestamp"] * 1e6, f["id"], f["data"]) for path in trial_files(out / "run")
+              for f in read_trial(path).messages["/can"]]
     assert logged, "no frames in the log"
-    start = dumped.index(logged[0])
-    window = dumped[start:start + len(logged)]
-    mismatches = sum(a != b for a, b in zip(window, logged)) + abs(len(window) - len(logged))
+    first, last = min(f[0] for f in logged) - 1, max(f[0] for f in logged) + 1
+    dumped = [f for f in candump_frames(out / "candump.log") if first <= f[0] <= last]
+    by_id = {}
+    for source, frames in (("dump", dumped), ("log", logged)):
+        for t, can_id, data in frames:
+            by_id.setdefault(can_id, {"dump": [], "log": []})[source].append((t, data))
+    mismatches = 0
+    for can_id, seen in by_id.items():
+        mismatches += abs(len(seen["dump"]) - len(seen["log"]))
+        mismatches += sum(a[1] != b[1] or abs(a[0] - b[0]) > 2.0 for a, b in zip(seen["dump"], seen["log"]))
+    swapped = sum(a[1:] != b[1:] for a, b in zip(dumped, logged))
     with capsys.disabled():
-        print(f"\ncandump vs MCAP log: {len(logged)} frames compared, mismatches: {mismatches}")
-    assert mismatches == 0
+        print(f"\ncandump vs MCAP log: {len(logged)} frames compared (id, data, kernel timestamp), mismatches: "
+              f"{mismatches}; {swapped} positions where simultaneous frames reached the two sockets in the "
+              f"other order")
+    assert mismatches == 0 and len(dumped) == len(logged)
 
 
 def test_host_killed_the_drives_stop_on_their_own(tmp_path, capsys):
