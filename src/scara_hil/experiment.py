@@ -67,6 +67,7 @@ class BusSpec:
     heartbeat_ms: int            # drive producer heartbeat (0x1017)
     boot_timeout: float          # s to wait for each drive's boot-up
     feedback_timeout: float      # s to wait for the TPDOs after a SYNC
+    sync_source: str             # host: the loop sends SYNC each cycle; kernel: SocketCAN's broadcast manager
     clock: str                   # emulator: sync (SYNC advances the plant) | realtime
     rated_torque: np.ndarray     # emulator: N·m per joint (0x6076)
     encoder_counts: tuple[int, int]  # emulator: increments per revolution (0x608F)
@@ -251,6 +252,7 @@ def _read_bus(section: Section, base: Path) -> BusSpec:
         heartbeat_ms=section.integer("heartbeat_ms", 100, minimum=0),
         boot_timeout=section.number("boot_timeout", 2.0, positive=True),
         feedback_timeout=section.number("feedback_timeout", 0.002, positive=True),
+        sync_source=section.choice("sync", ("host", "kernel"), "host"),
         clock=emulator.choice("clock", ("sync", "realtime"), "sync"),
         rated_torque=emulator.array("rated_torque", (2,), (100.0, 20.0), positive=True),
         encoder_counts=(int(counts[0]), int(counts[1])),

@@ -234,3 +234,23 @@ def test_sync_clock_advances_the_plant_once_per_sync(rig):
     for _ in range(7):
         r.device.exchange(np.zeros(2))
     assert r.emulator.physics.k == r.emulator.syncs == 7
+
+
+def test_a_periodic_sync_from_the_bus_paces_the_loop_and_the_robot_learns(paper, tmp_path):
+    """bus.sync: kernel — the bus sends SYNC every period (SocketCAN: the kernel's broadcast
+    manager; here python-can's thread), the host only its commands."""
+    from scara_hil.loop.report import run_and_report
+    exp = replace(paper, trials=3, bus=replace(paper.bus, sync_source="kernel", feedback_timeout=0.1))
+    summary = run_and_report(exp, tmp_path)
+    assert summary["stopped_by"] is None, summary["stopped_by"]
+    rms = [t["rms_error_rad"][0] for t in summary["trials"]]
+    assert rms[2] < rms[0] / 2
+    assert all(t["frames_sent"] == 2 * exp.samples_per_trial for t in summary["trials"])   # RPDOs only
+    cycles = 3 * exp.samples_per_trial
+    syncs = [f for f in logged_frames_of(tmp_path) if f["id"] == 0x80 and 0 <= f["cycle"] < cycles - 1]
+    assert abs(len(syncs) - (cycles - 1)) <= 0.02 * cycles      # one per cycle (the last ones go on to the disarm)
+
+
+def logged_frames_of(folder):
+    from scara_hil.log import read_trial, trial_files
+    return [f for path in trial_files(folder) for f in read_trial(path).messages["/can"]]

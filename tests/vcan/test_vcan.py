@@ -184,3 +184,49 @@ def test_emulator_killed_the_host_stops_safely_with_its_logs_readable(tmp_path):
     replayed = replay(tmp_path / "run").summary
     assert replayed["trials"] and not list((tmp_path / "run").glob("*.part"))
     assert replayed["trials"][0]["rms_error_rad"] == summary["trials"][0]["rms_error_rad"]
+
+
+def sync_intervals(sync_source: str, period: float, cycles: int) -> list[float]:
+    """Drive the rig `cycles` times at zero torque with the SYNC from the host loop (paced by
+    its own clock) or from the kernel's broadcast manager; another socket records the SYNCs."""
+    import numpy as np
+    from dataclasses import replace
+
+    from scara_hil.rig import open_rig
+    exp = load_experiment(CONFIG)
+    exp = replace(exp, sample_period=period, bus=replace(exp.bus, sync_source=sync_source))
+    stamps = []
+    with can.Bus(interface="socketcan", channel=CHANNEL, can_filters=[{"can_id": 0x80, "can_mask": 0x7FF}]) as spy:
+        with open_rig(exp, "can", 1) as (device, _):
+            device.open()
+            device.arm()
+            try:
+                start = time.perf_counter()
+                for k in range(cycles):
+                    if sync_source == "host":
+                        time.sleep(max(0.0, start + k * period - time.perf_counter()))
+                    device.exchange(np.zeros(2))
+            finally:
+                device.disarm()
+                device.close()
+        while (msg := spy.recv(0.2)) is not None:
+            stamps.append(msg.timestamp)
+    return list(np.diff(stamps[5:cycles]))       # the cycles proper: not the disarm's
+
+
+def test_sync_from_the_kernel_broadcast_manager_against_the_loops_own(capsys):
+    import numpy as np
+    emulator = start_emulator()
+    period, cycles = 0.05, 120
+    try:
+        figures = {source: np.array(sync_intervals(source, period, cycles)) for source in ("host", "kernel")}
+    finally:
+        stop(emulator)
+    with capsys.disabled():
+        print(f"\nSYNC period accuracy at {period * 1e3:g} ms in the VM ({cycles} cycles each):")
+        for source, dt in figures.items():
+            dev = np.abs(dt - period) * 1e6
+            print(f"  {source:6s} mean {dt.mean() * 1e3:.3f} ms, std {dt.std() * 1e6:.0f} µs, "
+                  f"p99 |dev| {np.percentile(dev, 99):.0f} µs, max |dev| {dev.max():.0f} µs")
+    for dt in figures.values():
+        assert len(dt) >= cycles - 10 and abs(dt.mean() - period) < 0.05 * period

@@ -52,9 +52,15 @@ class Feedback:
 
 
 class CyclicExchange:
+    """sync_period: None, the host sends SYNC after the commands each cycle; a period, the bus
+    sends it periodically (on SocketCAN the kernel's broadcast manager) and each cycle sends the
+    commands and waits for the feedback of the next SYNC, so the SYNCs pace the loop."""
+
     def __init__(self, network: canopen.Network, bus: can.BusABC, drives: list[DriveClient],
-                 timeout: float):
+                 timeout: float, sync_period: float | None = None):
         self.bus, self.drives, self.timeout = bus, drives, timeout
+        self.sync_period = sync_period
+        self._sync_task = None
         self.counters = Counters()
         self._rpdos = []                           # per drive: (cob_id, layout)
         self._slots: dict[int, tuple[int, object]] = {}   # TPDO cob id -> (drive, layout)
@@ -103,6 +109,8 @@ class CyclicExchange:
             self._waiting = True
         commands = [can.Message(arbitration_id=cob, data=layout.pack(word, torque), is_extended_id=False)
                     for (cob, layout), torque, word in zip(self._rpdos, torque_wire, words)]
+        if self.sync_period is not None:
+            return self._cycle_on_periodic_sync(commands)
         # Every drive's command, or no SYNC: a drive must not apply a stale target as if current.
         sent = all(self._send(msg) for msg in commands) and self._send(self._sync)
         sent_at = time.time()
@@ -116,6 +124,26 @@ class CyclicExchange:
             self._waiting = False
             values = [dict(v) for v in self._values]
         return self._decode(values, complete, sent_at)
+
+    def _cycle_on_periodic_sync(self, commands) -> Feedback:
+        if self._sync_task is None:
+            self._sync_task = self.bus.send_periodic(self._sync, self.sync_period)
+        sent = all(self._send(msg) for msg in commands)
+        sent_at = time.time()
+        self.counters.frames_sent += len(commands)
+        if not sent:
+            self.counters.tx_lost_cycles += 1
+        complete = self._done.wait(self.sync_period + self.timeout)
+        with self._lock:
+            self._waiting = False
+            values = [dict(v) for v in self._values]
+        return self._decode(values, complete and sent, sent_at)
+
+    def stop_sync(self) -> None:
+        """Stop a periodic SYNC (the drives' SYNC watchdogs then stop them, if still enabled)."""
+        if self._sync_task is not None:
+            self._sync_task.stop()
+            self._sync_task = None
 
     def _send(self, msg: can.Message) -> bool:
         """Send, retrying while the tx queue is full (ENOBUFS) for up to TX_RETRY_S; False if it

@@ -73,7 +73,8 @@ class CanDevice(Device):
                 drive.write(0x1016, 1, safety.host_node_id << 16 | consumer_ms)
         for drive in self.drives:
             drive.start()
-        self.exchange_path = CyclicExchange(self.network, self.bus, self.drives, self.spec.feedback_timeout)
+        self.exchange_path = CyclicExchange(self.network, self.bus, self.drives, self.spec.feedback_timeout,
+                                            self.plant.sample_period if self.spec.sync_source == "kernel" else None)
 
     def record_frames(self, tap: can.Listener) -> None:
         """Hand `tap` every frame in both directions: the bus echoes the host's own frames,
@@ -156,6 +157,8 @@ class CanDevice(Device):
                 drive.disable()
             except DriveError as exc:
                 log.warning("%s", exc)
+        if self.exchange_path is not None:
+            self.exchange_path.stop_sync()
 
     def check(self) -> None:
         """Drive heartbeats must keep coming; EMCY and error frames become events (drive faults
@@ -189,6 +192,8 @@ class CanDevice(Device):
                                     "register": e.register, "description": e.get_desc()})
 
     def close(self) -> None:
+        if self.exchange_path is not None:
+            self.exchange_path.stop_sync()
         if self._heartbeat is not None:
             self._heartbeat.stop()
         self.network.notifier.stop(1.0)

@@ -47,6 +47,7 @@ def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace:
         def keep_row(record: TrialRecord) -> None:
             rows_file.write(json.dumps(_trial_line(record)) + "\n")
             rows_file.flush()
+        pace = pace and experiment.bus.sync_source == "host"     # else the periodic SYNCs pace the loop
         result = run_trials(experiment, device, experiment.trials, pace=pace, progress=progress,
                             log=run_log, on_trial=keep_row)
         identities = getattr(device, "identities", [])
