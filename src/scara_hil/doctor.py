@@ -68,7 +68,8 @@ def interface_checks(interface: str, channel: str, bitrate: int) -> list[Check]:
         checks.append(Check("bitrate", rate == bitrate,
                             f"{rate} bit/s" if rate == bitrate else
                             f"{rate} bit/s, the configuration says {bitrate}: ip link set {channel} down; "
-                            f"ip link set {channel} type can bitrate {bitrate} restart-ms 100; ip link set {channel} up"))
+                            f"ip link set {channel} type can bitrate {bitrate} restart-ms 100; "
+                            f"ip link set {channel} up"))
         checks.append(Check("controller state", state == "ERROR-ACTIVE",
                             "error-active" if state == "ERROR-ACTIVE" else
                             f"{state.lower()}: the controller has seen errors (termination? bitrate of the other "

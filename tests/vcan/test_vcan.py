@@ -35,7 +35,8 @@ def start_emulator(*extra):
 
 def host(out, *extra, **popen):
     return subprocess.Popen([sys.executable, "-m", "scara_hil.cli", "run", str(CONFIG), "--no-progress",
-                             "--no-pacing", "--out", str(out), *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                             "--no-pacing", "--out", str(out), *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True,
                             **popen)
 
 
@@ -87,7 +88,8 @@ def test_a_learning_run_over_vcan_converges(learning_run, capsys):
     with capsys.disabled():
         print(f"\nvcan run, {len(rms)} trials ({summary['cycles']} cycles, unpaced) in {summary['wall_time_s']:.0f} s "
               f"= {summary['cycles'] / summary['wall_time_s']:.0f} cycles/s: RMS error "
-              f"trial 1 {rms[0][0]:.3g}, {rms[0][1]:.3g} rad -> trial {len(rms)} {rms[-1][0]:.3g}, {rms[-1][1]:.3g} rad "
+              f"trial 1 {rms[0][0]:.3g}, {rms[0][1]:.3g} rad -> trial {len(rms)} "
+              f"{rms[-1][0]:.3g}, {rms[-1][1]:.3g} rad "
               f"({rms[0][0] / rms[-1][0]:.0f}x, {rms[0][1] / rms[-1][1]:.0f}x)")
         phases = {p: sorted(t["phases_us"][p]["p50"] for t in timing)[len(timing) // 2] for p in timing[0]["phases_us"]}
         print(f"loop timing in the VM (median of the trials' medians): cycle work "
@@ -109,10 +111,11 @@ def candump_frames(path):
 
 def test_candump_saw_the_frames_of_the_log_in_the_same_order(learning_run, capsys):
     """candump is the kernel's view, the MCAP log the host's, and both sockets get each frame's
-    kernel timestamp (candump truncates it to the µs, the log keeps it as a float: ±2 µs). Over the log's span (the doctor's
-    start-up before it is in the capture only) each id's frames must be the same, in the same
-    order, at the same time, with none missing on either side. Frames two CPUs queued at once
-    can reach two sockets in either order: that is counted, not failed."""
+    kernel timestamp (candump truncates it to the µs, the log keeps it as a float: ±2 µs).
+    Over the log's span (the doctor's start-up before it is in the capture only) each id's
+    frames must be the same, in the same order, at the same time, with none missing on either
+    side. Frames two CPUs queued at once can reach two sockets in either order: that is
+    counted, not failed."""
     out, code, *_ = learning_run
     assert code == 0
     logged = [(f["timestamp"] * 1e6, f["id"], f["data"]) for path in trial_files(out / "run")
@@ -125,7 +128,7 @@ def test_candump_saw_the_frames_of_the_log_in_the_same_order(learning_run, capsy
         for t, can_id, data in frames:
             by_id.setdefault(can_id, {"dump": [], "log": []})[source].append((t, data))
     mismatches = 0
-    for can_id, seen in by_id.items():
+    for seen in by_id.values():
         mismatches += abs(len(seen["dump"]) - len(seen["log"]))
         mismatches += sum(a[1] != b[1] or abs(a[0] - b[0]) > 2.0 for a, b in zip(seen["dump"], seen["log"]))
     swapped = sum(a[1:] != b[1:] for a, b in zip(dumped, logged))

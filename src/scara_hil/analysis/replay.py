@@ -87,7 +87,8 @@ def trial_figures(log: TrialLog) -> tuple[np.ndarray, dict]:
                       m["slack_us"] / 1e6)
     frames = log.messages.get("/can", [])
     summary = timing.summary()
-    return metrics, {"index": log.trial, "cycles": log.cycles, "stale_cycles": int(stale.sum()), "overruns": summary["overruns"],
+    return metrics, {"index": log.trial, "cycles": log.cycles, "stale_cycles": int(stale.sum()),
+                     "overruns": summary["overruns"],
                      "frames_sent": sum(f["direction"] == "tx" for f in frames),
                      "frames_received": sum(f["direction"] == "rx" for f in frames),
                      "events": [e for e in log.messages.get("/events", []) if e["kind"] not in ("armed", "disarmed")],

@@ -25,7 +25,8 @@ REQUIRED_METADATA = ("run_id", "rig", "controller", "lambda", "trial", "samples_
                      "trajectory_period", "config", "git_revision")
 REQUIRED_CHANNELS = ("/joint_state", "/error", "/torque", "/timing")
 TRIAL_FILE = re.compile(r"trial_(\d{4,})\.mcap(\.part)?$")
-_READ_ERRORS = (McapError, orjson.JSONDecodeError, struct.error, zstandard.ZstdError, CRCValidationError, ValueError, EOFError,
+_READ_ERRORS = (McapError, orjson.JSONDecodeError, struct.error, zstandard.ZstdError, CRCValidationError, ValueError,
+                EOFError,
                 UnicodeDecodeError)
 
 
