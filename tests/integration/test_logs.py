@@ -106,12 +106,18 @@ def test_the_log_holds_every_frame_that_crossed_the_wire(logged_rig):
 
 
 def test_each_cycle_has_its_commands_sync_and_feedback(logged_rig):
+    """Frames carry the loop's cycle when the bus thread hands them over: cycle k's, or k + 1's
+    when the loop has already moved on (unpaced, it does at once)."""
     exp, folder, _ = logged_rig
+    cycles = 2 * exp.samples_per_trial
+    frames = logged_frames(folder)
+    for can_id in (0x201, 0x202, 0x80):
+        tags = [f["cycle"] for f in frames if f["id"] == can_id and f["direction"] == "tx" and f["cycle"] >= 0]
+        assert len(tags) >= cycles                              # the last ones: the disarm's
+        assert all(k <= tag <= k + 1 for k, tag in enumerate(tags[:cycles])), hex(can_id)
     per_cycle = defaultdict(lambda: defaultdict(set))
-    for f in logged_frames(folder):
+    for f in frames:
         per_cycle[f["cycle"]][f["direction"]].add(f["id"])
-    for k in range(2 * exp.samples_per_trial):
-        assert {0x201, 0x202, 0x80} <= per_cycle[k]["tx"], k
     late = [k for k in range(2 * exp.samples_per_trial) if not {0x181, 0x182, 0x281, 0x282} <= per_cycle[k]["rx"]]
     assert len(late) <= 0.02 * 2 * exp.samples_per_trial    # a TPDO may land in the next cycle on a busy machine
 

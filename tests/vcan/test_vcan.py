@@ -233,3 +233,27 @@ def test_sync_from_the_kernel_broadcast_manager_against_the_loops_own(capsys):
                   f"p99 |dev| {np.percentile(dev, 99):.0f} µs, max |dev| {dev.max():.0f} µs")
     for dt in figures.values():
         assert len(dt) >= cycles - 10 and abs(dt.mean() - period) < 0.05 * period
+
+
+def test_a_bus_off_error_frame_on_the_kernel_bus_stops_the_run_safely(tmp_path):
+    """An error frame as a CAN controller reports bus-off (CAN_ERR_BUSOFF), put on vcan0 by
+    another socket: the host decodes it, faults and stops the drives."""
+    emulator = start_emulator()
+    run = host(tmp_path / "run", "--trials", "50")
+    try:
+        deadline = time.monotonic() + 300
+        while not list((tmp_path / "run").glob("trial_0001.mcap*")) and time.monotonic() < deadline:
+            assert run.poll() is None, run.stderr.read()
+            time.sleep(0.05)
+        with can.Bus(interface="socketcan", channel=CHANNEL) as other:
+            other.send(can.Message(arbitration_id=0x040, data=bytes(8), is_error_frame=True, is_extended_id=False))
+        stdout, stderr = run.communicate(timeout=120)
+    finally:
+        stop(run, signal.SIGKILL)
+        stop(emulator)
+    assert run.returncode == 3 and "bus-off" in stderr, stderr
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["stopped_by"].startswith("bus:")
+    events = [e for path in trial_files(tmp_path / "run") for e in read_trial(path).messages["/events"]]
+    assert any(e["kind"] == "bus_error" and "bus-off" in e["message"] for e in events)
+    assert events[-1]["kind"] == "disarmed"
