@@ -86,3 +86,19 @@ def test_fault_specs_from_cli_and_config():
         FaultSpec.from_dict({"kind": "drop", "rat": 0.5})
     with pytest.raises(FaultSpecError, match="rate"):
         FaultSpec.from_dict({"kind": "drop", "rate": 2})
+
+
+def test_with_the_collector_frozen_the_loop_still_collects_between_trials(paper):
+    """gc is disabled inside trials; cyclic garbage must not pile up over a long run."""
+    import gc
+    from dataclasses import replace
+
+    from scara_hil.device.direct import DirectDevice
+    from scara_hil.loop.run import run_trials
+
+    full_collections = []
+    exp = replace(paper, trials=4, safety=replace(paper.safety, rt_gc_freeze=True))
+    result = run_trials(exp, DirectDevice(exp), 4, pace=False,
+                        on_trial=lambda record: full_collections.append(gc.get_stats()[2]["collections"]))
+    assert result.fault is None
+    assert full_collections == sorted(full_collections) and full_collections[-1] - full_collections[0] >= 2

@@ -40,6 +40,15 @@ def freeze_collector() -> None:
     gc.disable()
 
 
+def collect_garbage() -> float:
+    """One collection of the objects created since the freeze (cyclic garbage would otherwise
+    pile up over a long run); returns its duration in s (frozen objects are not scanned)."""
+    import time
+    start = time.perf_counter()
+    gc.collect()
+    return time.perf_counter() - start
+
+
 def release_collector() -> None:
     gc.enable()
     gc.unfreeze()

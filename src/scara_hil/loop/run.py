@@ -158,6 +158,8 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
                 before, timing = after, spare_timing
                 spare_timing = TrialTiming(m, period)
                 bar.update()
+                if safety.rt_gc_freeze:      # in this cycle's slack: only what is newer than the warm-up
+                    realtime.collect_garbage()
     except Fault as fault:
         result.fault = fault
     except KeyboardInterrupt:
