@@ -31,7 +31,9 @@ SUMMARY_KEYS = ("rms_error_rad", "max_error_rad", "max_abs_z", "peak_torque_nm",
 @pytest.fixture(scope="module")
 def paced_run(tmp_path_factory, paper):
     out = tmp_path_factory.mktemp("run")
-    summary = run_and_report(replace(paper, trials=3), out)
+    measure_only = replace(paper.safety, overrun_consecutive=0, overrun_max=0, stale_consecutive=0, stale_max=0)
+    summary = run_and_report(replace(paper, trials=3, safety=measure_only), out)   # logs, not timing, on trial here
+    assert summary["stopped_by"] is None, summary["stopped_by"]
     return out, summary
 
 
