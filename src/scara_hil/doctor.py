@@ -19,6 +19,7 @@ from .experiment import Experiment
 from .loop import realtime
 
 MIN_TXQUEUELEN = 100       # frames: a few cycles' worth of RPDOs and SYNCs, with room for SDO
+SYS_NET = Path("/sys/class/net")
 
 
 @dataclass
@@ -49,7 +50,7 @@ def diagnose(experiment: Experiment) -> list[Check]:
 def interface_checks(interface: str, channel: str, bitrate: int) -> list[Check]:
     if interface != "socketcan":
         return [Check("interface", True, f"{interface}:{channel} (no kernel interface to inspect)")]
-    sys_path = Path("/sys/class/net") / channel
+    sys_path = SYS_NET / channel
     if not sys_path.exists():
         return [Check("interface", False, f"{channel} does not exist. For a USB or PCIe adapter, is it plugged "
                                           f"in and its driver loaded (ip link)? For a test bus: "
