@@ -120,10 +120,7 @@ class CyclicExchange:
         else:
             self.counters.tx_lost_cycles += 1
             complete = False
-        with self._lock:
-            self._waiting = False
-            values = [dict(v) for v in self._values]
-        return self._decode(values, complete, sent_at)
+        return self._collect(complete, sent_at)
 
     def _cycle_on_periodic_sync(self, commands) -> Feedback:
         if self._sync_task is None:
@@ -134,10 +131,14 @@ class CyclicExchange:
         if not sent:
             self.counters.tx_lost_cycles += 1
         complete = self._done.wait(self.sync_period + self.timeout)
+        return self._collect(complete and sent, sent_at)
+
+    def _collect(self, complete: bool, sent_at: float) -> Feedback:
+        """Stop accepting TPDOs for this cycle and decode what arrived."""
         with self._lock:
             self._waiting = False
             values = [dict(v) for v in self._values]
-        return self._decode(values, complete and sent, sent_at)
+        return self._decode(values, complete, sent_at)
 
     def stop_sync(self) -> None:
         """Stop a periodic SYNC (the drives' SYNC watchdogs then stop them, if still enabled)."""
