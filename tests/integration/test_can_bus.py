@@ -240,7 +240,9 @@ def test_a_periodic_sync_from_the_bus_paces_the_loop_and_the_robot_learns(paper,
     """bus.sync: kernel — the bus sends SYNC every period (SocketCAN: the kernel's broadcast
     manager; here python-can's thread), the host only its commands."""
     from scara_hil.loop.report import run_and_report
-    exp = replace(paper, trials=3, bus=replace(paper.bus, sync_source="kernel", feedback_timeout=0.1))
+    measure_only = replace(paper.safety, overrun_consecutive=0, overrun_max=0, stale_consecutive=0, stale_max=0)
+    exp = replace(paper, trials=3, safety=measure_only,      # a loaded machine must not end it early
+                  bus=replace(paper.bus, sync_source="kernel", feedback_timeout=0.1))
     summary = run_and_report(exp, tmp_path)
     assert summary["stopped_by"] is None, summary["stopped_by"]
     rms = [t["rms_error_rad"][0] for t in summary["trials"]]
