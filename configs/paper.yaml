@@ -40,10 +40,22 @@ controller:
   initial_feedforward: nominal   # τ_o on the first period: the nominal model's τ_d (or zero)
   error_in_rules: delayed    # z(t − δ) as in eqs. (8)-(10), or current: z(t)
   learning_lead: auto        # slot j learns from z(j + 1 + d): d = the rig's command delay (CAN: 1)
-  # ε of sat(z/ε) in place of sgn(z) (0 = the paper's sgn). With the exact sgn, d̂0 sgn(z)
-  # switches ~1 N·m every 2.5 ms; joint 2 (0.1 kg·m²) then drifts up slowly after trial ~60
-  # (RMS 5e-5 -> 1e-3 rad by trial 200). ε = 0.03 rad/s keeps it falling over 200 trials.
-  boundary_layer: 0.03
+  # ε of sat(z/ε) in place of sgn(z), rad/s. Near z = 0 the robust term d̂0 sat(z/ε) (+ γ when
+  # λ > 0) is a gain ρ/ε beside Γ, and a sampled loop holds only so much gain: half as much when
+  # the drives apply each command one cycle late (CiA 402 CST). auto picks the smallest ε that
+  # keeps Γ + ρ/ε within 90 % of that limit for the rig and each joint's nominal inertia
+  # (src/scara_hil/control/sampled_loop.py): here 0.10 over CAN, 0.031 direct, and 8.4 / 2.5
+  # once λ > 0 adds σ0 = 80 N·m. A smaller ε makes joint 2 (0.1 kg·m²) chatter near 67 Hz, and
+  # the learning memory carries it into every following trial; a configured ε below the limit is
+  # refused. 0 is the paper's exact sgn.
+  boundary_layer: auto
+  # Q-filter (Hz): between trials the learned τ_o keeps only the harmonics of 1/δ up to this
+  # (zero-phase, exact on one period). The rules (8) add β̄ L z every period, and with the CAN
+  # drives' delay what z carries above ~60 Hz is not learnable: without the filter the memory
+  # piles it up (joint 2's torque above 20 Hz 0.29 -> 0.40 N·m over 200 trials, RMS error
+  # wandering at 2e-4 rad); with it the torque stays at the Coulomb floor and the error at
+  # 7e-5 (benchmarks/study_torque_vibration.py). 0: the paper's rules as printed.
+  learning_filter_hz: 60
   S: [20, 20, 200, 20, 20, 200, 20, 200, 20, 200]   # eq. (10): θ̂ learns with β̄ S⁻¹ Y_eᵀ z
   bounds:                    # the projection (·)⁺
     feedforward: [400.0, 200.0]   # |τ_o| ≤, N·m
@@ -99,7 +111,7 @@ runs:                        # what `scara-hil experiment` runs: the paper's fig
   - {name: learning, controller: learning}          # figures 5 and 6, λ = 0
   - {name: adaptive, controller: adaptive}          # Proposition 2, λ = 0
   # Figure 7: λ > 0. Then γ → σ0 sgn(z) is 80 N·m of switching that 2.5 ms sampling cannot
-  # follow (joint 2's inertia is 0.1 kg·m²): it chatters. sat(z/ε) with ε = 3 rad/s keeps its
-  # gain σ0/ε inside what the sampled loop can hold.
-  - {name: alpha-0.98, controller: learning, alpha: 0.98, boundary_layer: 3.0}
-  - {name: alpha-0.95, controller: learning, alpha: 0.95, boundary_layer: 3.0}
+  # follow (joint 2's inertia is 0.1 kg·m²); the auto boundary layer keeps its gain σ0/ε inside
+  # what the sampled loop can hold.
+  - {name: alpha-0.98, controller: learning, alpha: 0.98}
+  - {name: alpha-0.95, controller: learning, alpha: 0.95}

@@ -35,7 +35,7 @@ controller:
   L: [40.0, 20.0]
   beta: 0.6
   lambda: 0.0
-  boundary_layer: 0.03
+  boundary_layer: auto
   S: [20, 20, 200, 20, 20, 200, 20, 200, 20, 200]
   bounds: {feedforward: [400.0, 200.0], d0: 1.0, theta: [0.25, 4.0]}
 

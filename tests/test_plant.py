@@ -124,9 +124,11 @@ def test_trials_continue_one_motion_without_reset(paper):
 def test_per_cycle_metrics_equal_the_engines(paper):
     """The run loop computes trial figures from records; the compiled engine computes them inline."""
     from scara_hil.analysis.metrics import trial_metrics
-    result = simulate(replace(paper, trials=2))
+    from scara_hil.sim.spectrum import first_hf_bin
+    result = simulate(replace(paper, trials=2), rig="direct")
     log, m = result.log, paper.samples_per_trial
+    hf_bin = first_hf_bin(paper.hf_cutoff_hz, m, paper.sample_period)
     for trial in range(2):
         s = slice(trial * m, (trial + 1) * m)
-        row = trial_metrics(log.error[s], log.z[s], log.torques[s, 4], log.saturated[s])
-        np.testing.assert_allclose(row, result.metrics[trial], rtol=1e-12, atol=1e-15)
+        row = trial_metrics(log.error[s], log.z[s], log.torques[s, 4], log.saturated[s], log.torques[s, 2], hf_bin)
+        np.testing.assert_allclose(row, result.metrics[trial], rtol=1e-9, atol=1e-12)

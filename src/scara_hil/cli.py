@@ -24,6 +24,9 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--trials", type=int, help="default: the configuration's")
     sim.add_argument("--lambda", dest="lam", type=float, help="λ ≥ 0 (α = e^(−λδ) ≥ 0.95)")
     sim.add_argument("--boundary-layer", type=float, help="ε of sat(z/ε); 0 = sgn(z)")
+    sim.add_argument("--rig-model", choices=("can", "direct"),
+                     help="the rig between controller and plant: can (the drives' command delay and wire "
+                          "quantization) or direct; default: the configuration's (its bus: can)")
     sim.add_argument("--out", type=Path, help="default: logs/simulate/CONTROLLER")
     sim.add_argument("--plot-trial", type=int, action="append", default=[], metavar="K",
                      help="also plot the error over trial K (repeatable); first and last always")
@@ -106,11 +109,14 @@ def cmd_simulate(args) -> int:
     bad = [k for k in args.plot_trial if not 1 <= k <= experiment.trials]
     if bad:
         raise ConfigError(str(args.config), "trials", f"--plot-trial {bad[0]} is outside 1..{experiment.trials}")
-    summary, _ = run_one(experiment, out, progress=not args.no_progress, plot_trials=tuple(args.plot_trial))
+    summary, _ = run_one(experiment, out, progress=not args.no_progress, plot_trials=tuple(args.plot_trial),
+                         rig=args.rig_model)
     last = summary["trials"][-1]
-    print(f"{spec.kind}, λ = {spec.lam:g}: {len(summary['trials'])} trials in {summary['wall_time_s']:.3f} s "
-          f"({summary['robot_time_s'] / summary['wall_time_s']:.0f}× real time); last trial RMS error "
-          f"{last['rms_error_rad'][0]:.3g}, {last['rms_error_rad'][1]:.3g} rad -> {out}/summary.json")
+    print(f"{spec.kind}, λ = {spec.lam:g}, {summary['rig_model']} rig model: {len(summary['trials'])} trials in "
+          f"{summary['wall_time_s']:.3f} s ({summary['robot_time_s'] / summary['wall_time_s']:.0f}× real time); "
+          f"last trial RMS error {last['rms_error_rad'][0]:.3g}, {last['rms_error_rad'][1]:.3g} rad, torque above "
+          f"{experiment.hf_cutoff_hz:g} Hz {last['torque_hf_rms_nm'][0]:.3g}, {last['torque_hf_rms_nm'][1]:.3g} N·m "
+          f"-> {out}/summary.json")
     return 0
 
 

@@ -13,11 +13,14 @@ from pathlib import Path
 import numpy as np
 
 from .config_reader import ConfigError, Section, load_yaml
+from .drive.cia402 import CYCLIC_SYNC_INPUT_DELAY
 from .model.parameters import Arm, read_arm
 from .model.trajectory import Trajectory, TrajectoryError
 
 CONTROLLERS = ("pd", "learning", "adaptive")
 ALPHA_MIN = 0.95   # paper, remark 4: in practice 0.95 ≤ α = e^{−λδ} ≤ 1
+ALPHA_TYPED = 1e-4  # α = 0.95 typed as λ to four digits (0.0513) is still α = 0.95
+RIG_DELAY = {"direct": 0, "can": CYCLIC_SYNC_INPUT_DELAY}   # cycles a rig holds a command back
 
 
 @dataclass(frozen=True)
@@ -43,7 +46,8 @@ class ControllerSpec:
     d0_initial: float            # d̄
     current_error: bool          # z(t) instead of z(t − δ) in the rules
     learning_lead: int | None    # slot j learns from z(j + lead); None: 1 + the rig's command delay
-    boundary_layer: float        # ε of sat(z/ε); 0 = the paper's sgn
+    boundary_layer: float | None  # ε of sat(z/ε); 0 = the paper's sgn; None = auto (control/sampled_loop.py)
+    learning_filter_hz: float    # Q-filter: τ_o memory low-passed between trials above this; 0 = none
     feedforward_bound: np.ndarray  # (2,) |τ_o| ≤ bound
     d0_bound: float              # 0 ≤ d̂0 ≤ d0_bound
     theta_range: tuple[float, float]  # θ̂ within these multiples of the nominal θ
@@ -109,6 +113,8 @@ class Plant:
     trajectory: Trajectory
     substeps: int
     start_at_rest: bool
+    rig_model: str               # what simulate puts between controller and plant: can | direct
+    hf_cutoff_hz: float          # torque above this is vibration (torque_hf_rms_nm)
     bus: BusSpec
     safety: SafetySpec
 
@@ -124,7 +130,7 @@ class RunSpec:
     name: str
     kind: str
     lam: float
-    boundary_layer: float
+    boundary_layer: float | None   # None: auto
 
 
 @dataclass(frozen=True)
@@ -141,6 +147,8 @@ class Experiment:
     controller: ControllerSpec
     substeps: int
     start_at_rest: bool
+    rig_model: str
+    hf_cutoff_hz: float
     runs: tuple[RunSpec, ...]
     bus: BusSpec
     safety: SafetySpec
@@ -149,11 +157,17 @@ class Experiment:
     def samples_per_trial(self) -> int:
         return self.trajectory.samples_per_period(self.sample_period)
 
+    @property
+    def rig_delay(self) -> int:
+        """Cycles the configuration's rig holds a command back (what ε and the learning lead are chosen for)."""
+        return RIG_DELAY[self.rig_model]
+
     initial_state = Plant.initial_state
 
     def with_controller(self, kind: str | None = None, lam: float | None = None,
-                        boundary_layer: float | None = None) -> "Experiment":
-        """The same experiment with another controller, λ or boundary layer, validated like the file."""
+                        boundary_layer: float | str | None = None) -> "Experiment":
+        """The same experiment with another controller, λ or boundary layer ("auto": chosen from
+        the rig's delay), validated like the file; None keeps what the configuration says."""
         spec = self.controller
         if kind is not None:
             if kind not in CONTROLLERS:
@@ -162,7 +176,9 @@ class Experiment:
         if lam is not None:
             _check_lambda(self.source, lam, self.trajectory.period)
             spec = replace(spec, lam=float(lam))
-        if boundary_layer is not None:
+        if boundary_layer == "auto":
+            spec = replace(spec, boundary_layer=None)
+        elif boundary_layer is not None:
             if not boundary_layer >= 0:
                 raise ConfigError(self.source, "controller.boundary_layer", "must not be negative")
             spec = replace(spec, boundary_layer=float(boundary_layer))
@@ -191,12 +207,20 @@ def _read_plant(root: Section) -> dict:
     simulation = root.section("simulation", default={})
     substeps = simulation.integer("integration_substeps", 4, minimum=1)
     start_at_rest = simulation.boolean("start_at_rest", False)
+    # simulate stands for the rig the configuration runs on: its bus, unless it has none
+    rig_model = simulation.choice("rig_model", ("can", "direct"), "can" if root.has("bus") else "direct")
     simulation.finish()
+    analysis = root.section("analysis", default={})
+    nyquist = 0.5 / sample_period
+    hf_cutoff = analysis.number("hf_cutoff_hz", min(20.0, nyquist / 2), positive=True)
+    if hf_cutoff >= nyquist:
+        raise analysis.error("hf_cutoff_hz", f"must be below the Nyquist frequency {nyquist:g} Hz")
+    analysis.finish()
     bus = _read_bus(root.section("bus", default={}), Path(root.source).parent)
     safety = _read_safety(root.section("safety", default={}))
     return dict(source=root.source, sample_period=sample_period, robot=robot, torque_limit=torque_limit,
                 disturbance=disturbance, trajectory=trajectory, substeps=substeps,
-                start_at_rest=start_at_rest, bus=bus, safety=safety)
+                start_at_rest=start_at_rest, rig_model=rig_model, hf_cutoff_hz=hf_cutoff, bus=bus, safety=safety)
 
 
 def _read_safety(section: Section) -> SafetySpec:
@@ -292,13 +316,13 @@ def load_experiment(path: str | Path) -> Experiment:
         nominal = read_arm(nominal_section)
     nominal_section.finish()
     period = plant["trajectory"].period
-    controller = _read_controller(root.section("controller"), period, plant["torque_limit"])
+    controller = _read_controller(root.section("controller"), period, plant["torque_limit"], plant["sample_period"])
     runs = _read_runs(root, controller, period)
     root.finish()
     experiment = Experiment(trials=trials, nominal=nominal, controller=controller, runs=runs, **plant)
     _check_conditions(experiment)
     for run in runs:
-        experiment.with_controller(run.kind, run.lam, run.boundary_layer)
+        experiment.with_controller(run.kind, run.lam, "auto" if run.boundary_layer is None else run.boundary_layer)
     return experiment
 
 
@@ -317,8 +341,7 @@ def _read_runs(root: Section, controller: ControllerSpec, period: float) -> tupl
             lam = -math.log(run.number("alpha", minimum=ALPHA_MIN, maximum=1.0)) / period
         else:
             lam = run.number("lambda", controller.lam)
-        runs.append(RunSpec(run.string("name", kind), kind, lam,
-                            run.number("boundary_layer", controller.boundary_layer, nonnegative=True)))
+        runs.append(RunSpec(run.string("name", kind), kind, lam, _read_boundary_layer(run, controller.boundary_layer)))
         run.finish()
     names = [r.name for r in runs]
     if len(set(names)) != len(names):
@@ -384,13 +407,13 @@ def _check_lambda(source: str, lam: float, period: float) -> None:
     if not math.isfinite(lam) or lam < 0:
         raise ConfigError(source, "controller.lambda", f"must be a number ≥ 0, got {lam}")
     alpha = math.exp(-lam * period)
-    if alpha < ALPHA_MIN:
+    if alpha < ALPHA_MIN - ALPHA_TYPED:
         raise ConfigError(source, "controller.lambda",
                           f"λ = {lam:g} gives α = e^(−λδ) = {alpha:.4f}, outside [{ALPHA_MIN}, 1] "
-                          f"(paper, remark 4); the largest λ allowed is {-math.log(ALPHA_MIN) / period:.4f}")
+                          f"(paper, remark 4); the largest λ allowed is {math.floor(-math.log(ALPHA_MIN) / period * 1e5) / 1e5:.5f}")
 
 
-def _read_controller(section: Section, period: float, torque_limit: np.ndarray) -> ControllerSpec:
+def _read_controller(section: Section, period: float, torque_limit: np.ndarray, sample_period: float) -> ControllerSpec:
     kind = section.choice("kind", CONTROLLERS, "learning")
     L = section.gain_matrix("L", 2)
     beta = section.number("beta", positive=True)
@@ -410,19 +433,30 @@ def _read_controller(section: Section, period: float, torque_limit: np.ndarray) 
         d0_initial=section.number("d0_initial", 0.0, nonnegative=True),
         current_error=section.choice("error_in_rules", ("delayed", "current"), "delayed") == "current",
         learning_lead=_read_lead(section),
-        boundary_layer=section.number("boundary_layer", 0.0, nonnegative=True),
+        boundary_layer=_read_boundary_layer(section, None),
+        learning_filter_hz=section.number("learning_filter_hz", 0.0, nonnegative=True),
         feedforward_bound=bounds.array("feedforward", (2,), torque_limit, positive=True),
         d0_bound=bounds.number("d0", 50.0, nonnegative=True),
         theta_range=(float(theta_range[0]), float(theta_range[1])),
         check_error=check.number("error", 0.2, positive=True),
         check_error_rate=check.number("error_rate", 2.0, positive=True),
     )
+    if spec.learning_filter_hz * 2 * sample_period > 1:
+        raise section.error("learning_filter_hz", f"must be below the Nyquist frequency {0.5 / sample_period:g} Hz "
+                                                  f"(0: no filter)")
     if spec.d0_initial > spec.d0_bound:
         raise section.error("d0_initial", f"{spec.d0_initial:g} exceeds bounds.d0 = {spec.d0_bound:g}")
     bounds.finish()
     check.finish()
     section.finish()
     return spec
+
+
+def _read_boundary_layer(section: Section, default: float | None) -> float | None:
+    """ε in rad/s, or auto (None): the smallest ε the rig's delay allows (control/sampled_loop.py)."""
+    if section.raw("boundary_layer", default) in ("auto", None):
+        return None
+    return section.number("boundary_layer", default, nonnegative=True)
 
 
 def _read_lead(section: Section) -> int | None:

@@ -214,7 +214,7 @@ def test_direct_device_run_matches_the_compiled_simulation(paper):
     """The direct device has no command delay: the Python loop reproduces simulate()."""
     from scara_hil.device.direct import DirectDevice
     result = run_trials(paper, DirectDevice(paper), 2, pace=False)
-    expected = simulate(paper, trials=2, record=False).metrics
+    expected = simulate(paper, trials=2, record=False, rig="direct").metrics
     np.testing.assert_allclose(np.array([t.metrics for t in result.trials]), expected, rtol=1e-9, atol=1e-12)
 
 

@@ -14,19 +14,21 @@ from .summary import make_summary, write_summary
 
 
 def run_one(experiment: Experiment, out: Path, *, progress: bool, label: str | None = None,
-            plot_trials: tuple[int, ...] = ()):
+            plot_trials: tuple[int, ...] = (), rig: str | None = None):
     """Simulate one controller, write DIR/summary.json and its plots; return (summary, log).
 
     Error-over-time plots are drawn for plot_trials, and always for the first and last trial.
+    rig: the rig modelled between controller and plant (default: the configuration's).
     """
     spec = experiment.controller
     started = time.perf_counter()
-    result = simulate(experiment, progress=progress)
+    result = simulate(experiment, progress=progress, rig=rig)
     elapsed = time.perf_counter() - started
     trials = len(result.metrics)
     summary = make_summary(spec.kind, spec.lam, experiment.trajectory.period, result.metrics,
-                           boundary_layer=spec.boundary_layer, config=experiment.source,
-                           rig="simulation", wall_time_s=elapsed,
+                           boundary_layer=result.boundary_layer, config=experiment.source,
+                           rig=f"simulation ({result.rig_model} model)", rig_model=result.rig_model,
+                           hf_cutoff_hz=experiment.hf_cutoff_hz, wall_time_s=elapsed,
                            robot_time_s=trials * experiment.trajectory.period)
     write_summary(out / "summary.json", summary)
     m = experiment.samples_per_trial
@@ -35,13 +37,14 @@ def run_one(experiment: Experiment, out: Path, *, progress: bool, label: str | N
         plots.plot_trial(out / f"trial_{trial:03d}.png", result.log.t[s], result.log.error[s],
                          result.log.torques[s, 4], f"{label or spec.kind}: trial {trial}")
     plots.plot_rms(out / "rms_by_trial.png", {label or spec.kind: summary})
+    plots.plot_hf_torque(out / "hf_torque_by_trial.png", {label or spec.kind: summary}, experiment.hf_cutoff_hz)
     return summary, result.log
 
 
 def run_experiment(experiment: Experiment, out: Path, *, progress: bool = True) -> dict[str, dict]:
     summaries, logs = {}, {}
     for run in tqdm(experiment.runs, desc="experiment", unit="run", disable=not progress):
-        variant = experiment.with_controller(run.kind, run.lam, run.boundary_layer)
+        variant = experiment.with_controller(run.kind, run.lam, "auto" if run.boundary_layer is None else run.boundary_layer)
         summaries[run.name], logs[run.name] = run_one(variant, out / run.name, progress=progress,
                                                       label=run.name)
     _paper_figures(experiment, out, summaries, logs)
@@ -78,13 +81,18 @@ def report_text(experiment: Experiment, summaries: dict[str, dict]) -> str:
     lines = [f"# Paper experiment: {experiment.source}", "",
              f"{experiment.trials} trials of {period:g} s at {1 / experiment.sample_period:g} Hz, "
              f"{experiment.trajectory.description}.", "",
-             "| run | controller | λ | α | RMS e trial 1 (rad) | RMS e last (rad) | max abs z last | "
-             "peak τ last (N·m) | wall time (s) |", "|---|---|---|---|---|---|---|---|---|"]
+             f"simulate models the {experiment.rig_model} rig; HF τ = RMS of the commanded torque above "
+             f"{experiment.hf_cutoff_hz:g} Hz (τ_o: the learned feedforward's part).", "",
+             "| run | controller | λ | α | ε | RMS e trial 1 (rad) | RMS e last (rad) | max abs z last | "
+             "peak τ last (N·m) | HF τ last (N·m) | HF τ_o last (N·m) | wall time (s) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, s in summaries.items():
         first, last = s["trials"][0], s["trials"][-1]
         lines.append(f"| {name} | {s['controller']} | {s['lambda']:.4f} | {s['alpha']:.3f} | "
+                     f"{s['boundary_layer']:.3g} | "
                      f"{_pair(first['rms_error_rad'])} | {_pair(last['rms_error_rad'])} | "
                      f"{_pair(last['max_abs_z'])} | {_pair(last['peak_torque_nm'], '.1f')} | "
+                     f"{_pair(last['torque_hf_rms_nm'])} | {_pair(last['tau_o_hf_rms_nm'])} | "
                      f"{s['wall_time_s']:.3f} |")
     pd = next((s for s in summaries.values() if s["controller"] == "pd"), None)
     lines += ["", "## Claims", ""]

@@ -32,16 +32,31 @@ def plot_trial(path: Path, t, error, torque, title: str) -> None:
 
 def plot_rms(path: Path, runs: dict[str, dict], title: str = "RMS error by trial") -> None:
     """RMS error against trial number, one line per run, log scale (joint 1 and joint 2)."""
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharex=True)
+    _plot_by_trial(path, {label: np.degrees(S.rms_by_trial(s)) for label, s in runs.items()},
+                   "RMS error (deg)", title)
+
+
+def plot_hf_torque(path: Path, runs: dict[str, dict], cutoff_hz: float) -> None:
+    """Commanded torque above the cutoff (vibration) against trial number; dashed: τ_o's part."""
+    lines = {}
     for label, summary in runs.items():
-        rms = S.rms_by_trial(summary)
-        trials = np.arange(1, len(rms) + 1)
+        lines[label] = np.array([t["torque_hf_rms_nm"] for t in summary["trials"]])
+        lines[f"{label}: τ_o"] = np.array([t["tau_o_hf_rms_nm"] for t in summary["trials"]])
+    _plot_by_trial(path, lines, f"RMS torque above {cutoff_hz:g} Hz (N·m)", "Torque vibration by trial")
+
+
+def _plot_by_trial(path: Path, lines: dict[str, np.ndarray], ylabel: str, title: str) -> None:
+    """One (trials, 2) figure per label against the trial number, log scale, one panel per joint."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharex=True)
+    for label, values in lines.items():
+        trials = np.arange(1, len(values) + 1)
+        style = "--" if label.endswith("τ_o") else "-"
         for j in range(2):
-            axes[j].semilogy(trials, np.degrees(rms[:, j]), marker=".", label=label)
+            axes[j].semilogy(trials, values[:, j], style, marker=".", label=label)
     for j in range(2):
         axes[j].set_title(f"joint {j + 1}")
         axes[j].set_xlabel("trial")
-        axes[j].set_ylabel("RMS error (deg)")
+        axes[j].set_ylabel(ylabel)
         axes[j].grid(alpha=0.3, which="both")
     axes[0].legend(fontsize=8)
     fig.suptitle(title)
@@ -88,6 +103,28 @@ def plot_timing(path: Path, runs: dict[str, dict]) -> None:
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=8)
     fig.suptitle("Loop timing by trial")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_spectrum(path: Path, sample_period: float, torque, tau_o, cutoff_hz: float, title: str) -> None:
+    """Amplitude spectrum of one trial's commanded torque and of its learned τ_o, per joint, with
+    the cutoff above which torque counts as vibration (torque_hf_rms_nm)."""
+    n = len(torque)
+    freq = np.fft.rfftfreq(n, sample_period)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharex=True)
+    for j in range(2):
+        for signal, label, color in ((torque[:, j], "commanded τ", "C1"), (tau_o[:, j], "learned τ_o", "C2")):
+            amplitude = np.abs(np.fft.rfft(signal)) * 2 / n
+            axes[j].semilogy(freq[1:], np.maximum(amplitude[1:], 1e-6), lw=1, color=color, label=label)
+        axes[j].axvline(cutoff_hz, color="k", ls="--", lw=0.8, label=f"{cutoff_hz:g} Hz")
+        axes[j].set_title(f"joint {j + 1}")
+        axes[j].set_xlabel("frequency (Hz)")
+        axes[j].set_ylabel("amplitude (N·m)")
+        axes[j].grid(alpha=0.3, which="both")
+    axes[0].legend()
+    fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -7,6 +7,7 @@ held in memory at a time (the first and last are kept for their plots).
 """
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -17,16 +18,22 @@ from ..log import TrialLog, read_trial, run_paths
 from ..loop.timing import TrialTiming
 from . import plots
 from .metrics import trial_metrics
-from .summary import make_summary, trial_rows, write_summary
+from ..sim.engine import N_METRICS
+from ..sim.spectrum import first_hf_bin
+from .summary import make_summary, metrics_array, trial_rows, write_summary
+
+DEFAULT_HF_CUTOFF_HZ = 20.0      # logs written before the figure existed carry no cutoff
 
 
 @dataclass
 class TrialArrays:
-    """What a trial plot needs: time within the trial, error and torque command per cycle."""
+    """What a trial plot needs: time within the trial, error, torque command and τ_o per cycle."""
     trial: int
     t: np.ndarray
     error: np.ndarray
     torque: np.ndarray
+    tau_o: np.ndarray
+    sample_period: float
 
 
 @dataclass
@@ -60,11 +67,12 @@ def replay(path: Path, *, progress: bool = False) -> Replay:
             notes.append(f"trial {log.trial}: {log.cycles} of {log.samples_per_trial} cycles "
                          f"(a partial trial: not among the trials' figures)")
     period = float(metadata["trajectory_period"])
-    metrics = np.array(complete_metrics).reshape(-1, 9)
+    metrics = metrics_array(complete_metrics)
     summary = make_summary(metadata["controller"], float(metadata["lambda"]), period, metrics,
                            rig=metadata["rig"], config=metadata["config"], run_id=metadata["run_id"],
                            git_revision=metadata["git_revision"], replayed_from=str(path),
-                           robot_time_s=len(metrics) * period)
+                           robot_time_s=len(metrics) * period, hf_cutoff_hz=hf_cutoff(metadata),
+                           boundary_layer=json.loads(metadata["gains"]).get("epsilon") if "gains" in metadata else None)
     for row, figures in zip(summary["trials"], rows):
         row.update(figures)
     summary["partial_trials"] = partial
@@ -77,9 +85,11 @@ def trial_figures(log: TrialLog) -> tuple[np.ndarray, dict]:
     error = log.values("/error", "e").reshape(-1, 2)
     z = log.values("/error", "z").reshape(-1, 2)
     torque = log.values("/torque", "command").reshape(-1, 2)
+    tau_o = log.values("/torque", "tau_o").reshape(-1, 2)
     saturated = log.values("/torque", "saturated").astype(bool)
     stale = log.values("/joint_state", "stale").astype(bool)
-    metrics = trial_metrics(error, z, torque, saturated) if len(error) else np.zeros(9)
+    hf_bin = first_hf_bin(hf_cutoff(log.metadata), log.samples_per_trial, float(log.metadata["sample_period"]))
+    metrics = trial_metrics(error, z, torque, saturated, tau_o, hf_bin) if len(error) else np.zeros(N_METRICS)
     timing = TrialTiming(max(1, len(log.messages["/timing"])), float(log.metadata["sample_period"]))
     for m in log.messages["/timing"]:
         timing.record(m["latency_us"] / 1e6, m["interval_us"] / 1e6,
@@ -95,16 +105,27 @@ def trial_figures(log: TrialLog) -> tuple[np.ndarray, dict]:
                      "timing": summary}
 
 
+def hf_cutoff(metadata: dict) -> float:
+    return float(metadata.get("hf_cutoff_hz", DEFAULT_HF_CUTOFF_HZ))
+
+
 def write_report(result: Replay, out: Path, label: str) -> None:
-    """summary.json and the plots: error and torque over the first and last trial, RMS error
-    and max |z| by trial, and the loop's latency tail by trial."""
+    """summary.json and the plots: error and torque over the first and last trial, the last
+    trial's torque spectrum, RMS error, max |z| and HF torque by trial, and the loop's latency
+    tail by trial."""
     out.mkdir(parents=True, exist_ok=True)
     write_summary(out / "summary.json", result.summary)
     for arrays in {id(a): a for a in (result.first, result.last) if a is not None}.values():
         plots.plot_trial(out / f"trial_{arrays.trial:03d}.png", arrays.t, arrays.error, arrays.torque,
                          f"{label}: trial {arrays.trial} (replayed)")
+    last = result.last
+    if last is not None:
+        plots.plot_spectrum(out / f"spectrum_trial_{last.trial:03d}.png", last.sample_period, last.torque,
+                            last.tau_o, result.summary["hf_cutoff_hz"], f"{label}: torque spectrum, trial {last.trial}")
     if result.summary["trials"]:
         plots.plot_rms(out / "rms_by_trial.png", {label: result.summary})
+        plots.plot_hf_torque(out / "hf_torque_by_trial.png", {label: result.summary},
+                             result.summary["hf_cutoff_hz"])
         plots.plot_envelope(out / "max_z_by_trial.png", {label: result.summary}, 1.0)
         plots.plot_timing(out / "timing_by_trial.png", {label: result.summary})
 
@@ -164,7 +185,8 @@ def _arrays(log: TrialLog) -> TrialArrays:
     m, period = log.samples_per_trial, float(log.metadata["sample_period"])
     cycles = log.values("/error", "cycle")
     return TrialArrays(log.trial, (cycles % m) * period, log.values("/error", "e").reshape(-1, 2),
-                       log.values("/torque", "command").reshape(-1, 2))
+                       log.values("/torque", "command").reshape(-1, 2), log.values("/torque", "tau_o").reshape(-1, 2),
+                       period)
 
 
 def _recovery_note(log: TrialLog) -> str:

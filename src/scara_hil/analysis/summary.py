@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..sim.engine import MAX_E, MAX_Z, PEAK_TAU, RMS_E, SATURATED
+from ..sim.engine import HF_TAU, HF_TAU_O, MAX_E, MAX_Z, N_METRICS, PEAK_TAU, RMS_E, SATURATED
 
 
 def trial_rows(metrics: np.ndarray) -> list[dict]:
@@ -21,7 +21,14 @@ def trial_rows(metrics: np.ndarray) -> list[dict]:
         "max_abs_z": pair(row[MAX_Z:MAX_Z + 2]),
         "peak_torque_nm": pair(row[PEAK_TAU:PEAK_TAU + 2]),
         "saturated_samples": int(row[SATURATED]),
+        "torque_hf_rms_nm": pair(row[HF_TAU:HF_TAU + 2]),      # commanded torque above the cutoff
+        "tau_o_hf_rms_nm": pair(row[HF_TAU_O:HF_TAU_O + 2]),   # the learned τ_o's part of it
     } for k, row in enumerate(metrics)]
+
+
+def metrics_array(rows) -> np.ndarray:
+    """(trials, N_METRICS) from a sequence of metric rows (possibly none)."""
+    return np.array(rows, dtype=float).reshape(-1, N_METRICS)
 
 
 def make_summary(controller: str, lam: float, period: float, metrics: np.ndarray, **extra) -> dict:

@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..model import kernels
+from .sampled_loop import boundary_layer_floor, gain_budget, robust_gain_bound
 
 if TYPE_CHECKING:
     from ..experiment import Experiment
@@ -41,6 +42,26 @@ def condition_failure(experiment: "Experiment") -> tuple[str, str] | None:
         if spec.sigma0 < needed:
             return ("controller.sigma0", f"λ > 0 needs σ0 ≥ |τ_d| + d0; the nominal model gives "
                     f"|τ_d| up to {peak:.3g} N·m, so σ0 ≥ {needed:.3g}, got {spec.sigma0:g}")
+    return _sampled_loop_failure(experiment)
+
+
+def _sampled_loop_failure(experiment):
+    """Γ and the robust term ρ/ε must stay within what the sampled loop, with the configured
+    rig's command delay, can hold (sampled_loop.py); an ε below that would chatter."""
+    spec, delay = experiment.controller, experiment.rig_delay
+    floor = boundary_layer_floor(experiment, delay)
+    rig = f"{experiment.rig_model} rig ({delay} cycle{'s' if delay != 1 else ''} of command delay)"
+    if floor == float("inf"):
+        joint = int(np.argmin(gain_budget(experiment, delay))) + 1
+        return ("controller.Gamma", f"Γ alone is more feedback than the sampled loop of the {rig} holds on "
+                f"joint {joint}: lower Γ (or β, L)")
+    if spec.boundary_layer is not None and spec.boundary_layer < floor * (1 - 1e-9):
+        rho = robust_gain_bound(experiment)
+        gain = f"{rho / spec.boundary_layer:.3g}" if spec.boundary_layer > 0 else "an unbounded"
+        return ("controller.boundary_layer",
+                f"ε = {spec.boundary_layer:g} rad/s gives the robust term {gain} N·m·s/rad of gain (ρ = {rho:g} N·m "
+                f"over ε), more than the {rig} holds beside Γ: it would chatter. Use boundary_layer: auto "
+                f"(here {floor:.3g} rad/s) or at least that")
     return None
 
 

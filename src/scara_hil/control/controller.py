@@ -9,6 +9,7 @@ from ..experiment import Experiment
 from ..model import kernels as model_kernels
 from . import kernels
 from .kernels import Gains
+from .sampled_loop import boundary_layer_floor
 
 MODES = {"pd": kernels.PD, "learning": kernels.LEARNING, "adaptive": kernels.ADAPTIVE}
 
@@ -24,8 +25,12 @@ class TorqueComponents:
 
 
 def gains_for(experiment: Experiment, input_delay: int = 0) -> Gains:
-    """The step's constants; input_delay: cycles the rig holds a command back (CAN drives: 1)."""
+    """The step's constants; input_delay: cycles the rig holds a command back (CAN drives: 1).
+    An auto boundary layer is chosen for that delay."""
     spec = experiment.controller
+    epsilon = spec.boundary_layer
+    if epsilon is None:
+        epsilon = boundary_layer_floor(experiment, input_delay) if spec.kind != "pd" else 0.0
     lead = 1 + input_delay if spec.learning_lead is None else spec.learning_lead
     period = experiment.trajectory.period
     alpha = spec.alpha(period)
@@ -37,9 +42,22 @@ def gains_for(experiment: Experiment, input_delay: int = 0) -> Gains:
         Gamma=np.ascontiguousarray(spec.Gamma), alpha=alpha, lam=spec.lam, period=period,
         beta_bar_L=beta_bar * spec.L, beta_bar=beta_bar, beta_bar_S_inv=beta_bar * np.linalg.inv(spec.S),
         sigma0=spec.sigma0, theta_norm=float(np.linalg.norm(np.maximum(abs(lower), abs(upper)))),
-        epsilon=spec.boundary_layer, tau_o_bound=np.array(spec.feedforward_bound, dtype=float),
+        epsilon=float(epsilon), tau_o_bound=np.array(spec.feedforward_bound, dtype=float),
         d0_bound=spec.d0_bound, theta_lower=lower, theta_upper=upper,
+        filter_hz=spec.learning_filter_hz,
+        q_filter=q_filter(experiment.samples_per_trial, experiment.sample_period, spec.learning_filter_hz),
     )
+
+
+def q_filter(m: int, sample_period: float, cutoff_hz: float) -> np.ndarray:
+    """The (m, m) zero-phase low-pass of one period: harmonics of 1/(m T) above cutoff_hz removed.
+
+    The memory is periodic, so the filter is circular and exact (no phase, no edge effects);
+    0 Hz means no filter: an empty matrix the step skips."""
+    if cutoff_hz <= 0:
+        return np.zeros((0, 0))
+    keep = (np.fft.rfftfreq(m, sample_period) <= cutoff_hz).astype(float)
+    return np.ascontiguousarray(np.fft.irfft(keep[:, None] * np.fft.rfft(np.eye(m), axis=0), n=m, axis=0))
 
 
 class LearningMemory:

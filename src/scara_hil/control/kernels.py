@@ -33,6 +33,8 @@ Gains = namedtuple("Gains", [
     "d0_bound",        # 0 ≤ d̂0⁺ ≤ bound
     "theta_lower",     # (10,) θ̂⁺ box
     "theta_upper",     # (10,)
+    "filter_hz",       # Q-filter cutoff of the τ_o memory between trials; 0: none
+    "q_filter",        # (M, M) that zero-phase low-pass of one period (circulant), or (0, 0)
 ])
 
 # Rows of the components array returned by a step.
@@ -99,6 +101,8 @@ def controller_step(g, k, q, qd, q_des, qd_des, qdd_des, tau_o, d0_hat, theta_ha
         return z
     m = tau_o.shape[0]
     j = k % m
+    if j == 0 and k > 0 and g.q_filter.shape[0] == m:
+        tau_o[:] = g.q_filter @ tau_o        # between trials: the learned torque keeps no vibration
     nb = ye_buffer.shape[0]          # lead + 1 regressors kept
     ye = ye_buffer[k % nb]
     error_regressor_into(ye, q, qd, q_des, qd_des, qdd_des, g.a)

@@ -34,7 +34,7 @@ class _UnknownFrames(can.Listener):
 
 class CanDevice(Device):
     name = "can"
-    input_delay = 1          # CST: a target torque received before SYNC k acts from SYNC k on
+    input_delay = cia402.CYCLIC_SYNC_INPUT_DELAY   # a target torque received before SYNC k acts from SYNC k on
 
     def __init__(self, plant: Plant, bus: can.BusABC, *, echoes_own_frames: bool = False):
         self.plant, self.bus = plant, bus

@@ -38,6 +38,11 @@ QUICK_STOP = 0x02
 DISABLE_OPERATION = 0x07
 FAULT_RESET = 0x80
 
+# Cyclic synchronous modes: a target received before SYNC k acts from SYNC k on, while the
+# state reported at SYNC k was sampled before it: a command acts one cycle later than under a
+# plain zero-order hold.
+CYCLIC_SYNC_INPUT_DELAY = 1
+
 
 def state_of(statusword: int) -> State | None:
     for state, (mask, value) in _STATUS.items():

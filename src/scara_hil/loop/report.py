@@ -9,12 +9,13 @@ from __future__ import annotations
 import contextlib
 import json
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from ..analysis import plots
-from ..analysis.summary import make_summary, trial_rows, write_summary
+from ..analysis.summary import make_summary, metrics_array, trial_rows, write_summary
 from ..config_reader import config_files
 from ..control.controller import gains_for
 from ..experiment import Experiment
@@ -32,11 +33,15 @@ def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace:
     out = Path(out)
     started = time.perf_counter()
     rig_name = _rig_name(experiment, rig)
+    pace = pace and experiment.bus.sync_source == "host"     # else the periodic SYNCs pace the loop
+    if not pace and experiment.bus.sync_source == "host":
+        experiment = _unpaced(experiment)
     with contextlib.ExitStack() as stack:
         device, _emulator = stack.enter_context(open_rig(experiment, rig, experiment.trials, echo_own_frames=log))
+        gains = gains_for(experiment, device.input_delay)
         run_log = None
         if log:
-            metadata = run_metadata(experiment, out.name, rig_name, gains_for(experiment, device.input_delay))
+            metadata = run_metadata(experiment, out.name, rig_name, gains)
             configs = {path.name: path.read_bytes() for path in config_files(experiment.source)}
             run_log = stack.enter_context(RunLog(out, experiment.samples_per_trial, metadata, configs))
             device.record_frames(FrameTap(run_log))
@@ -47,16 +52,16 @@ def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace:
         def keep_row(record: TrialRecord) -> None:
             rows_file.write(json.dumps(_trial_line(record)) + "\n")
             rows_file.flush()
-        pace = pace and experiment.bus.sync_source == "host"     # else the periodic SYNCs pace the loop
         result = run_trials(experiment, device, experiment.trials, pace=pace, progress=progress,
                             log=run_log, on_trial=keep_row)
         identities = getattr(device, "identities", [])
         events = list(getattr(device, "events", []))
     elapsed = time.perf_counter() - started
     lines = [json.loads(line) for line in (out / TRIAL_ROWS).read_text().splitlines()]
-    metrics = np.array([line["metrics"] for line in lines]).reshape(-1, 9)
+    metrics = metrics_array([line["metrics"] for line in lines])
     summary = make_summary(spec.kind, spec.lam, experiment.trajectory.period, metrics,
-                           config=experiment.source, rig=rig_name,
+                           config=experiment.source, rig=rig_name, boundary_layer=gains.epsilon,
+                           hf_cutoff_hz=experiment.hf_cutoff_hz,
                            wall_time_s=elapsed, robot_time_s=len(metrics) * experiment.trajectory.period,
                            paced=pace, stopped_by=result.stopped_by, realtime=result.realtime,
                            cycles=result.cycles, events=events,
@@ -65,13 +70,15 @@ def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace:
                                  "dropped_records": run_log.dropped, "error": run_log.error} if run_log else None)
     for row, line in zip(summary["trials"], lines):
         row.update(line["figures"])
-    reference = simulate(experiment, trials=max(1, len(metrics)), record=False).metrics
+    # what simulate predicts for this run: the same rig modelled between controller and plant
+    reference = simulate(experiment, trials=max(1, len(metrics)), record=False, rig=_modelled(rig)).metrics
     summary["simulation_reference"] = trial_rows(reference)[-1]
     summary["exit_code"] = result.fault.exit_code if result.fault else 0
     write_summary(out / "summary.json", summary)
     if len(metrics):
-        plots.plot_rms(out / "rms_by_trial.png", {f"{spec.kind} ({rig})": summary,
-                                                  "simulation": {"trials": trial_rows(reference)}})
+        runs = {f"{spec.kind} ({rig})": summary, f"simulate ({_modelled(rig)} model)": {"trials": trial_rows(reference)}}
+        plots.plot_rms(out / "rms_by_trial.png", runs)
+        plots.plot_hf_torque(out / "hf_torque_by_trial.png", runs, experiment.hf_cutoff_hz)
     return summary
 
 
@@ -91,6 +98,19 @@ def _rows_file(path: Path):
         return open(path, "w")
     except OSError as exc:
         raise LogError(f"cannot write the run's figures in {path.parent}: {exc.strerror or exc}") from None
+
+
+def _unpaced(experiment: Experiment) -> Experiment:
+    """Unpaced there is no deadline: a cycle waits for its feedback up to half the drives' SYNC
+    timeout (the next SYNC still reaches them in time), so the scheduler never turns a slow answer
+    into a stale cycle and the same command gives the same figures (emulator on its sync clock)."""
+    bus = experiment.bus
+    timeout = max(bus.feedback_timeout, experiment.safety.drive_sync_timeout / 2)
+    return replace(experiment, bus=replace(bus, feedback_timeout=timeout))
+
+
+def _modelled(rig: str) -> str:
+    return "direct" if rig == "direct" else "can"
 
 
 def _rig_name(experiment: Experiment, rig: str) -> str:

@@ -32,6 +32,7 @@ from ..experiment import Experiment
 from ..log import RunLog
 from ..safety.faults import Fault
 from ..safety.limits import MissPolicy, SoftLimits, TorqueGuard
+from ..sim.spectrum import first_hf_bin
 from . import realtime
 from .timing import TrialTiming
 
@@ -80,10 +81,11 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
     soft = SoftLimits(safety.soft_position, safety.soft_velocity, safety.max_tracking_error)
     overruns = MissPolicy("overrun", safety.overrun_consecutive, safety.overrun_max, safety.window)
     stale_policy = MissPolicy("stale", safety.stale_consecutive, safety.stale_max, safety.window)
-    error, z, torque = np.zeros((m, 2)), np.zeros((m, 2)), np.zeros((m, 2))
+    error, z, torque, tau_o = np.zeros((m, 2)), np.zeros((m, 2)), np.zeros((m, 2)), np.zeros((m, 2))
     saturated, stale = np.zeros(m, bool), np.zeros(m, bool)
     result = RunResult()
-    finished = _TrialFigures(on_trial or result.trials.append)
+    finished = _TrialFigures(on_trial or result.trials.append,
+                             first_hf_bin(experiment.hf_cutoff_hz, m, period))
     put = log.put if log is not None else None
     events_seen = 0
     result.realtime = realtime.setup(safety.rt_priority, safety.rt_cpu, safety.rt_lock_memory)
@@ -122,7 +124,7 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
             out = controller.step(k, state.q, state.qd, q_d, qd_d, qdd_d)
             tau, saturated[j] = guard(out.total)
             t_control = time.perf_counter()
-            error[j], z[j], torque[j], stale[j] = q_d - state.q, out.z, tau, state.stale
+            error[j], z[j], torque[j], tau_o[j], stale[j] = q_d - state.q, out.z, tau, out.tau_o, state.stale
             stale_policy.record(state.stale)
             if not state.stale:
                 soft.check(state.q, state.qd, error[j])
@@ -153,8 +155,8 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
                 after = device.counters()
                 counters = {key: after[key] - before.get(key, 0) for key in after}
                 counters["rss_kib"] = _rss_kib()
-                finished.put((error.copy(), z.copy(), torque.copy(), saturated.copy(), int(stale.sum()),
-                                 counters, timing))
+                finished.put((error.copy(), z.copy(), torque.copy(), tau_o.copy(), saturated.copy(),
+                              int(stale.sum()), counters, timing))
                 before, timing = after, spare_timing
                 spare_timing = TrialTiming(m, period)
                 bar.update()
@@ -201,9 +203,9 @@ class _TrialFigures:
     """A worker that turns each finished trial's records into its figures, so that neither the
     computation (ms) sits in a cycle nor the raw arrays pile up over a long run."""
 
-    def __init__(self, sink: Callable[[TrialRecord], None]):
+    def __init__(self, sink: Callable[[TrialRecord], None], hf_bin: int):
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
-        self._thread = threading.Thread(target=self._work, args=(sink,), name="trial-figures", daemon=True)
+        self._thread = threading.Thread(target=self._work, args=(sink, hf_bin), name="trial-figures", daemon=True)
         self._thread.start()
 
     def put(self, records) -> None:
@@ -213,10 +215,11 @@ class _TrialFigures:
         self._queue.put(None)
         self._thread.join()
 
-    def _work(self, sink: Callable[[TrialRecord], None]) -> None:
+    def _work(self, sink: Callable[[TrialRecord], None], hf_bin: int) -> None:
         while (item := self._queue.get()) is not None:
-            error, z, torque, saturated, stale_count, counters, timing = item
-            sink(TrialRecord(trial_metrics(error, z, torque, saturated), counters, timing.summary(), stale_count))
+            error, z, torque, tau_o, saturated, stale_count, counters, timing = item
+            sink(TrialRecord(trial_metrics(error, z, torque, saturated, tau_o, hf_bin), counters, timing.summary(),
+                             stale_count))
 
 
 def _rss_kib() -> int:

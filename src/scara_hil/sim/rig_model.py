@@ -1,0 +1,30 @@
+"""What simulate puts between the controller and the plant, so that it predicts a rig.
+
+`direct`: nothing (the torque computed from sample k is held over [k, k+1)). `can`: what the
+CiA 402 drives add, as firmware_sim does it: the cyclic-synchronous command delay, the torque
+in 0.1 % steps of each drive's rated torque (0x6076), position and velocity in encoder
+increments (0x608F).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..drive.cia402 import CYCLIC_SYNC_INPUT_DELAY
+from ..experiment import Experiment
+from .engine import RigModel
+
+RIG_MODELS = ("can", "direct")
+
+
+def rig_model(experiment: Experiment, kind: str | None = None) -> RigModel:
+    """The rig `kind` (default: the configuration's simulation.rig_model) as the engine models it."""
+    kind = kind or experiment.rig_model
+    if kind == "direct":
+        return RigModel(0, np.zeros(2), np.zeros(2), np.zeros(2))
+    if kind != "can":
+        raise ValueError(f"rig model must be one of {', '.join(RIG_MODELS)}, got {kind!r}")
+    bus = experiment.bus
+    increment = np.array([2 * math.pi / c for c in bus.encoder_counts])
+    return RigModel(CYCLIC_SYNC_INPUT_DELAY, np.asarray(bus.rated_torque, float) / 1000.0, increment, increment.copy())
