@@ -5,13 +5,14 @@ import numpy as np
 import pytest
 
 from scara_hil.sim import simulate, simulate_batch
+from scara_hil.sim.engine import N_METRICS
 
 
 def test_batch_equals_one_run_per_plant(paper):
     arms = [paper.robot, paper.robot.scaled(1.2), paper.robot.scaled(0.9)]
     exp = replace(paper, trials=3)
     batch = simulate_batch(exp, np.array([arm.theta() for arm in arms]))
-    assert batch.shape == (3, 3, 9)
+    assert batch.shape == (3, 3, N_METRICS)
     for arm, metrics in zip(arms, batch):
         single = simulate(replace(exp, robot=arm), record=False).metrics
         np.testing.assert_allclose(metrics, single, rtol=1e-12, atol=1e-15)

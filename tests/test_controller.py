@@ -46,7 +46,7 @@ def test_alpha_and_beta_bar(paper):
 @pytest.mark.parametrize("kind", ["learning", "adaptive"])
 def test_torque_is_feedback_plus_computed_error_plus_feedforward(paper, kind):
     """Eqs. (2), (3) at λ = 0 with the exact sgn: τ = Γz + d̂0 z/|z| + Y_e θ̂ + τ_o."""
-    exp = variant(paper, boundary_layer=0.0).with_controller(kind)
+    exp = variant(paper, boundary_layer=0.0, kind=kind)   # the kernel alone: no rig to refuse sgn for
     ctrl = Controller(exp)
     j = 7
     ctrl.memory.d0_hat[j] = 0.4
@@ -64,7 +64,7 @@ def test_torque_is_feedback_plus_computed_error_plus_feedforward(paper, kind):
 
 def test_delayed_rule_learns_slot_j_from_the_next_sample(paper):
     """Eqs. (8), (9) with lead 1: after step k+1, slot k = α τ_o(k) + β̄ L z(k+1), d̂0 = α d̂0 + β̄ |z|."""
-    exp = variant(paper, boundary_layer=0.0).with_controller("learning", lam=0.02)
+    exp = variant(paper, boundary_layer=0.0, kind="learning", lam=0.02)
     g = gains_for(exp)
     ctrl = Controller(exp)
     k = 10
@@ -140,10 +140,9 @@ def test_robust_term_is_zero_for_lambda_zero_and_ramps_after_one_period(paper):
         ctrl.memory.d0_hat[:] = 0.0
         return ctrl.step(k, **STATE).tau_fb
     z = z_of(STATE, paper.controller.a)
-    base = variant(paper, boundary_layer=0.0)
-    lam0 = base.with_controller("learning", lam=0.0)
+    lam0 = variant(paper, boundary_layer=0.0, kind="learning", lam=0.0)
     np.testing.assert_allclose(tau_fb_at(lam0, 1000), lam0.controller.Gamma @ z)
-    lam = base.with_controller("learning", lam=0.05)
+    lam = variant(paper, boundary_layer=0.0, kind="learning", lam=0.05)
     np.testing.assert_allclose(tau_fb_at(lam, 200), lam.controller.Gamma @ z)     # t = 0.5 s < δ
     ramp = 1 - math.exp(-0.05 * (2.5 - 1.0))                                       # k = 1000: t = 2.5 s
     expected = lam.controller.Gamma @ z + ramp * lam.controller.sigma0 * z / np.linalg.norm(z)

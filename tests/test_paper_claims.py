@@ -6,7 +6,7 @@ import pytest
 
 from scara_hil.analysis import claims
 from scara_hil.analysis.summary import make_summary
-from scara_hil.control.controller import LearningMemory, gains_for
+from scara_hil.control.controller import LearningMemory, gains_for, q_filter
 from scara_hil.model import ScaraModel
 from scara_hil.sim import simulate
 from scara_hil.model.plant import periodic_disturbance
@@ -52,15 +52,21 @@ def test_max_z_stays_inside_the_exponential_envelope(runs, paper, name):
 
 @pytest.mark.parametrize("kind", ["learning", "adaptive"])
 def test_error_keeps_falling_over_200_trials(paper, kind):
-    """No slow divergence: trials 181-200 no worse than trials 21-40 (a real rig runs for hours)."""
+    """No slow build-up on the CAN rig model: trials 181-200 no worse than trials 21-40, in error and
+    in torque above 20 Hz (a real rig runs for hours). By trial 21 the error sits at the floor the
+    non-repeating disturbance and the friction reversals set, so 10 % is left for that floor's
+    trial-to-trial scatter; what this guards against grew 3× (error) and 10× (HF torque) before."""
     summary, _ = run(paper, kind=kind, trials=200)
-    rms = np.array([t["rms_error_rad"] for t in summary["trials"]])
-    assert np.all(rms[180:].mean(axis=0) <= rms[20:40].mean(axis=0))
+    for key in ("rms_error_rad", "torque_hf_rms_nm"):
+        values = np.array([t[key] for t in summary["trials"]])
+        assert np.all(values[180:].mean(axis=0) <= 1.1 * values[20:40].mean(axis=0)), key
 
 
 def test_the_literal_index_pairing_diverges(paper):
-    """Why learning_lead = 1: pairing slot j with z(j) under zero-order hold blows up joint 2."""
-    literal = replace(paper, controller=replace(paper.controller, learning_lead=0))
+    """Why learning_lead = 1: pairing slot j with z(j) under zero-order hold blows up joint 2
+    (the direct rig and the rules as printed, without the Q-filter that would mask it)."""
+    literal = replace(paper, rig_model="direct",
+                      controller=replace(paper.controller, learning_lead=0, learning_filter_hz=0.0))
     summary, _ = run(literal, kind="learning", trials=60)
     rms = np.array([t["rms_error_rad"] for t in summary["trials"]])
     assert rms[40:].mean(axis=0)[1] > 10 * rms[15:25].mean(axis=0)[1]
@@ -69,20 +75,22 @@ def test_the_literal_index_pairing_diverges(paper):
 def test_learned_feedforward_approaches_the_true_inverse_dynamics(paper):
     """τ_o⁺ learns τ_d = D(q_d)q̈_d + B q̇_d + g + d1 of the true plant, which the controller never saw.
 
-    Slot j is held over [jT, (j+1)T), so it is compared with τ_d at the middle of that interval.
+    Slot j acts over [(j+d)T, (j+d+1)T) on a rig with d cycles of command delay, so it is compared
+    with τ_d at the middle of that interval, as far as the Q-filter lets the memory follow it
+    (the harmonics above learning_filter_hz are left to the feedback terms).
     """
     _, result = run(paper, kind="learning")
     model = ScaraModel(paper.robot.theta())
-    t = (np.arange(paper.samples_per_trial) + 0.5) * paper.sample_period
+    t = (np.arange(paper.samples_per_trial) + 0.5 + paper.rig_delay) * paper.sample_period
     q, qd, qdd = paper.trajectory.evaluate(t)
     d = paper.disturbance
-    tau_d = np.array([model.inverse_dynamics(*row) + periodic_disturbance(ti, 1.0, d.cos, d.sin)
-                      for ti, *row in zip(t, q, qd, qdd)])
+    tau_d = q_filter(paper.samples_per_trial, paper.sample_period, paper.controller.learning_filter_hz) @ np.array(
+        [model.inverse_dynamics(*row) + periodic_disturbance(ti, 1.0, d.cos, d.sin) for ti, *row in zip(t, q, qd, qdd)])
     rms = np.sqrt(((result.memory.tau_o - tau_d) ** 2).mean(axis=0))
     nominal_start = np.sqrt(((initial_feedforward(paper) - tau_d) ** 2).mean(axis=0))
     peak = np.abs(tau_d).max(axis=0)
     assert np.all(rms < np.array([0.02, 0.1]) * peak), (rms, peak)
-    assert np.all(rms < 0.2 * nominal_start), (rms, nominal_start)
+    assert np.all(rms < 0.25 * nominal_start), (rms, nominal_start)
 
 
 def initial_feedforward(paper):

@@ -341,7 +341,8 @@ def _read_runs(root: Section, controller: ControllerSpec, period: float) -> tupl
             lam = -math.log(run.number("alpha", minimum=ALPHA_MIN, maximum=1.0)) / period
         else:
             lam = run.number("lambda", controller.lam)
-        runs.append(RunSpec(run.string("name", kind), kind, lam, _read_boundary_layer(run, controller.boundary_layer)))
+        # a run's own ε, else auto for its λ (the controller's ε was chosen for the controller's λ)
+        runs.append(RunSpec(run.string("name", kind), kind, lam, _read_boundary_layer(run, None)))
         run.finish()
     names = [r.name for r in runs]
     if len(set(names)) != len(names):

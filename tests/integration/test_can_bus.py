@@ -16,6 +16,7 @@ from scara_hil.device import DeviceFault
 from scara_hil.device.can_device import CanDevice
 from scara_hil.drive.cia402 import State
 from scara_hil.loop.run import run_trials
+from scara_hil.analysis.summary import trial_rows
 from scara_hil.sim import simulate
 
 
@@ -256,3 +257,19 @@ def test_a_periodic_sync_from_the_bus_paces_the_loop_and_the_robot_learns(paper,
 def logged_frames_of(folder):
     from scara_hil.log import read_trial, trial_files
     return [f for path in trial_files(folder) for f in read_trial(path).messages["/can"]]
+
+
+def test_an_unpaced_run_is_reproducible_and_predicted_by_simulate(paper, tmp_path):
+    """Unpaced on the emulator's sync clock there is no deadline: the same run twice gives the
+    same figures, no stale cycle, and simulate's CAN model predicts them (delay and wire units)."""
+    from scara_hil.loop.report import run_and_report
+    exp = replace(paper, trials=3)
+    keys = ("rms_error_rad", "max_abs_z", "peak_torque_nm", "torque_hf_rms_nm", "tau_o_hf_rms_nm")
+    runs = [run_and_report(exp, tmp_path / name, pace=False, log=False) for name in ("a", "b")]
+    for a, b in zip(runs[0]["trials"], runs[1]["trials"], strict=True):
+        assert a["stale_cycles"] == b["stale_cycles"] == 0
+        assert all(a[key] == b[key] for key in keys)
+    predicted = trial_rows(simulate(exp, record=False, rig="can").metrics)
+    for ran, sim in zip(runs[0]["trials"], predicted, strict=True):
+        for key in keys:
+            np.testing.assert_allclose(ran[key], sim[key], rtol=1e-6, err_msg=key)

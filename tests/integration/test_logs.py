@@ -162,12 +162,13 @@ def test_simulate_a_direct_run_and_its_replay_agree(paper, tmp_path):
     """Three paths to the same figures: the compiled simulation, the loop through the direct
     device (logged), and the replay of those logs."""
     exp = replace(paper, trials=3)
-    simulated = trial_rows(simulate(exp, record=False).metrics)
+    simulated = trial_rows(simulate(exp, record=False, rig="direct").metrics)
     run = run_and_report(exp, tmp_path, rig="direct", pace=False)
     replayed = replay(tmp_path).summary
     for sim, ran, again in zip(simulated, run["trials"], replayed["trials"], strict=True):
-        for key in ("rms_error_rad", "max_error_rad", "max_abs_z", "peak_torque_nm"):
-            np.testing.assert_allclose(ran[key], sim[key], rtol=1e-9, err_msg=key)
+        for key in ("rms_error_rad", "max_error_rad", "max_abs_z", "peak_torque_nm", "torque_hf_rms_nm",
+                    "tau_o_hf_rms_nm"):
+            np.testing.assert_allclose(ran[key], sim[key], rtol=1e-9, atol=1e-12, err_msg=key)
             assert again[key] == ran[key]
 
 
