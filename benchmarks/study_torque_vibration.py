@@ -54,7 +54,8 @@ def main():
     parser.add_argument("--no-bus", action="store_true", help="skip the stale-cycle rows (virtual bus)")
     args = parser.parse_args()
     exp = replace(load_experiment(CONFIG), trials=args.trials)
-    old = controller(exp, boundary_layer=0.03)              # main before the fix
+    old = controller(exp, boundary_layer=0.03, learning_filter_hz=0.0)     # main before the fix
+    unfiltered = controller(exp, learning_filter_hz=0.0)
     can, direct = rig_model(exp, "can"), rig_model(exp, "direct")
     exact = dict(torque_step=np.zeros(2), position_step=np.zeros(2), velocity_step=np.zeros(2))
     print(f"trial {args.trials}, last trial: {'':34s} RMS e1    RMS e2    HF τ1   HF τ2  HF τo1  HF τo2")
@@ -66,19 +67,22 @@ def main():
         old, record=False, rig=direct._replace(torque_step=can.torque_step)).metrics)
     row("encoder quantization alone (2^20 counts/rev)", simulate(old, record=False, rig=direct._replace(
         position_step=can.position_step, velocity_step=can.velocity_step)).metrics)
-    print("-- the robust term's gain ρ/ε beside Γ (CAN model)")
+    print("-- the robust term's gain ρ/ε beside Γ (CAN model, no Q-filter)")
     for d0 in (0.0, 0.1, 0.3, 1.0):
         row(f"d̂0 bound {d0:g} N·m, ε = 0.03 (gain ≤ {d0 / 0.03:.0f})",
             simulate(controller(old, d0_bound=d0), record=False, rig="can").metrics)
     for eps in (0.0, 0.01, 0.03, 0.1, 0.3, 1.0):
-        row(f"ε = {eps:g} rad/s", simulate(controller(exp, boundary_layer=eps), record=False, rig="can").metrics)
-    print("-- the feedback Γ (CAN model, auto ε)")
-    for scale in (0.5, 1.0, 1.5):
-        row(f"Γ × {scale:g}", simulate(controller(exp, Gamma=exp.controller.Gamma * scale), record=False,
+        row(f"ε = {eps:g} rad/s", simulate(controller(old, boundary_layer=eps), record=False, rig="can").metrics)
+    print("-- the feedback Γ (CAN model, auto ε, no Q-filter)")
+    for scale in (0.5, 1.0, 1.5, 2.0):
+        row(f"Γ × {scale:g}", simulate(controller(unfiltered, Gamma=exp.controller.Gamma * scale), record=False,
                                        rig="can").metrics)
-    print("-- the fix: auto ε (0.10 rad/s over CAN, 0.031 direct)")
-    row("CAN model, auto ε", simulate(exp, record=False, rig="can").metrics)
-    row("direct, auto ε", simulate(exp, record=False, rig="direct").metrics)
+    print("-- the fix: auto ε (0.10 rad/s over CAN, 0.031 direct) and the Q-filter (60 Hz)")
+    row("CAN model, auto ε, no Q-filter", simulate(unfiltered, record=False, rig="can").metrics)
+    row("CAN model, ε = 0.03, Q-filter", simulate(controller(old, learning_filter_hz=60.0), record=False,
+                                                  rig="can").metrics)
+    row("CAN model, auto ε, Q-filter (paper.yaml)", simulate(exp, record=False, rig="can").metrics)
+    row("direct, auto ε, Q-filter (paper.yaml)", simulate(exp, record=False, rig="direct").metrics)
     if not args.no_bus:
         print("-- stale-cycle prediction (virtual bus, paced; TPDOs dropped by the emulator)")
         tpdos = [0x180 + n for n in exp.bus.nodes] + [0x280 + n for n in exp.bus.nodes]
