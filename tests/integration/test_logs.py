@@ -168,7 +168,8 @@ def test_simulate_a_direct_run_and_its_replay_agree(paper, tmp_path):
     for sim, ran, again in zip(simulated, run["trials"], replayed["trials"], strict=True):
         for key in ("rms_error_rad", "max_error_rad", "max_abs_z", "peak_torque_nm", "torque_hf_rms_nm",
                     "tau_o_hf_rms_nm"):
-            np.testing.assert_allclose(ran[key], sim[key], rtol=1e-9, atol=1e-12, err_msg=key)
+            # the loop's Q-filter product may sum in another order than the engine's: 1e-8
+            np.testing.assert_allclose(ran[key], sim[key], rtol=1e-8, atol=1e-12, err_msg=key)
             assert again[key] == ran[key]
 
 
