@@ -84,13 +84,17 @@ def test_a_learning_run_over_vcan_converges(learning_run, capsys):
     rms = [t["rms_error_rad"] for t in summary["trials"]]
     assert len(rms) == load_experiment(CONFIG).trials
     assert rms[-1][0] < rms[0][0] / 10 and rms[-1][1] < rms[0][1] / 10, rms
+    hf = summary["trials"][-1]["torque_hf_rms_nm"]     # the kernel bus as clean as the simulator's CAN model
+    predicted = summary["simulation_reference"]["torque_hf_rms_nm"]
+    assert all(h < 1.5 * p for h, p in zip(hf, predicted)), (hf, predicted)
     timing = [t["timing"] for t in summary["trials"]]
     with capsys.disabled():
         print(f"\nvcan run, {len(rms)} trials ({summary['cycles']} cycles, unpaced) in {summary['wall_time_s']:.0f} s "
               f"= {summary['cycles'] / summary['wall_time_s']:.0f} cycles/s: RMS error "
               f"trial 1 {rms[0][0]:.3g}, {rms[0][1]:.3g} rad -> trial {len(rms)} "
               f"{rms[-1][0]:.3g}, {rms[-1][1]:.3g} rad "
-              f"({rms[0][0] / rms[-1][0]:.0f}x, {rms[0][1] / rms[-1][1]:.0f}x)")
+              f"({rms[0][0] / rms[-1][0]:.0f}x, {rms[0][1] / rms[-1][1]:.0f}x); torque above 20 Hz "
+              f"{hf[0]:.3g}, {hf[1]:.3g} N·m (simulate: {predicted[0]:.3g}, {predicted[1]:.3g})")
         phases = {p: sorted(t["phases_us"][p]["p50"] for t in timing)[len(timing) // 2] for p in timing[0]["phases_us"]}
         print(f"loop timing in the VM (median of the trials' medians): cycle work "
               f"{sorted(t['work_us']['p50'] for t in timing)[len(timing) // 2]:.0f} µs "
