@@ -78,6 +78,18 @@ def _learn_into(g, j, z, ye, tau_o, d0_hat, theta_hat):
 
 
 @njit(cache=True)
+def _filter_memory(q, memory):
+    """memory ← q @ memory by plain loops: no BLAS call (its threads and first-call set-up) in a cycle."""
+    filtered = np.zeros_like(memory)
+    for r in range(q.shape[0]):
+        for c in range(q.shape[1]):
+            w = q[r, c]
+            for i in range(memory.shape[1]):
+                filtered[r, i] += w * memory[c, i]
+    memory[:] = filtered
+
+
+@njit(cache=True)
 def controller_step(g, k, q, qd, q_des, qd_des, qdd_des, tau_o, d0_hat, theta_hat, ye_buffer, out):
     """τ at sample k into out (rows TAU_FB, TAU_CE, TAU_O, TAU_TOTAL); returns z.
 
@@ -102,7 +114,7 @@ def controller_step(g, k, q, qd, q_des, qd_des, qdd_des, tau_o, d0_hat, theta_ha
     m = tau_o.shape[0]
     j = k % m
     if j == 0 and k > 0 and g.q_filter.shape[0] == m:
-        tau_o[:] = g.q_filter @ tau_o        # between trials: the learned torque keeps no vibration
+        _filter_memory(g.q_filter, tau_o)     # between trials: the learned torque keeps no vibration
     nb = ye_buffer.shape[0]          # lead + 1 regressors kept
     ye = ye_buffer[k % nb]
     error_regressor_into(ye, q, qd, q_des, qd_des, qdd_des, g.a)

@@ -76,7 +76,9 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
     safety = experiment.safety
     table = experiment.trajectory.sampled(period)
     controller = controller or Controller(experiment, input_delay=device.input_delay)
-    Controller(experiment, input_delay=device.input_delay).step(0, *table[0, :2], *table[0])  # load compiled code
+    warm = Controller(experiment, input_delay=device.input_delay)      # load compiled code, trial boundary too
+    for k in (0, m):
+        warm.step(k, *table[0, :2], *table[0])
     guard = TorqueGuard(experiment.torque_limit)
     soft = SoftLimits(safety.soft_position, safety.soft_velocity, safety.max_tracking_error)
     overruns = MissPolicy("overrun", safety.overrun_consecutive, safety.overrun_max, safety.window)
