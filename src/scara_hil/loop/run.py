@@ -86,8 +86,9 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
     error, z, torque, tau_o = np.zeros((m, 2)), np.zeros((m, 2)), np.zeros((m, 2)), np.zeros((m, 2))
     saturated, stale = np.zeros(m, bool), np.zeros(m, bool)
     result = RunResult()
-    finished = _TrialFigures(on_trial or result.trials.append,
-                             first_hf_bin(experiment.hf_cutoff_hz, m, period))
+    hf_bin = first_hf_bin(experiment.hf_cutoff_hz, m, period)
+    trial_metrics(error, z, torque, saturated, tau_o, hf_bin)   # compile now: not in a thread mid-run, holding the GIL
+    finished = _TrialFigures(on_trial or result.trials.append, hf_bin)
     put = log.put if log is not None else None
     events_seen = 0
     result.realtime = realtime.setup(safety.rt_priority, safety.rt_cpu, safety.rt_lock_memory)
