@@ -37,14 +37,14 @@ def row(name, metrics, width=58):
 
 
 def bus_row(name, exp, faults, trials):
-    """The same over the virtual bus at 400 Hz (a dropped frame is a stale cycle only against a
-    deadline), no policy stopping it."""
+    """The same over the virtual bus, unpaced on the emulator's sync clock (deterministic: a
+    dropped TPDO is a stale cycle after the unpaced feedback timeout), no policy stopping it."""
     from scara_hil.loop.report import run_and_report
 
     run = replace(exp, trials=trials, bus=replace(exp.bus, faults=tuple(faults)),
                   safety=replace(exp.safety, stale_consecutive=0, stale_max=0, overrun_consecutive=0, overrun_max=0))
     with tempfile.TemporaryDirectory() as out:
-        trials = run_and_report(run, Path(out), pace=True, log=False)["trials"]
+        trials = run_and_report(run, Path(out), pace=False, log=False)["trials"]
     row(f"{name} ({sum(t['stale_cycles'] for t in trials)} stale cycles)", trials)
 
 
@@ -84,12 +84,12 @@ def main():
     row("CAN model, auto ε, Q-filter (paper.yaml)", simulate(exp, record=False, rig="can").metrics)
     row("direct, auto ε, Q-filter (paper.yaml)", simulate(exp, record=False, rig="direct").metrics)
     if not args.no_bus:
-        print("-- stale-cycle prediction (virtual bus, paced; TPDOs dropped by the emulator)")
+        print("-- stale-cycle prediction (virtual bus, unpaced; TPDOs dropped by the emulator)")
         tpdos = [0x180 + n for n in exp.bus.nodes] + [0x280 + n for n in exp.bus.nodes]
         for label, model in (("ε = 0.03", old), ("auto ε", exp)):
             bus_row(f"{label}, no drops", model, [], args.trials)
-            bus_row(f"{label}, 1 % of TPDOs dropped", model,
-                    [{"kind": "drop", "ids": tpdos, "rate": 0.01, "seed": 3}], args.trials)
+            bus_row(f"{label}, 0.5 % of TPDOs dropped", model,
+                    [{"kind": "drop", "ids": tpdos, "rate": 0.005, "seed": 3}], args.trials)
 
 
 if __name__ == "__main__":

@@ -16,6 +16,7 @@ from ..drive.description import DriveDescription
 from ..experiment import Plant
 from ..safety.faults import Fault
 from .base import Device, DeviceFault, JointState
+from .prediction import StatePredictor
 
 log = logging.getLogger("scara_hil.device")
 INT16 = 32767
@@ -55,6 +56,7 @@ class CanDevice(Device):
         self._states: list = [None] * len(self.drives)
         self.identities: list[dict] = []
         self.last_state = JointState(np.zeros(2), np.zeros(2), np.zeros(2), 0.0, True)
+        self._predictor = StatePredictor(plant.sample_period)
         self.armed = False
 
     def open(self) -> None:
@@ -105,11 +107,11 @@ class CanDevice(Device):
                 d, st = left[0]
                 raise DeviceFault(f"{d.name()} left operation enabled: now '{st.value if st else 'unknown'}' "
                                   f"(its own watchdog or a local stop)")
-        if fb.stale:     # predict from the last good state: a held q would read as a velocity error
-            last = self.last_state
-            self.last_state = JointState(last.q + last.qd * self.plant.sample_period, last.qd, last.tau,
-                                    fb.timestamp, True)
+        if fb.stale:     # predicted from the last measurements: a held state would read as an error
+            q, qd = self._predictor.predict()
+            self.last_state = JointState(q, qd, self.last_state.tau, fb.timestamp, True)
         else:
+            self._predictor.measured(fb.q, fb.qd)
             self.last_state = JointState(fb.q, fb.qd, fb.tau, fb.timestamp, False)
         return self.last_state
 
@@ -138,6 +140,7 @@ class CanDevice(Device):
             fb = self.exchange_path.cycle(torques, words)
             if not fb.stale:
                 states = fb.states
+                self._predictor.measured(fb.q, fb.qd)
                 self.last_state = JointState(fb.q, fb.qd, fb.tau, fb.timestamp, False)
             if all(s is cia402.State.OPERATION_ENABLED for s in states):
                 self.armed = True

@@ -1,0 +1,33 @@
+"""What a stale cycle reports: the last measured state carried forward.
+
+Holding q̇ over a missing sample is an error of q̈ T in q̇, ~0.05 rad/s on this trajectory and
+50× the z the learning works at: every stale cycle kicked the feedback and wrote that kick
+into the learning memory (README, "Interpretations"). Carrying the last measured acceleration
+instead leaves an error of the order of the jerk times T².
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+class StatePredictor:
+    def __init__(self, sample_period: float):
+        self.dt = sample_period
+        self.q = self.qd = None          # the newest state, measured or predicted
+        self.acceleration = np.zeros(2)  # from the last two consecutive measurements
+        self._measured_last = False
+
+    def measured(self, q: np.ndarray, qd: np.ndarray) -> None:
+        """A cycle with complete feedback."""
+        if self._measured_last:
+            self.acceleration = (qd - self.qd) / self.dt
+        self.q, self.qd, self._measured_last = q, qd, True
+
+    def predict(self) -> tuple[np.ndarray, np.ndarray]:
+        """A cycle without feedback: one period on from the newest state at constant acceleration."""
+        if self.q is None:
+            return np.zeros(2), np.zeros(2)
+        dt, a = self.dt, self.acceleration
+        self.q, self.qd = self.q + self.qd * dt + 0.5 * a * dt * dt, self.qd + a * dt
+        self._measured_last = False
+        return self.q, self.qd
