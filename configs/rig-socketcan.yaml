@@ -35,7 +35,8 @@ controller:
   L: [40.0, 20.0]
   beta: 0.6
   lambda: 0.0
-  boundary_layer: auto
+  boundary_layer: auto         # the smallest ε this rig's delay allows (see configs/paper.yaml)
+  learning_filter_hz: 60       # Q-filter of the learned torque between trials (see configs/paper.yaml)
   S: [20, 20, 200, 20, 20, 200, 20, 200, 20, 200]
   bounds: {feedforward: [400.0, 200.0], d0: 1.0, theta: [0.25, 4.0]}
 

@@ -24,7 +24,7 @@ def run(experiment, **overrides):
 
 @pytest.fixture(scope="module")
 def runs(paper):
-    out = {spec.name: run(paper.with_controller(spec.kind, spec.lam, spec.boundary_layer))[0]
+    out = {spec.name: run(paper.for_run(spec))[0]
            for spec in paper.runs}
     return out
 

@@ -164,6 +164,10 @@ class Experiment:
 
     initial_state = Plant.initial_state
 
+    def for_run(self, run: RunSpec) -> "Experiment":
+        """The experiment as one of its `runs:` entries runs it (ε auto for the run's λ unless it has its own)."""
+        return self.with_controller(run.kind, run.lam, "auto" if run.boundary_layer is None else run.boundary_layer)
+
     def with_controller(self, kind: str | None = None, lam: float | None = None,
                         boundary_layer: float | str | None = None) -> "Experiment":
         """The same experiment with another controller, λ or boundary layer ("auto": chosen from
@@ -322,7 +326,7 @@ def load_experiment(path: str | Path) -> Experiment:
     experiment = Experiment(trials=trials, nominal=nominal, controller=controller, runs=runs, **plant)
     _check_conditions(experiment)
     for run in runs:
-        experiment.with_controller(run.kind, run.lam, "auto" if run.boundary_layer is None else run.boundary_layer)
+        experiment.for_run(run)
     return experiment
 
 

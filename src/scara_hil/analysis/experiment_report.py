@@ -44,7 +44,7 @@ def run_one(experiment: Experiment, out: Path, *, progress: bool, label: str | N
 def run_experiment(experiment: Experiment, out: Path, *, progress: bool = True) -> dict[str, dict]:
     summaries, logs = {}, {}
     for run in tqdm(experiment.runs, desc="experiment", unit="run", disable=not progress):
-        variant = experiment.with_controller(run.kind, run.lam, "auto" if run.boundary_layer is None else run.boundary_layer)
+        variant = experiment.for_run(run)
         summaries[run.name], logs[run.name] = run_one(variant, out / run.name, progress=progress,
                                                       label=run.name)
     _paper_figures(experiment, out, summaries, logs)

@@ -44,7 +44,6 @@ def gains_for(experiment: Experiment, input_delay: int = 0) -> Gains:
         sigma0=spec.sigma0, theta_norm=float(np.linalg.norm(np.maximum(abs(lower), abs(upper)))),
         epsilon=float(epsilon), tau_o_bound=np.array(spec.feedforward_bound, dtype=float),
         d0_bound=spec.d0_bound, theta_lower=lower, theta_upper=upper,
-        filter_hz=spec.learning_filter_hz,
         q_filter=q_filter(experiment.samples_per_trial, experiment.sample_period, spec.learning_filter_hz),
     )
 

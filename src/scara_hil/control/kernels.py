@@ -33,8 +33,7 @@ Gains = namedtuple("Gains", [
     "d0_bound",        # 0 ≤ d̂0⁺ ≤ bound
     "theta_lower",     # (10,) θ̂⁺ box
     "theta_upper",     # (10,)
-    "filter_hz",       # Q-filter cutoff of the τ_o memory between trials; 0: none
-    "q_filter",        # (M, M) that zero-phase low-pass of one period (circulant), or (0, 0)
+    "q_filter",        # (M, M) zero-phase low-pass of the τ_o memory between trials (circulant), or (0, 0)
 ])
 
 # Rows of the components array returned by a step.
@@ -80,12 +79,13 @@ def _learn_into(g, j, z, ye, tau_o, d0_hat, theta_hat):
 @njit(cache=True)
 def _filter_memory(q, memory):
     """memory ← q @ memory by plain loops: no BLAS call (its threads and first-call set-up) in a cycle."""
-    filtered = np.zeros_like(memory)
+    filtered = np.empty_like(memory)
     for r in range(q.shape[0]):
-        for c in range(q.shape[1]):
-            w = q[r, c]
-            for i in range(memory.shape[1]):
-                filtered[r, i] += w * memory[c, i]
+        for i in range(memory.shape[1]):
+            acc = 0.0
+            for c in range(q.shape[1]):          # q's row r is contiguous
+                acc += q[r, c] * memory[c, i]
+            filtered[r, i] = acc
     memory[:] = filtered
 
 

@@ -224,7 +224,7 @@ def run_metadata(experiment, run_id: str, rig: str, gains) -> dict[str, str]:
         except importlib_metadata.PackageNotFoundError:
             versions[package] = "not installed"
     gain_values = {name: (value.tolist() if hasattr(value, "tolist") else value)
-                   for name, value in gains._asdict().items() if name != "q_filter"}   # filter_hz says it
+                   for name, value in gains._asdict().items() if name != "q_filter"}   # learning_filter_hz says it
     return {
         "run_id": run_id, "rig": rig, "controller": spec.kind, "lambda": repr(float(spec.lam)),
         "alpha": repr(gains.alpha), "samples_per_trial": str(experiment.samples_per_trial),
@@ -232,6 +232,7 @@ def run_metadata(experiment, run_id: str, rig: str, gains) -> dict[str, str]:
         "torque_limit": json.dumps([float(x) for x in experiment.torque_limit]),
         "gains": json.dumps(gain_values), "git_revision": _git_revision(), "versions": json.dumps(versions),
         "config": experiment.source, "hf_cutoff_hz": repr(float(experiment.hf_cutoff_hz)),
+        "learning_filter_hz": repr(float(spec.learning_filter_hz)),
     }
 
 

@@ -11,11 +11,8 @@ import math
 
 import numpy as np
 
-from ..drive.cia402 import CYCLIC_SYNC_INPUT_DELAY
-from ..experiment import Experiment
+from ..experiment import RIG_DELAY, Experiment
 from .engine import RigModel
-
-RIG_MODELS = ("can", "direct")
 
 
 def rig_model(experiment: Experiment, kind: str | None = None) -> RigModel:
@@ -23,8 +20,8 @@ def rig_model(experiment: Experiment, kind: str | None = None) -> RigModel:
     kind = kind or experiment.rig_model
     if kind == "direct":
         return RigModel(0, np.zeros(2), np.zeros(2), np.zeros(2))
-    if kind != "can":
-        raise ValueError(f"rig model must be one of {', '.join(RIG_MODELS)}, got {kind!r}")
+    if kind not in RIG_DELAY:
+        raise ValueError(f"rig model must be one of {', '.join(RIG_DELAY)}, got {kind!r}")
     bus = experiment.bus
     increment = np.array([2 * math.pi / c for c in bus.encoder_counts])
-    return RigModel(CYCLIC_SYNC_INPUT_DELAY, np.asarray(bus.rated_torque, float) / 1000.0, increment, increment.copy())
+    return RigModel(RIG_DELAY[kind], np.asarray(bus.rated_torque, float) / 1000.0, increment, increment.copy())
