@@ -10,6 +10,9 @@ def test_simulate_writes_summary_and_plots(paper, tmp_path, capsys):
                  "--plot-trial", "2", "--out", str(out), "--no-progress"]) == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["controller"] == "learning" and summary["lambda"] == 0.0
+    # the fix against chatter, as it ran: the CAN rig model, ε chosen for its delay, the Q-filter
+    assert summary["rig_model"] == "can" and 0.1 < summary["boundary_layer"] < 0.11
+    assert summary["learning_filter_hz"] == 60.0 and summary["hf_cutoff_hz"] == 20.0
     assert [t["index"] for t in summary["trials"]] == [1, 2, 3]
     trial = summary["trials"][0]
     assert set(trial) >= {"index", "rms_error_rad", "max_error_rad", "max_abs_z", "peak_torque_nm",
@@ -17,7 +20,7 @@ def test_simulate_writes_summary_and_plots(paper, tmp_path, capsys):
     assert len(trial["rms_error_rad"]) == 2 and isinstance(trial["saturated_samples"], int)
     # learning reduces the error from trial 1 to trial 3
     assert summary["trials"][2]["rms_error_rad"][0] < summary["trials"][0]["rms_error_rad"][0]
-    for png in ("trial_001.png", "trial_002.png", "trial_003.png", "rms_by_trial.png"):
+    for png in ("trial_001.png", "trial_002.png", "trial_003.png", "rms_by_trial.png", "hf_torque_by_trial.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "summary.json" in capsys.readouterr().out
 

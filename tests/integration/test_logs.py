@@ -193,7 +193,11 @@ def test_replay_report_writes_the_summary_and_plots(paced_run, tmp_path):
     assert result.returncode == 0, result.stderr
     assert "convergence: RMS error fell" in result.stdout
     assert read_summary(tmp_path / "summary.json")["trials"] == replay(out).summary["trials"]
-    for name in ("trial_001.png", "trial_003.png", "rms_by_trial.png", "max_z_by_trial.png", "timing_by_trial.png"):
+    ran = read_summary(out / "summary.json")["trials"]
+    for key in ("torque_hf_rms_nm", "tau_o_hf_rms_nm"):           # vibration, recomputed from the logs
+        assert [t[key] for t in replay(out).summary["trials"]] == [t[key] for t in ran], key
+    for name in ("trial_001.png", "trial_003.png", "rms_by_trial.png", "max_z_by_trial.png", "timing_by_trial.png",
+                 "hf_torque_by_trial.png", "spectrum_trial_003.png"):
         assert (tmp_path / name).stat().st_size > 10_000, name
 
 

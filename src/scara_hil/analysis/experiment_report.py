@@ -26,7 +26,8 @@ def run_one(experiment: Experiment, out: Path, *, progress: bool, label: str | N
     elapsed = time.perf_counter() - started
     trials = len(result.metrics)
     summary = make_summary(spec.kind, spec.lam, experiment.trajectory.period, result.metrics,
-                           boundary_layer=result.boundary_layer, config=experiment.source,
+                           boundary_layer=result.boundary_layer, learning_filter_hz=spec.learning_filter_hz,
+                           config=experiment.source,
                            rig=f"simulation ({result.rig_model} model)", rig_model=result.rig_model,
                            hf_cutoff_hz=experiment.hf_cutoff_hz, wall_time_s=elapsed,
                            robot_time_s=trials * experiment.trajectory.period)

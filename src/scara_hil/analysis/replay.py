@@ -72,7 +72,8 @@ def replay(path: Path, *, progress: bool = False) -> Replay:
                            rig=metadata["rig"], config=metadata["config"], run_id=metadata["run_id"],
                            git_revision=metadata["git_revision"], replayed_from=str(path),
                            robot_time_s=len(metrics) * period, hf_cutoff_hz=hf_cutoff(metadata),
-                           boundary_layer=json.loads(metadata["gains"]).get("epsilon") if "gains" in metadata else None)
+                           boundary_layer=json.loads(metadata["gains"]).get("epsilon") if "gains" in metadata else None,
+                           learning_filter_hz=float(metadata.get("learning_filter_hz", 0.0)))
     for row, figures in zip(summary["trials"], rows):
         row.update(figures)
     summary["partial_trials"] = partial

@@ -61,6 +61,7 @@ def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace:
     metrics = metrics_array([line["metrics"] for line in lines])
     summary = make_summary(spec.kind, spec.lam, experiment.trajectory.period, metrics,
                            config=experiment.source, rig=rig_name, boundary_layer=gains.epsilon,
+                           learning_filter_hz=spec.learning_filter_hz,
                            hf_cutoff_hz=experiment.hf_cutoff_hz,
                            wall_time_s=elapsed, robot_time_s=len(metrics) * experiment.trajectory.period,
                            paced=pace, stopped_by=result.stopped_by, realtime=result.realtime,
