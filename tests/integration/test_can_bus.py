@@ -249,9 +249,18 @@ def test_a_periodic_sync_from_the_bus_paces_the_loop_and_the_robot_learns(paper,
     rms = [t["rms_error_rad"][0] for t in summary["trials"]]
     assert rms[2] < rms[0] / 2
     assert all(t["frames_sent"] == 2 * exp.samples_per_trial for t in summary["trials"])   # RPDOs only
+    # The bus's clock paces the loop: each cycle is fed by a SYNC of its own; a SYNC no cycle
+    # answered (a loaded machine may miss some) has its TPDOs counted late, none lost silently.
     cycles = 3 * exp.samples_per_trial
-    syncs = [f for f in logged_frames_of(tmp_path) if f["id"] == 0x80 and 0 <= f["cycle"] < cycles - 1]
-    assert abs(len(syncs) - (cycles - 1)) <= 0.02 * cycles      # one per cycle (the last ones go on to the disarm)
+    frames = logged_frames_of(tmp_path)
+    syncs = [f for f in frames if f["id"] == 0x80 and 0 <= f["cycle"] < cycles - 1]
+    assert len(syncs) >= cycles - 1
+    assert np.median(np.diff([f["timestamp"] for f in syncs])) == pytest.approx(exp.sample_period, rel=0.05)
+    tpdo_ids = {base + node for base in (0x180, 0x280) for node in exp.bus.nodes}
+    tpdo_cycles = [f["cycle"] for f in frames if f["id"] in tpdo_ids]
+    answered = sum(t["frames_received"] + t["bus_events"].get("late_frames", 0) for t in summary["trials"])
+    # the trial's counters close after the last exchange, while the bus's SYNCs go on
+    assert sum(c < cycles - 1 for c in tpdo_cycles) <= answered <= sum(c < cycles for c in tpdo_cycles)
 
 
 def logged_frames_of(folder):

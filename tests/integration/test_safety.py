@@ -103,9 +103,11 @@ def test_a_joint_driven_toward_its_limit_faults_before_it(bench, paper):
 @pytest.mark.parametrize("fault, kind, reason", [
     ({"kind": "drop", "ids": [0x182], "at": 100}, "stale", "consecutive stale"),
     ({"kind": "corrupt", "ids": [0x281], "at": 100}, "stale", "consecutive stale"),
-    # A TPDO later than the feedback timeout lands in a later cycle: CANopen PDOs carry no
-    # sequence number, so the host sees stale cycles and old data, the drives miss SYNCs and stop.
-    ({"kind": "delay", "ids": [0x181, 0x281], "delay_ms": 150, "at": 100}, ("stale", "limit", "drive"), ""),
+    # TPDOs held back far past the feedback timeout (10 waits): the stale policy ends the run
+    # before the first late one arrives. (A delay of about one wait would be ambiguous: PDOs
+    # carry no sequence number, so a late TPDO landing in the next cycle's wait reads as
+    # current; a conformant drive discards a TPDO its synchronous window 0x1007 has closed on.)
+    ({"kind": "delay", "ids": [0x181, 0x281], "delay_ms": 1000, "at": 100}, "stale", "consecutive stale"),
     # Silent drives: stale feedback or the missing heartbeat, whichever policy trips first.
     ({"kind": "silence", "at": 100}, ("stale", "heartbeat"), ""),
     ({"kind": "bus_off", "node": 2, "at": 100}, ("stale", "heartbeat"), ""),
@@ -118,10 +120,7 @@ def test_each_injected_fault_ends_in_the_safe_state(bench, fault, kind, reason):
     result = run_trials(exp, dev, 3, pace=False)
     kinds = kind if isinstance(kind, tuple) else (kind,)
     assert result.fault is not None and result.fault.kind in kinds and reason in result.fault.reason, result.fault
-    # Caught within one policy window (SYNC 100 = cycle 99); delayed frames make the staleness
-    # intermittent, so there only the windowed count catches it, within the run.
-    within = 3 * 400 if fault["kind"] == "delay" else exp.safety.window
-    assert 99 <= result.cycles <= 99 + within
+    assert 99 <= result.cycles <= 99 + exp.safety.window        # caught within one policy window (SYNC 100 = cycle 99)
     assert emu.injector.injected[fault["kind"]] > 0
     # The plant gets no torque from any drive at the end, whatever state each one is in.
     deadline = time.monotonic() + 2.0

@@ -8,6 +8,8 @@
 
 `input_delay` is how many cycles the rig holds a command back before it acts on the plant
 beyond the zero-order hold (CiA 402 CST drives apply a target at the next SYNC: 1).
+`paced_by_bus`: exchange() itself waits for the rig's clock (a SYNC the bus sends every
+period), so the loop must not sleep on a second clock of its own beside it.
 """
 from __future__ import annotations
 
@@ -33,6 +35,7 @@ class JointState:
 class Device(ABC):
     input_delay = 0
     name = "device"
+    paced_by_bus = False
 
     @abstractmethod
     def open(self) -> None: ...

@@ -78,6 +78,10 @@ class CanDevice(Device):
         self.exchange_path = CyclicExchange(self.network, self.bus, self.drives, self.spec.feedback_timeout,
                                             self.plant.sample_period if self.spec.sync_source == "kernel" else None)
 
+    @property
+    def paced_by_bus(self) -> bool:
+        return self.spec.sync_source == "kernel"
+
     def record_frames(self, tap: can.Listener) -> None:
         """Hand `tap` every frame in both directions: the bus echoes the host's own frames,
         or (interfaces that cannot) the host's sends are tapped."""

@@ -33,7 +33,6 @@ def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace:
     out = Path(out)
     started = time.perf_counter()
     rig_name = _rig_name(experiment, rig)
-    pace = pace and experiment.bus.sync_source == "host"     # else the periodic SYNCs pace the loop
     if not pace and experiment.bus.sync_source == "host":
         experiment = _unpaced(experiment)
     with contextlib.ExitStack() as stack:

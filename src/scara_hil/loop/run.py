@@ -5,7 +5,8 @@
 
 Releases are on a fixed grid after the start, so lateness never accumulates as drift; a cycle
 that ends past its successor's release is an overrun, and the releases it covered are skipped
-(counted) so that the next cycle starts on the grid again. Any fault —
+(counted) so that the next cycle starts on the grid again. On a bus that sends SYNC itself
+(Device.paced_by_bus) the exchange waits for the SYNC and the grid only measures. Any fault —
 overrun or stale policy, drive heartbeat loss, EMCY, soft limit, NaN, Ctrl-C, SIGTERM — raises
 Fault; the one safe sequence (zero torque, quick stop, drives disabled) then runs in `finally`.
 """
@@ -106,6 +107,7 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
         if safety.rt_gc_freeze:
             realtime.freeze_collector()
         before = device.counters()
+        sleep_to_release = pace and not device.paced_by_bus
         timing, spare_timing = TrialTiming(m, period), TrialTiming(m, period)
         start = time.perf_counter()
         epoch_ns = time.time_ns() - int(start * 1e9)     # perf_counter → wall clock, for log times
@@ -114,7 +116,7 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
         for k in range(trials * m):
             j = k % m
             release = start + slot * period
-            if pace:
+            if sleep_to_release:
                 delay = release - time.perf_counter()
                 if delay > 0:
                     time.sleep(delay)
