@@ -9,7 +9,7 @@ from pathlib import Path
 
 from scara_hil.can.bus_load import cycle_load, frame_bits
 from scara_hil.drive.description import DriveDescription
-from scara_hil.experiment import load_experiment
+from scara_hil.config import load_experiment
 from scara_hil.loop.bench import host_cycle_us
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "paper.yaml"

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from scara_hil.control.controller import gains_for
-from scara_hil.experiment import load_experiment
+from scara_hil.config import load_experiment
 from scara_hil.log import FrameTap, RunLog, run_metadata, schemas
 from scara_hil.loop.run import run_trials
 from scara_hil.rig import open_rig

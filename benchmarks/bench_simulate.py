@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scara_hil.experiment import load_experiment
+from scara_hil.config import load_experiment
 from scara_hil.sim import simulate, simulate_batch
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "paper.yaml"

@@ -14,7 +14,7 @@ import numpy as np
 
 from scara_hil.analysis import claims
 from scara_hil.analysis.summary import make_summary
-from scara_hil.experiment import load_experiment
+from scara_hil.config import load_experiment
 from scara_hil.sim import simulate
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "paper.yaml"

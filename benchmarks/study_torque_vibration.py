@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scara_hil.experiment import load_experiment
+from scara_hil.config import FaultSpec, load_experiment
 from scara_hil.sim import simulate
 from scara_hil.analysis.summary import trial_rows
 from scara_hil.sim.rig_model import rig_model
@@ -41,7 +41,7 @@ def bus_row(name, exp, faults, trials):
     dropped TPDO is a stale cycle after the unpaced feedback timeout), no policy stopping it."""
     from scara_hil.loop.report import run_and_report
 
-    run = replace(exp, trials=trials, bus=replace(exp.bus, faults=tuple(faults)),
+    run = replace(exp, trials=trials, bus=replace(exp.bus, emulator=replace(exp.bus.emulator, faults=tuple(FaultSpec.from_dict(f) for f in faults))),
                   safety=replace(exp.safety, stale_consecutive=0, stale_max=0, overrun_consecutive=0, overrun_max=0))
     with tempfile.TemporaryDirectory() as out:
         trials = run_and_report(run, Path(out), pace=False, log=False)["trials"]

@@ -16,7 +16,7 @@ import canopen
 import numpy as np
 
 from scara_hil.drive.description import DriveDescription
-from scara_hil.experiment import Plant
+from scara_hil.config import Plant
 from scara_hil.model.plant import HeldTorquePlant
 
 from .drive import JointDrive
@@ -32,7 +32,7 @@ class ArmEmulator:
                  supported_modes: tuple[int, ...] = (10,), boot: tuple[bool, bool] = (True, True),
                  faults: list[FaultSpec] = ()):
         self.plant = plant
-        self.clock = clock or plant.bus.clock
+        self.clock = clock or plant.bus.emulator.clock
         self.description = DriveDescription.load(plant.bus.drive)
         self.network = canopen.Network(bus)
         self.injector = Injector(list(faults), self.network.send_message)
@@ -40,8 +40,8 @@ class ArmEmulator:
         self.network.notifier = can.Notifier(bus, self.network.listeners, 0.1)
         self.drives = [JointDrive(node, self.description, self.network, rated, counts,
                                   product_code=product, supported_modes=supported_modes)
-                       for node, rated, counts, product in zip(plant.bus.nodes, plant.bus.rated_torque,
-                                                               plant.bus.encoder_counts, product_codes)]
+                       for node, rated, counts, product in zip(plant.bus.nodes, plant.bus.emulator.rated_torque,
+                                                               plant.bus.emulator.encoder_counts, product_codes)]
         self._boot = boot
         self.physics = HeldTorquePlant(plant)
         self.dt = plant.sample_period

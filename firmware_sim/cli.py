@@ -10,11 +10,10 @@ import threading
 
 import can
 
-from scara_hil.config_reader import ConfigError
-from scara_hil.experiment import load_plant
+from scara_hil.config import ConfigError, load_plant
+from scara_hil.config.faults import KINDS, FaultSpec, FaultSpecError
 
 from .arm import ArmEmulator
-from .faults import KINDS, FaultSpec, FaultSpecError, parse_faults
 
 
 def main(argv=None) -> int:
@@ -32,7 +31,7 @@ def main(argv=None) -> int:
                         format="%(asctime)s firmware-sim %(message)s")
     try:
         plant = load_plant(args.config)
-        faults = parse_faults(plant.bus.faults, plant.source) + [FaultSpec.parse(f) for f in args.inject]
+        faults = list(plant.bus.emulator.faults) + [FaultSpec.parse(f) for f in args.inject]
     except ConfigError as exc:
         print(f"firmware-sim: configuration refused: {exc}", file=sys.stderr)
         return 2

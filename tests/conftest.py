@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from scara_hil.experiment import load_experiment
+from scara_hil.config import load_experiment
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "configs" / "paper.yaml"

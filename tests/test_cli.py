@@ -52,6 +52,6 @@ def test_experiment_writes_every_run_the_figures_and_a_report(tmp_path):
 
 
 def test_rig_example_configuration_is_valid():
-    from scara_hil.experiment import load_experiment
+    from scara_hil.config import load_experiment
     exp = load_experiment("configs/rig-socketcan.yaml")
     assert (exp.bus.interface, exp.bus.channel, exp.bus.nodes) == ("socketcan", "can0", (1, 2))

@@ -4,8 +4,8 @@ import sys
 
 import pytest
 
-from scara_hil.config_reader import ConfigError
-from scara_hil.experiment import load_experiment
+from scara_hil.config import ConfigError
+from scara_hil.config import load_experiment
 from tests.conftest import PAPER
 
 

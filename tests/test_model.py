@@ -3,6 +3,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from scara_hil.config import load_experiment
 from scara_hil.model import ScaraModel
 from tests.conftest import PAPER
 
@@ -17,12 +18,11 @@ def random_states(n):
 
 @pytest.fixture(scope="module")
 def model():
-    return ScaraModel.from_yaml(PAPER)
+    return ScaraModel.from_arm(load_experiment(PAPER).robot)
 
 
 @pytest.fixture(scope="module")
 def arm():
-    from scara_hil.experiment import load_experiment
     return load_experiment(PAPER).robot
 
 

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from firmware_sim.faults import FaultSpec, FaultSpecError
+from scara_hil.config import FaultSpec, FaultSpecError
 from scara_hil.can.bus_load import cycle_load, frame_bits
 from scara_hil.drive import cia402
 from scara_hil.drive.cia402 import State

@@ -6,7 +6,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from scara_hil.config_reader import ConfigError
+from scara_hil.config import ConfigError
 from scara_hil.control.controller import gains_for, q_filter
 from scara_hil.control.sampled_loop import boundary_layer_floor, gain_limit
 from scara_hil.sim import simulate
@@ -49,7 +49,7 @@ def test_auto_boundary_layer_follows_the_rig_delay_and_lambda(paper):
 
 
 def test_a_configured_boundary_layer_below_the_floor_is_refused_with_the_fix(write_config):
-    from scara_hil.experiment import load_experiment
+    from scara_hil.config import load_experiment
     with pytest.raises(ConfigError, match=r"controller.boundary_layer: ε = 0.03 .*auto \(here 0.104"):
         load_experiment(write_config({"controller.boundary_layer": 0.03}))
     assert load_experiment(write_config({"controller.boundary_layer": 0.2})).controller.boundary_layer == 0.2

@@ -9,8 +9,8 @@ from pathlib import Path
 import can
 
 from .can.drive_client import DriveError
-from .config_reader import ConfigError
-from .experiment import CONTROLLERS
+from .config import ConfigError
+from .config import CONTROLLERS
 from .log import LogError
 
 
@@ -90,7 +90,7 @@ def _parser() -> argparse.ArgumentParser:
 def _load(args):
     from dataclasses import replace
 
-    from .experiment import load_experiment
+    from .config import load_experiment
 
     experiment = load_experiment(args.config)
     if getattr(args, "trials", None) is not None:
@@ -236,7 +236,7 @@ def cmd_doctor(args) -> int:
 def cmd_bench(args) -> int:
     import json
 
-    from .experiment import load_experiment
+    from .config import load_experiment
     from .loop.bench import bench
 
     figures = bench(load_experiment(args.config), args.seconds)

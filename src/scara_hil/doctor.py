@@ -15,7 +15,7 @@ from pathlib import Path
 import can
 
 from .can.drive_client import DriveError
-from .experiment import Experiment
+from .config import Experiment
 from .loop import realtime
 
 MIN_TXQUEUELEN = 100       # frames: a few cycles' worth of RPDOs and SYNCs, with room for SDO

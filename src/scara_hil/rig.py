@@ -11,7 +11,7 @@ import can
 
 from .device.can_device import CanDevice
 from .device.direct import DirectDevice
-from .experiment import Experiment
+from .config import Experiment
 from .log.frame_tap import ECHOING_INTERFACES
 
 
@@ -26,13 +26,12 @@ def open_rig(experiment: Experiment, rig: str, trials: int, *, echo_own_frames: 
     spec = experiment.bus
     if spec.interface == "virtual":
         from firmware_sim import ArmEmulator
-        from firmware_sim.faults import parse_faults
 
         channel = f"{spec.channel}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
         plant = replace(experiment, bus=replace(spec, channel=channel))
         emulator_bus = can.Bus(interface="virtual", channel=channel)
         host_bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=echo_own_frames)
-        emulator = ArmEmulator(plant, emulator_bus, faults=parse_faults(spec.faults, experiment.source)).start()
+        emulator = ArmEmulator(plant, emulator_bus, faults=spec.emulator.faults).start()
         try:
             yield CanDevice(plant, host_bus, echoes_own_frames=echo_own_frames), emulator
         finally:

@@ -14,8 +14,8 @@ import pytest
 import yaml
 
 from firmware_sim import ArmEmulator
-from firmware_sim.faults import FaultSpec
 from scara_hil.analysis.replay import replay
+from scara_hil.config import FaultSpec
 from scara_hil.control import Controller
 from scara_hil.device.can_device import CanDevice
 from scara_hil.drive.cia402 import State
@@ -174,7 +174,7 @@ def udp_config(tmp_path):
 
 
 def test_host_killed_mid_trial_drives_reach_zero_torque_within_the_timeout(udp_config):
-    from scara_hil.experiment import load_plant
+    from scara_hil.config import load_plant
     plant = load_plant(udp_config)
     bus = can.Bus(interface="udp_multicast", channel=plant.bus.channel, **plant.bus.options)
     emu = ArmEmulator(plant, bus).start()
@@ -213,7 +213,7 @@ def test_host_killed_mid_trial_drives_reach_zero_torque_within_the_timeout(udp_c
 
 
 def test_sigterm_takes_the_same_safe_path_and_exits_nonzero(udp_config):
-    from scara_hil.experiment import load_plant
+    from scara_hil.config import load_plant
     plant = load_plant(udp_config)
     bus = can.Bus(interface="udp_multicast", channel=plant.bus.channel, **plant.bus.options)
     emu = ArmEmulator(plant, bus).start()

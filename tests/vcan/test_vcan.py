@@ -16,7 +16,7 @@ import pytest
 
 from firmware_sim import ArmEmulator
 from scara_hil.analysis.replay import replay
-from scara_hil.experiment import load_experiment, load_plant
+from scara_hil.config import load_experiment, load_plant
 from scara_hil.log import read_trial, trial_files
 from tests.conftest import ROOT
 

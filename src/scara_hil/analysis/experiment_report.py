@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from ..experiment import Experiment
+from ..config import Experiment
 from ..sim import simulate
 from . import claims, plots
 from .summary import make_summary, write_summary

@@ -2,18 +2,14 @@
 from __future__ import annotations
 
 import itertools
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from ..model import kernels
+from .spec import ControlProblem
 from .sampled_loop import boundary_layer_floor, gain_budget, robust_gain_bound
 
-if TYPE_CHECKING:
-    from ..experiment import Experiment
 
-
-def condition_failure(experiment: "Experiment") -> tuple[str, str] | None:
+def condition_failure(experiment: ControlProblem) -> tuple[str, str] | None:
     """(key, reason) for the first violated condition, or None when all hold.
 
     The controller only knows the nominal model, so that is the D used here. D(q) is affine in
@@ -45,7 +41,7 @@ def condition_failure(experiment: "Experiment") -> tuple[str, str] | None:
     return _sampled_loop_failure(experiment)
 
 
-def _sampled_loop_failure(experiment):
+def _sampled_loop_failure(experiment: ControlProblem):
     """Γ and the robust term ρ/ε must stay within what the sampled loop, with the configured
     rig's command delay, can hold (sampled_loop.py); an ε below that would chatter."""
     spec, delay = experiment.controller, experiment.rig_delay
@@ -65,7 +61,7 @@ def _sampled_loop_failure(experiment):
     return None
 
 
-def _adaptive_failure(experiment, theta, base, margin):
+def _adaptive_failure(experiment: ControlProblem, theta, base, margin):
     """Proposition 2: L̄ = I + L − Y_e S⁻¹ Y_eᵀ − (2λ/β) D > 0 over the trajectory and an error box.
 
     Y_e depends on the tracking error, so the condition is checked where the error is expected

@@ -5,11 +5,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..experiment import Experiment
 from ..model import kernels as model_kernels
 from . import kernels
 from .kernels import Gains
 from .sampled_loop import boundary_layer_floor
+from .spec import ControlProblem
 
 MODES = {"pd": kernels.PD, "learning": kernels.LEARNING, "adaptive": kernels.ADAPTIVE}
 
@@ -24,7 +24,7 @@ class TorqueComponents:
     z: np.ndarray
 
 
-def gains_for(experiment: Experiment, input_delay: int = 0) -> Gains:
+def gains_for(experiment: ControlProblem, input_delay: int = 0) -> Gains:
     """The step's constants; input_delay: cycles the rig holds a command back (CAN drives: 1).
     An auto boundary layer is chosen for that delay."""
     spec = experiment.controller
@@ -62,7 +62,7 @@ def q_filter(m: int, sample_period: float, cutoff_hz: float) -> np.ndarray:
 class LearningMemory:
     """τ_o⁺, d̂0⁺ and θ̂⁺ as functions of time over one period: one row per sample."""
 
-    def __init__(self, experiment: Experiment, gains: Gains):
+    def __init__(self, experiment: ControlProblem, gains: Gains):
         spec = experiment.controller
         table = experiment.trajectory.sampled(experiment.sample_period)
         theta_nominal = experiment.nominal.theta()
@@ -80,7 +80,7 @@ class LearningMemory:
 class Controller:
     """PD, nonadaptive (Proposition 1) or adaptive (Proposition 2) learning controller."""
 
-    def __init__(self, experiment: Experiment, input_delay: int = 0):
+    def __init__(self, experiment: ControlProblem, input_delay: int = 0):
         self.kind = experiment.controller.kind
         self.gains = gains_for(experiment, input_delay)
         self.memory = LearningMemory(experiment, self.gains)

@@ -15,14 +15,10 @@ makes the bound conservative for the true arm), and the worst joint sets ε.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from ..model import kernels
-
-if TYPE_CHECKING:
-    from ..experiment import Experiment
+from .spec import ControlProblem
 
 LOOP_GAIN_SHARE = 0.9    # of the stability limit, with the nominal D̂; measured clean at 0.65 of the true one
 
@@ -38,19 +34,19 @@ def max_inverse_inertia(theta: np.ndarray) -> np.ndarray:
     return np.max([np.diag(np.linalg.inv(kernels.inertia(theta, np.array([0.0, a])))) for a in q2], axis=0)
 
 
-def robust_gain_bound(experiment: "Experiment") -> float:
+def robust_gain_bound(experiment: ControlProblem) -> float:
     """ρ: the largest coefficient of sgn(z) the controller can reach (d̂0's bound, plus σ0 once λ > 0)."""
     spec = experiment.controller
     return spec.d0_bound + (spec.sigma0 if spec.lam > 0 else 0.0)
 
 
-def gain_budget(experiment: "Experiment", delay: int) -> np.ndarray:
+def gain_budget(experiment: ControlProblem, delay: int) -> np.ndarray:
     """Per joint, the robust gain ρ/ε (N·m·s/rad) left beside Γ within LOOP_GAIN_SHARE of the limit."""
     per_sample = experiment.sample_period * max_inverse_inertia(experiment.nominal.theta())
     return LOOP_GAIN_SHARE * gain_limit(delay) / per_sample - np.diag(experiment.controller.Gamma)
 
 
-def boundary_layer_floor(experiment: "Experiment", delay: int) -> float:
+def boundary_layer_floor(experiment: ControlProblem, delay: int) -> float:
     """The smallest ε (rad/s) that keeps the loop inside the budget; inf when Γ alone exceeds it."""
     budget = gain_budget(experiment, delay).min()
     return robust_gain_bound(experiment) / budget if budget > 0 else math.inf

@@ -13,7 +13,7 @@ from ..can.cyclic import CyclicExchange, any_fault
 from ..can.drive_client import DriveClient, DriveError
 from ..drive import cia402
 from ..drive.description import DriveDescription
-from ..experiment import Plant
+from ..config import Plant
 from ..safety.faults import Fault
 from .base import Device, DeviceFault, JointState
 from .prediction import StatePredictor

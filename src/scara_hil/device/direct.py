@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..experiment import Plant
+from ..config import Plant
 from ..model.plant import HeldTorquePlant
 from .base import Device, JointState
 

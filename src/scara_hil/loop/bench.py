@@ -10,7 +10,7 @@ import can
 import numpy as np
 
 from ..control import Controller
-from ..experiment import Experiment
+from ..config import Experiment
 from ..rig import open_rig
 from .run import run_trials
 

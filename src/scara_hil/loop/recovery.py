@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..control import Controller
-from ..experiment import Experiment
+from ..config import Experiment
 from ..safety.limits import TorqueGuard
 
 

@@ -16,9 +16,9 @@ import numpy as np
 
 from ..analysis import plots
 from ..analysis.summary import make_summary, metrics_array, trial_rows, write_summary
-from ..config_reader import config_files
+from ..config import config_files
 from ..control.controller import gains_for
-from ..experiment import Experiment
+from ..config import Experiment
 from ..log import FrameTap, LogError, RunLog, run_metadata
 from ..rig import open_rig
 from ..sim import simulate

@@ -29,7 +29,7 @@ from ..analysis.metrics import trial_metrics
 from ..can.drive_client import DriveError
 from ..control import Controller
 from ..device import Device, DeviceFault
-from ..experiment import Experiment
+from ..config import Experiment
 from ..log import RunLog
 from ..safety.faults import Fault
 from ..safety.limits import MissPolicy, SoftLimits, TorqueGuard

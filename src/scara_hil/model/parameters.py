@@ -5,8 +5,6 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..config_reader import Section
-
 LINK_KEYS = ("mass", "length", "com", "inertia", "viscous", "coulomb")
 
 
@@ -39,16 +37,3 @@ class Arm:
             return replace(link, mass=link.mass * factor, inertia=link.inertia * factor,
                            viscous=link.viscous * factor, coulomb=link.coulomb * factor)
         return Arm(scale(self.link1), scale(self.link2))
-
-
-def read_link(section: Section) -> Link:
-    values = {k: section.number(k, nonnegative=k in ("viscous", "coulomb"),
-                                positive=k not in ("viscous", "coulomb")) for k in LINK_KEYS}
-    section.finish()
-    return Link(**values)
-
-
-def read_arm(section: Section) -> Arm:
-    arm = Arm(read_link(section.section("link1")), read_link(section.section("link2")))
-    section.finish()
-    return arm

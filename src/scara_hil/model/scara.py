@@ -1,7 +1,6 @@
 """ScaraModel: the two-joint SCARA's dynamics as a small public API for scripts and notebooks."""
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 
@@ -28,12 +27,6 @@ class ScaraModel:
     @classmethod
     def from_arm(cls, arm: Arm) -> "ScaraModel":
         return cls(arm.theta())
-
-    @classmethod
-    def from_yaml(cls, path: str | Path) -> "ScaraModel":
-        """The true plant of an experiment configuration (its `robot` section)."""
-        from ..experiment import load_experiment
-        return cls.from_arm(load_experiment(path).robot)
 
     def inertia(self, q) -> np.ndarray:
         return kernels.inertia(self.theta, _vec(q))

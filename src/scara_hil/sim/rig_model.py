@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from ..experiment import RIG_DELAY, Experiment
+from ..config import RIG_DELAY, Experiment
 from .engine import RigModel
 
 
@@ -22,6 +22,6 @@ def rig_model(experiment: Experiment, kind: str | None = None) -> RigModel:
         return RigModel(0, np.zeros(2), np.zeros(2), np.zeros(2))
     if kind not in RIG_DELAY:
         raise ValueError(f"rig model must be one of {', '.join(RIG_DELAY)}, got {kind!r}")
-    bus = experiment.bus
-    increment = np.array([2 * math.pi / c for c in bus.encoder_counts])
-    return RigModel(RIG_DELAY[kind], np.asarray(bus.rated_torque, float) / 1000.0, increment, increment.copy())
+    drives = experiment.bus.emulator
+    increment = np.array([2 * math.pi / c for c in drives.encoder_counts])
+    return RigModel(RIG_DELAY[kind], np.asarray(drives.rated_torque, float) / 1000.0, increment, increment.copy())

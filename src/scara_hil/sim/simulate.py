@@ -7,7 +7,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ..control.controller import LearningMemory, gains_for
-from ..experiment import Experiment
+from ..config import Experiment
 from . import engine
 from ..model.plant import disturbance_table, random_disturbance
 from .rig_model import rig_model

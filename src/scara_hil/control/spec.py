@@ -1,0 +1,54 @@
+"""The controller's settings, and what it reads of an experiment: the control package
+defines them, the configuration fills them (config/ depends on control/, never the reverse)."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from ..model.parameters import Arm
+from ..model.trajectory import Trajectory
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    kind: str                    # pd | learning | adaptive
+    a: float                     # z = ė + a e
+    L: np.ndarray                # (2, 2) learning gain
+    beta: float
+    lam: float                   # λ ≥ 0; α = e^{−λδ}
+    Gamma: np.ndarray            # (2, 2) feedback gain, β (I + L) unless overridden
+    S: np.ndarray                # (10, 10) adaptation weight of eq. (10)
+    sigma0: float                # robust-term bound, σ0 ≥ |τ_d| + d0
+    initial_feedforward: str     # nominal | zero
+    d0_initial: float            # d̄
+    current_error: bool          # z(t) instead of z(t − δ) in the rules
+    learning_lead: int | None    # slot j learns from z(j + lead); None: 1 + the rig's command delay
+    boundary_layer: float | None  # ε of sat(z/ε); 0 = the paper's sgn; None = auto (control/sampled_loop.py)
+    learning_filter_hz: float    # Q-filter: τ_o memory low-passed between trials above this; 0 = none
+    feedforward_bound: np.ndarray  # (2,) |τ_o| ≤ bound
+    d0_bound: float              # 0 ≤ d̂0 ≤ d0_bound
+    theta_range: tuple[float, float]  # θ̂ within these multiples of the nominal θ
+    check_error: float           # |e| region (rad) where Proposition 2's L̄ is checked
+    check_error_rate: float      # |ė| region (rad/s)
+
+    def alpha(self, period: float) -> float:
+        return math.exp(-self.lam * period)
+
+
+class ControlProblem(Protocol):
+    """What the controller and the configuration checks read of an experiment
+    (config.Experiment is one)."""
+    controller: ControllerSpec
+    nominal: Arm
+    trajectory: Trajectory
+    sample_period: float
+    rig_model: str
+
+    @property
+    def samples_per_trial(self) -> int: ...
+
+    @property
+    def rig_delay(self) -> int: ...
