@@ -5,6 +5,7 @@ from dataclasses import replace
 
 import can
 import canopen
+from can.interfaces.virtual import VirtualBus
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -20,15 +21,48 @@ from scara_hil.analysis.summary import trial_rows
 from scara_hil.sim import simulate
 
 
+class LockstepSyncBus(VirtualBus):
+    """A virtual bus whose SYNC producer (what send_periodic starts) ticks as soon as the host's
+    commands for the period are on the wire: the bus sends SYNC, not the host, as with
+    `sync: kernel`, but no tick can pass a slow host by, so the figures do not depend on the
+    machine's scheduling (the wall-clock producer has its own test)."""
+
+    class _Producer:
+        def __init__(self, bus):
+            self.bus = bus
+
+        def stop(self):
+            self.bus.sync = None
+
+    def __init__(self, channel, commands_per_sync):
+        super().__init__(channel=channel)
+        self.commands_per_sync, self.commands, self.sync, self.syncs = commands_per_sync, 0, None, 0
+
+    def send_periodic(self, msgs, period, *args, **kwargs):
+        self.sync = msgs
+        return self._Producer(self)
+
+    def send(self, msg, timeout=None):
+        super().send(msg, timeout)
+        if self.sync is not None and 0x201 <= msg.arbitration_id <= 0x27F:
+            self.commands += 1
+            if self.commands == self.commands_per_sync:
+                self.commands, self.syncs = 0, self.syncs + 1
+                super().send(self.sync, timeout)
+
+
 class Rig:
     """An emulator and a host device on a private virtual channel, plus a third bus to inject on."""
 
-    def __init__(self, experiment, **emulator_options):
+    def __init__(self, experiment, host_bus=None, **emulator_options):
         channel = f"test-{uuid.uuid4().hex[:8]}"
         # Generous feedback timeout: these tests check behaviour, not timing, on a shared machine.
         self.experiment = replace(experiment, bus=replace(experiment.bus, channel=channel, boot_timeout=0.3,
                                                           feedback_timeout=0.1))
         self.buses = [can.Bus(interface="virtual", channel=channel) for _ in range(3)]
+        if host_bus is not None:
+            self.buses[1].shutdown()
+            self.buses[1] = host_bus(channel)
         self.emulator = ArmEmulator(self.experiment, self.buses[0], **emulator_options).start()
         self.device = CanDevice(self.experiment, self.buses[1])
         self.injector = self.buses[2]
@@ -237,17 +271,32 @@ def test_sync_clock_advances_the_plant_once_per_sync(rig):
     assert r.emulator.physics.k == r.emulator.syncs == 7
 
 
-def test_a_periodic_sync_from_the_bus_paces_the_loop_and_the_robot_learns(paper, tmp_path):
-    """bus.sync: kernel — the bus sends SYNC every period (SocketCAN: the kernel's broadcast
-    manager; here python-can's thread), the host only its commands."""
+def test_a_sync_from_the_bus_paces_the_loop_and_the_robot_learns_as_with_the_hosts_own(rig, paper):
+    """bus.sync: kernel — the host sends only its commands and answers the bus's SYNC; with
+    every SYNC answered, the run is the host-SYNC run to the last bit, and it learns."""
+    host = rig()
+    expected = run_trials(host.experiment, host.device, 3, pace=False)
+    kernel = rig(replace(paper, bus=replace(paper.bus, sync_source="kernel")),
+                 host_bus=lambda channel: LockstepSyncBus(channel, commands_per_sync=2))
+    result = run_trials(kernel.experiment, kernel.device, 3, pace=False)
+    assert result.stopped_by is None and kernel.device.paced_by_bus
+    assert kernel.buses[1].syncs >= 3 * 400
+    assert all(t.counters["frames_sent"] == 2 * 400 for t in result.trials)       # RPDOs only
+    rms = [t.metrics[:2] for t in result.trials]
+    assert np.all(rms[2] < rms[0] / 2)
+    np.testing.assert_array_equal([t.metrics for t in result.trials], [t.metrics for t in expected.trials])
+
+
+def test_a_periodic_sync_from_the_bus_paces_the_loop_and_every_tpdo_is_accounted_for(paper, tmp_path):
+    """bus.sync: kernel with the bus's own clock (SocketCAN: the kernel's broadcast manager;
+    here python-can's thread): SYNC every period, and the host sends only its commands. Whether
+    a loaded machine answers every SYNC in time is a figure for `scara-hil bench`, not a test."""
     from scara_hil.loop.report import run_and_report
     measure_only = replace(paper.safety, overrun_consecutive=0, overrun_max=0, stale_consecutive=0, stale_max=0)
     exp = replace(paper, trials=3, safety=measure_only,      # a loaded machine must not end it early
                   bus=replace(paper.bus, sync_source="kernel", feedback_timeout=0.1))
     summary = run_and_report(exp, tmp_path)
     assert summary["stopped_by"] is None, summary["stopped_by"]
-    rms = [t["rms_error_rad"][0] for t in summary["trials"]]
-    assert rms[2] < rms[0] / 2
     assert all(t["frames_sent"] == 2 * exp.samples_per_trial for t in summary["trials"])   # RPDOs only
     # The bus's clock paces the loop: each cycle is fed by a SYNC of its own; a SYNC no cycle
     # answered (a loaded machine may miss some) has its TPDOs counted late, none lost silently.
