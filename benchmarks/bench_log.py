@@ -36,11 +36,11 @@ def records(cycles: int):
     pair = lambda: rng.normal(size=2)        # noqa: E731
     for k in range(cycles):
         t = 1_800_000_000_000_000_000 + k * 2_500_000
-        yield ("cycle", k, t, (pair(), pair(), pair(), False), (pair(), pair(), pair()),
-               (pair(), pair(), pair(), pair(), pair()), pair(), False, (0.01, rng.normal(size=10), pair()))
-        yield ("timing", k, t, 1e-4, 2.5e-3, (5e-4, 7e-6, 2e-5, 3e-6), 1.9e-3, False)
+        yield schemas.CycleRecord(k, t, pair(), pair(), pair(), False, pair(), pair(), pair(), pair(), pair(), pair(),
+                                  pair(), pair(), pair(), False, 0.01, rng.normal(size=10), pair())
+        yield schemas.TimingRecord(k, t, 1e-4, 2.5e-3, (5e-4, 7e-6, 2e-5, 3e-6), 1.9e-3, False)
         for can_id, size, rx in FRAMES:
-            yield ("frame", k, t, can_id, rng.bytes(size), rx, False, False)
+            yield schemas.FrameRecord(k, t, can_id, rng.bytes(size), rx, False, False)
 
 
 def throughput(experiment, cycles: int) -> dict:

@@ -26,13 +26,14 @@ META = {"run_id": "t", "rig": "test", "controller": "learning", "lambda": "0.0",
 def cycle_record(k: int):
     rng = np.random.default_rng(k)
     pair = lambda: rng.normal(size=2)            # noqa: E731
-    return ("cycle", k, 10**18 + k * 2_500_000, (pair(), pair(), pair(), bool(k % 7 == 0)), (pair(), pair(), pair()),
-            (pair(), pair(), pair(), pair(), pair()), pair(), bool(k % 5 == 0), (float(k), rng.normal(size=10), pair()))
+    return schemas.CycleRecord(k, 10**18 + k * 2_500_000, pair(), pair(), pair(), bool(k % 7 == 0), pair(), pair(), pair(),
+                               pair(), pair(), pair(), pair(), pair(), pair(), bool(k % 5 == 0), float(k),
+                               rng.normal(size=10), pair())
 
 
 def timing_record(k: int):
-    return ("timing", k, 10**18 + k * 2_500_000, 1e-5 * (k % 9), 2.5e-3, (1e-4, 2e-5, 3e-6, 4e-6),
-            1e-3 - 1e-3 * (k % 13 == 0) * 2, k % 13 == 0)
+    return schemas.TimingRecord(k, 10**18 + k * 2_500_000, 1e-5 * (k % 9), 2.5e-3, (1e-4, 2e-5, 3e-6, 4e-6),
+                                1e-3 - 1e-3 * (k % 13 == 0) * 2, k % 13 == 0)
 
 
 def write_run(folder: Path, trials: int, **options) -> RunLog:
@@ -40,7 +41,7 @@ def write_run(folder: Path, trials: int, **options) -> RunLog:
         for k in range(trials * M):
             log.cycle = k
             log.put(cycle_record(k))
-            log.put(("frame", k, 10**18 + k, 0x181, bytes([k % 256, 1, 2]), True, False, False))
+            log.put(schemas.FrameRecord(k, 10**18 + k, 0x181, bytes([k % 256, 1, 2]), True, False, False))
             log.put(timing_record(k))
         log.event("fault", "test: a fault", kind="test", exit_code=3)
     return log
@@ -54,12 +55,12 @@ def test_every_record_comes_back_exactly(tmp_path):
     assert second.finished and second.complete and second.trial == 2
     for i, message in enumerate(second.messages["/error"]):
         k = M + i
-        _, _, _, (q, qd, _, _), (q_d, qd_d, _), parts, _, _, _ = cycle_record(k)
+        r = cycle_record(k)
         assert message["cycle"] == k
-        assert message["e"] == (q_d - q).tolist() and message["ed"] == (qd_d - qd).tolist()   # bit for bit
-        assert message["z"] == parts[4].tolist()
+        assert message["e"] == (r.q_d - r.q).tolist() and message["ed"] == (r.qd_d - r.qd).tolist()   # bit for bit
+        assert message["z"] == r.z.tolist()
     learning = second.messages["/learning"][3]
-    assert learning["theta_hat"] == cycle_record(M + 3)[8][1].tolist()
+    assert learning["theta_hat"] == cycle_record(M + 3).theta_hat.tolist()
     assert [f["data"] for f in second.messages["/can"]][:2] == [bytes([40, 1, 2]).hex(), bytes([41, 1, 2]).hex()]
     assert second.messages["/events"][-1]["kind"] == "fault"
     overruns = [m["cycle"] for m in second.messages["/timing"] if m["overrun"]]

@@ -7,6 +7,7 @@ from scipy.integrate import solve_ivp
 
 from scara_hil.model import ScaraModel
 from scara_hil.sim import simulate
+from scara_hil.sim.engine import PEAK_TAU, SATURATED
 from scara_hil.model.plant import advance, disturbance_table, periodic_disturbance, random_disturbance
 
 DT = 0.0025
@@ -109,8 +110,8 @@ def test_commands_beyond_the_actuator_limit_are_clipped_and_counted(paper):
     applied, commanded = result.log.torques[:, 4], result.log.torques[:, 3]
     assert np.all(np.abs(applied) <= paper.torque_limit)
     assert np.abs(commanded).max() > 10 * paper.torque_limit.max()
-    assert result.metrics[:, 6:8].max(axis=0) == pytest.approx(paper.torque_limit)
-    assert result.metrics[:, 8].sum() == result.log.saturated.sum() > 0
+    assert result.metrics[:, PEAK_TAU:PEAK_TAU + 2].max(axis=0) == pytest.approx(paper.torque_limit)
+    assert result.metrics[:, SATURATED].sum() == result.log.saturated.sum() > 0
 
 
 def test_trials_continue_one_motion_without_reset(paper):

@@ -10,7 +10,7 @@ from scara_hil.config import ConfigError
 from scara_hil.control.controller import gains_for, q_filter
 from scara_hil.control.sampled_loop import boundary_layer_floor, gain_limit
 from scara_hil.sim import simulate
-from scara_hil.sim.engine import HF_TAU
+from scara_hil.sim.engine import HF_TAU, MAX_Z
 from scara_hil.sim.spectrum import first_hf_bin, high_frequency_rms
 
 
@@ -81,6 +81,6 @@ def test_lambda_as_typed_stays_inside_the_envelope_on_both_joints(paper, alpha):
     """`simulate --lambda` with no ε of its own: the auto ε keeps max|z| within e^{−λt} of trial 1."""
     lam = round(-np.log(alpha), 4)
     metrics = simulate(replace(paper.with_controller(lam=lam), trials=25), record=False).metrics
-    z = metrics[:, 4:6]
+    z = metrics[:, MAX_Z:MAX_Z + 2]
     envelope = z[0] * np.exp(-lam * np.arange(len(z)))[:, None]
     assert np.all(z <= envelope * (1 + 1e-9))

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import can
 
-from .can.drive_client import DriveError
+from .device import DeviceFault
 from .config import ConfigError
 from .config import CONTROLLERS
 from .log import LogError
@@ -270,7 +270,7 @@ def main(argv: list[str] | None = None) -> int:
     except LogError as exc:
         print(f"scara-hil: {exc}", file=sys.stderr)
         return 2
-    except DriveError as exc:
+    except DeviceFault as exc:
         print(f"scara-hil: drives not ready: {exc}", file=sys.stderr)
         return 3
     except (OSError, can.CanError) as exc:

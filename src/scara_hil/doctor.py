@@ -14,7 +14,7 @@ from pathlib import Path
 
 import can
 
-from .can.drive_client import DriveError
+from .device import DeviceFault
 from .config import Experiment
 from .loop import realtime
 
@@ -92,13 +92,11 @@ def drive_checks(experiment: Experiment) -> list[Check]:
     with open_rig(experiment, "can", 1) as (device, _):
         try:
             device.open()
-        except DriveError as exc:
+        except DeviceFault as exc:
             return [Check("drives", False, str(exc))]
-        except can.CanError as exc:
-            return [Check("drives", False, f"the bus refused a frame: {exc}")]
         try:
             ids = ", ".join(f"{d.name()}: vendor {i['vendor_id']:#x}, product {i['product_code']:#x}"
-                            for d, i in zip(device.drives, device.identities))
+                            for d, i in zip(device.drives, device.identities()))
             checks.append(Check("drives", True, f"booted, identity as expected, configured ({ids})"))
             checks.append(_heartbeats(device, experiment.bus.heartbeat_ms / 1000.0))
             checks.append(_limits(device, experiment))
@@ -161,4 +159,4 @@ def dry_run(experiment: Experiment, seconds: float = 1.0) -> list[str]:
         finally:
             device.disarm()
             device.close()
-    return [e["description"] for e in device.events]
+    return [e["description"] for e in device.events()]

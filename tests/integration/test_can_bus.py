@@ -12,13 +12,13 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from firmware_sim import ArmEmulator
-from scara_hil.can.drive_client import DriveError
 from scara_hil.device import DeviceFault
 from scara_hil.device.can_device import CanDevice
 from scara_hil.drive.cia402 import State
 from scara_hil.loop.run import run_trials
 from scara_hil.analysis.summary import trial_rows
 from scara_hil.sim import simulate
+from scara_hil.sim.engine import RMS_E
 
 
 class LockstepSyncBus(VirtualBus):
@@ -96,7 +96,7 @@ def test_start_up_configures_every_drive_by_sdo_and_enables_it(rig):
         assert drive.value(0x6072) == round(limit * 1000 / drive.scaling.rated_torque_nm)
         assert drive.value(0x1006) == 2500                                  # µs
         assert drive.value(0x1A00, 0) == 2 and drive.value(0x1A00, 2) == 0x60640020
-    assert [i["product_code"] for i in r.device.identities] == [0x5CA1, 0x5CA1]
+    assert [i["product_code"] for i in r.device.identities()] == [0x5CA1, 0x5CA1]
 
 
 def test_cycle_commands_torque_and_reads_state_quantized_as_on_the_wire(rig):
@@ -127,9 +127,9 @@ def test_learning_over_the_bus_matches_the_simulation(rig, paper):
     r = rig()
     result = run_trials(r.experiment, r.device, 3, pace=False)
     assert result.stopped_by is None
-    bus_rms = result.trials[-1].metrics[:2]
-    sim_rms = simulate(r.experiment, trials=3, record=False).metrics[-1, :2]
-    assert np.all(bus_rms < 0.5 * result.trials[0].metrics[:2])            # it learns
+    bus_rms = result.trials[-1].metrics[RMS_E:RMS_E + 2]
+    sim_rms = simulate(r.experiment, trials=3, record=False).metrics[-1, RMS_E:RMS_E + 2]
+    assert np.all(bus_rms < 0.5 * result.trials[0].metrics[RMS_E:RMS_E + 2])            # it learns
     assert np.all(bus_rms < 2 * sim_rms) and np.all(sim_rms < 2 * bus_rms)
     counters = result.trials[1].counters          # every frame accounted for: on time, or late (stale)
     assert counters["frames_sent"] == 3 * 400
@@ -139,20 +139,20 @@ def test_learning_over_the_bus_matches_the_simulation(rig, paper):
 def test_a_drive_that_never_boots_is_a_clear_error(rig):
     r = rig(boot=(True, False))                # joint 2 has no power
     start = time.monotonic()
-    with pytest.raises(DriveError, match=r"joint 2 \(node 2\) never booted"):
+    with pytest.raises(DeviceFault, match=r"joint 2 \(node 2\) never booted"):
         r.device.open()
     assert time.monotonic() - start < 1.0        # within the boot timeout, not an SDO retry storm
 
 
 def test_a_drive_with_the_wrong_identity_is_refused(rig):
     r = rig(product_codes=(None, 0x1234))
-    with pytest.raises(DriveError, match=r"joint 2 .*wrong identity.*0x1234.*0x5CA1"):
+    with pytest.raises(DeviceFault, match=r"joint 2 .*wrong identity.*0x1234.*0x5CA1"):
         r.device.open()
 
 
 def test_an_sdo_abort_names_the_object_and_the_abort(rig):
     r = rig(supported_modes=(8,))                  # a drive without CST
-    with pytest.raises(DriveError, match=r"0x6060.*Modes of operation.*refused.*0x06090030"):
+    with pytest.raises(DeviceFault, match=r"0x6060.*Modes of operation.*refused.*0x06090030"):
         r.device.open()
 
 
@@ -282,7 +282,7 @@ def test_a_sync_from_the_bus_paces_the_loop_and_the_robot_learns_as_with_the_hos
     assert result.stopped_by is None and kernel.device.paced_by_bus
     assert kernel.buses[1].syncs >= 3 * 400
     assert all(t.counters["frames_sent"] == 2 * 400 for t in result.trials)       # RPDOs only
-    rms = [t.metrics[:2] for t in result.trials]
+    rms = [t.metrics[RMS_E:RMS_E + 2] for t in result.trials]
     assert np.all(rms[2] < rms[0] / 2)
     np.testing.assert_array_equal([t.metrics for t in result.trials], [t.metrics for t in expected.trials])
 

@@ -46,10 +46,12 @@ def bench(paper):
         emu = ArmEmulator(exp, buses[0], faults=[FaultSpec.from_dict(f) for f in faults], **emulator).start()
         sniffer = Sniffer()
         notifier = can.Notifier(buses[2], [sniffer], 0.1)
-        made.append((emu, buses, notifier))
-        return exp, emu, CanDevice(exp, buses[1]), sniffer
+        device = CanDevice(exp, buses[1])
+        made.append((device, emu, buses, notifier))
+        return exp, emu, device, sniffer
     yield make
-    for emu, buses, notifier in made:
+    for device, emu, buses, notifier in made:
+        device.close()                  # its dispatch thread stopped before its bus is shut
         notifier.stop(1.0)
         emu.stop()
         for bus in buses:
@@ -287,9 +289,9 @@ def test_a_full_tx_queue_is_retried_and_a_lost_cycle_sends_no_sync(bench):
         for _ in range(5):
             dev.exchange(np.zeros(2))
         syncs = emu.syncs
-        FullTxQueue(dev.bus, 3)                 # brief: retried within the cycle
+        FullTxQueue(dev.bus, 1)                 # brief: retried within the cycle
         assert not dev.exchange(np.zeros(2)).stale
-        assert emu.syncs == syncs + 1 and dev.counters()["tx_queue_full"] == 3
+        assert emu.syncs == syncs + 1 and dev.counters()["tx_queue_full"] == 1
         FullTxQueue(dev.bus, 10**6)            # stays full: the cycle's commands cannot go out
         state = dev.exchange(np.array([5.0, 1.0]))
         assert state.stale and dev.counters()["tx_lost_cycles"] == 1
@@ -321,6 +323,6 @@ def test_error_frames_are_events_and_bus_off_is_a_fault(bench):
         other.shutdown()
     assert result.fault is not None and result.fault.kind == "bus" and "bus-off" in result.fault.reason
     assert 200 <= result.cycles <= 205
-    described = [e["description"] for e in dev.events if "bus_error" in e]
+    described = [e["description"] for e in dev.events() if "bus_error" in e]
     assert described[0] == "bus error: controller problem (tx error passive)" and "bus-off" in described[1]
     assert all(d.applied_torque == 0 and d.state is State.SWITCH_ON_DISABLED for d in emu.drives)

@@ -15,7 +15,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ..log import TrialLog, read_trial, run_paths
-from ..loop.timing import TrialTiming
+from .timing import TrialTiming
 from . import plots
 from .metrics import trial_metrics
 from ..sim.engine import N_METRICS

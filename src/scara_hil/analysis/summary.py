@@ -3,27 +3,22 @@ from __future__ import annotations
 
 import json
 import math
+from itertools import accumulate
 from pathlib import Path
 
 import numpy as np
 
-from ..sim.engine import HF_TAU, HF_TAU_O, MAX_E, MAX_Z, N_METRICS, PEAK_TAU, RMS_E, SATURATED
+from ..sim.engine import METRIC_COLUMNS, N_METRICS
 
 
 def trial_rows(metrics: np.ndarray) -> list[dict]:
     """One dict per trial from the engine's metrics array (trials, N_METRICS)."""
-    def pair(col):
-        return [float(v) for v in col]
-    return [{
-        "index": k + 1,
-        "rms_error_rad": pair(row[RMS_E:RMS_E + 2]),
-        "max_error_rad": pair(row[MAX_E:MAX_E + 2]),
-        "max_abs_z": pair(row[MAX_Z:MAX_Z + 2]),
-        "peak_torque_nm": pair(row[PEAK_TAU:PEAK_TAU + 2]),
-        "saturated_samples": int(row[SATURATED]),
-        "torque_hf_rms_nm": pair(row[HF_TAU:HF_TAU + 2]),      # commanded torque above the cutoff
-        "tau_o_hf_rms_nm": pair(row[HF_TAU_O:HF_TAU_O + 2]),   # the learned τ_o's part of it
-    } for k, row in enumerate(metrics)]
+    def value(row, start, width):
+        return int(row[start]) if width == 1 else [float(v) for v in row[start:start + width]]
+    starts = accumulate([0] + [width for _, width in METRIC_COLUMNS])
+    layout = [(name, start, width) for (name, width), start in zip(METRIC_COLUMNS, starts)]
+    return [{"index": k + 1, **{name: value(row, start, width) for name, start, width in layout}}
+            for k, row in enumerate(metrics)]
 
 
 def metrics_array(rows) -> np.ndarray:

@@ -147,9 +147,10 @@ class CyclicExchange:
             self._sync_task = None
 
     def _send(self, msg: can.Message) -> bool:
-        """Send, retrying while the tx queue is full (ENOBUFS) for up to TX_RETRY_S; False if it
-        stays full. Any other bus error is raised."""
+        """Send, retrying while the tx queue is full (ENOBUFS): once in any case, then for up to
+        TX_RETRY_S; False if it stays full. Any other bus error is raised."""
         deadline = time.perf_counter() + TX_RETRY_S
+        retried = False
         while True:
             try:
                 self.bus.send(msg)
@@ -158,8 +159,9 @@ class CyclicExchange:
                 if exc.error_code != errno.ENOBUFS and "buffer full" not in str(exc):
                     raise
                 self.counters.tx_queue_full += 1
-                if time.perf_counter() > deadline:
+                if retried and time.perf_counter() > deadline:
                     return False
+                retried = True
                 time.sleep(TX_RETRY_S / 10)
 
     def _decode(self, values, complete, sent_at) -> Feedback:

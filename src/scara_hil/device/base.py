@@ -20,7 +20,13 @@ import numpy as np
 
 
 class DeviceFault(RuntimeError):
-    """The rig reported or suffered a fault; the loop must go to its safe end."""
+    """The rig reported or suffered a fault; the loop must go to its safe end. The one
+    exception a Device raises: kind says whose (drive: a drive refused or faulted; bus: the
+    interface refused a frame), as safety.Fault's kinds do."""
+
+    def __init__(self, message: str, kind: str = "drive"):
+        super().__init__(message)
+        self.kind = kind
 
 
 @dataclass
@@ -61,6 +67,15 @@ class Device(ABC):
     def counters(self) -> dict:
         """Running totals (frames sent and received, stale cycles, ...), for per-trial figures."""
         return {}
+
+    def events(self) -> list[dict]:
+        """What the rig reported so far, in order (EMCY, CiA 402 state changes, bus errors), each
+        with a "description"; the list only grows, so a caller can log from where it stopped."""
+        return []
+
+    def identities(self) -> list[dict]:
+        """Per drive, what it said it is (0x1018: vendor_id, product_code, revision, serial)."""
+        return []
 
     def __enter__(self):
         self.open()

@@ -1,6 +1,12 @@
-"""The CAN joint drives as a Device: CANopen start-up, CiA 402 enable, SYNC-driven cycles."""
+"""The CAN joint drives as a Device: CANopen start-up, CiA 402 enable, SYNC-driven cycles.
+
+Sealed: whatever goes wrong below (a drive's refusal, DriveError; the interface's, can.CanError)
+leaves as DeviceFault, and the dispatch thread and the periodic sends are stopped before the
+caller may shut the bus, on every path out of open() and in close().
+"""
 from __future__ import annotations
 
+import contextlib
 import logging
 import time
 
@@ -52,19 +58,28 @@ class CanDevice(Device):
         self.network.notifier = can.Notifier(bus, self.network.listeners + [self._unknown, self.bus_errors], 0.1)
         self.exchange_path: CyclicExchange | None = None
         self._heartbeat = None
-        self.events: list[dict] = []          # EMCY and CiA 402 state changes, in order
+        self._events: list[dict] = []         # EMCY, CiA 402 state changes and bus errors, in order
         self._states: list = [None] * len(self.drives)
-        self.identities: list[dict] = []
+        self._identities: list[dict] = []
         self.last_state = JointState(np.zeros(2), np.zeros(2), np.zeros(2), 0.0, True)
         self._predictor = StatePredictor(plant.sample_period)
         self.armed = False
 
     def open(self) -> None:
-        """Reset every drive, wait for its boot-up, check identity, configure by SDO, NMT start."""
+        """Reset every drive, wait for its boot-up, check identity, configure by SDO, NMT start.
+        A refusal closes the device (threads stopped) and raises DeviceFault."""
+        try:
+            with _sealed("starting the drives"):
+                self._start_drives()
+        except BaseException:
+            self.close()
+            raise
+
+    def _start_drives(self) -> None:
         for drive in self.drives:
             drive.reset_and_wait_for_boot(self.spec.boot_timeout)
         for drive, limit in zip(self.drives, self.plant.torque_limit):
-            self.identities.append(drive.check_identity(self.spec.vendor_id, self.spec.product_code))
+            self._identities.append(drive.check_identity(self.spec.vendor_id, self.spec.product_code))
             drive.configure(float(limit), self.plant.sample_period, self.spec.heartbeat_ms)
         safety = self.plant.safety
         if safety.host_heartbeat_ms:
@@ -90,19 +105,29 @@ class CanDevice(Device):
             tap.tap_sends(self.bus)
 
     def arm(self) -> None:
-        for drive in self.drives:
-            drive.enable()
+        with _sealed("enabling the drives"):
+            for drive in self.drives:
+                drive.enable()
         self.armed = True
+
+    def events(self) -> list[dict]:
+        return self._events
+
+    def identities(self) -> list[dict]:
+        return self._identities
 
     def exchange(self, tau: np.ndarray) -> JointState:
         wire = [max(-INT16, min(INT16, d.scaling.torque_to_wire(t))) for d, t in zip(self.drives, tau)]
-        fb = self.exchange_path.cycle(wire, cia402.ENABLE_OPERATION if self.armed else cia402.SHUTDOWN)
+        try:
+            fb = self.exchange_path.cycle(wire, cia402.ENABLE_OPERATION if self.armed else cia402.SHUTDOWN)
+        except can.CanError as exc:
+            raise DeviceFault(f"the bus refused a frame: {exc}", "bus") from exc
         if not fb.stale and fb.states != self._states:
             self._note_state_changes(fb.states, fb.timestamp)
         if any_fault(fb.states):
             self.check_emergencies()
             faulted = [d.name() for d, s in zip(self.drives, fb.states) if s in (cia402.State.FAULT,)]
-            codes = [f"{e['emcy']} ({e['description']})" for e in self.events if "emcy" in e]
+            codes = [f"{e['emcy']} ({e['description']})" for e in self._events if "emcy" in e]
             raise DeviceFault(f"drive fault on {', '.join(faulted) or 'a drive'}"
                               + (f"; EMCY {', '.join(codes)}" if codes else ""))
         if self.armed and not fb.stale:
@@ -124,6 +149,10 @@ class CanDevice(Device):
         each drive not enabled is walked up its state machine by controlword — fault reset
         (a rising edge), shutdown, switch on, enable — with zero torque, while enabled drives
         keep `hold_torque`. No NMT reset: the drives keep their configuration."""
+        with _sealed("recovering the drives"):
+            self._recover(hold_torque, max_cycles)
+
+    def _recover(self, hold_torque: np.ndarray, max_cycles: int) -> None:
         self.check_emergencies()
         steps = {cia402.State.SWITCH_ON_DISABLED: cia402.SHUTDOWN, cia402.State.READY_TO_SWITCH_ON: cia402.SWITCH_ON,
                  cia402.State.SWITCHED_ON: cia402.ENABLE_OPERATION, cia402.State.OPERATION_ENABLED: cia402.ENABLE_OPERATION,
@@ -172,7 +201,7 @@ class CanDevice(Device):
         come with the statusword's fault bit, in exchange; bus-off is a fault here)."""
         self.check_emergencies()
         if self.bus_errors.count:
-            self.events.extend(self.bus_errors.take_events())
+            self._events.extend(self.bus_errors.take_events())
             self.bus_errors.check()
         now = time.time()
         timeout = self.plant.safety.heartbeat_timeout
@@ -185,7 +214,7 @@ class CanDevice(Device):
         """CiA 402 state changes seen in the statuswords, as events (for the log and summary)."""
         for drive, before, after in zip(self.drives, self._states, states):
             if before is not after:
-                self.events.append({"t": timestamp, "node": drive.node_id, "state": after.value if after else None,
+                self._events.append({"t": timestamp, "node": drive.node_id, "state": after.value if after else None,
                                     "was": before.value if before else None,
                                     "description": f"{drive.name()}: {before.value if before else 'unknown'} -> "
                                                    f"{after.value if after else 'unknown'}"})
@@ -195,14 +224,17 @@ class CanDevice(Device):
         for drive in self.drives:
             while drive.emergencies:
                 e = drive.emergencies.pop(0)
-                self.events.append({"t": e.timestamp, "node": drive.node_id, "emcy": f"0x{e.code:04X}",
+                self._events.append({"t": e.timestamp, "node": drive.node_id, "emcy": f"0x{e.code:04X}",
                                     "register": e.register, "description": e.get_desc()})
 
     def close(self) -> None:
+        """Stop the periodic sends and the dispatch thread (joined): the caller may then shut
+        the bus without a thread still reading it. Safe to call twice."""
         if self.exchange_path is not None:
             self.exchange_path.stop_sync()
         if self._heartbeat is not None:
             self._heartbeat.stop()
+            self._heartbeat = None
         self.network.notifier.stop(1.0)
 
     def counters(self) -> dict:
@@ -210,3 +242,14 @@ class CanDevice(Device):
         out["unknown_frames"] = self._unknown.count
         out["error_frames"] = self.bus_errors.count
         return out
+
+
+@contextlib.contextmanager
+def _sealed(doing: str):
+    """DriveError and can.CanError out of a block, as DeviceFault."""
+    try:
+        yield
+    except DriveError as exc:
+        raise DeviceFault(str(exc), "drive") from exc
+    except can.CanError as exc:
+        raise DeviceFault(f"the bus refused a frame while {doing}: {exc}", "bus") from exc

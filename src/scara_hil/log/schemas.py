@@ -1,19 +1,17 @@
 """The channels of a trial log: JSON messages with a JSON Schema each, so Foxglove can plot them.
 orjson encodes them (numpy arrays directly, floats in shortest round-trip form, ~7× json's speed).
 
-The loop hands the writer plain tuples (cheap to build inside a cycle); `encode` turns each
-into its channels' messages off the cycle. Every message carries the cycle number k (the
-sample index since the run's start; trial = k // M + 1). A tuple's first field is its kind:
-
-    ("cycle", k, t_ns, state, desired row, components, command, saturated, learning)
-    ("timing", k, t_ns, latency, interval, phases, slack, overrun)
-    ("event", k, t_ns, kind, message, fields)
-    ("frame", k, t_ns, arbitration id, data, is_rx, is_error_frame, is_extended_id)
+The loop hands the writer records (NamedTuples: as cheap to build inside a cycle as a tuple,
+and one definition for the loop and the writer); `encode` turns each into its channels'
+messages off the cycle. Every record carries the cycle number k (the sample index since the
+run's start; trial = k // M + 1) and its wall-clock time in ns.
 """
 from __future__ import annotations
 
 import json
+from typing import NamedTuple
 
+import numpy as np
 import orjson
 
 NUMBER, INTEGER, BOOLEAN, STRING = ({"type": t} for t in ("number", "integer", "boolean", "string"))
@@ -39,45 +37,90 @@ CHANNELS = {
 CYCLE_CHANNELS = ("/joint_state", "/reference", "/error", "/torque", "/learning")
 
 
+class CycleRecord(NamedTuple):
+    """One cycle: the state measured, the reference, the controller's parts and the command sent."""
+    cycle: int
+    t_ns: int
+    q: np.ndarray
+    qd: np.ndarray
+    tau_measured: np.ndarray
+    stale: bool
+    q_d: np.ndarray
+    qd_d: np.ndarray
+    qdd_d: np.ndarray
+    tau_fb: np.ndarray
+    tau_ce: np.ndarray
+    tau_o: np.ndarray
+    total: np.ndarray
+    z: np.ndarray
+    command: np.ndarray          # what went to the drives: total after the torque guard
+    saturated: bool
+    d0_hat: float
+    theta_hat: np.ndarray
+    tau_o_memory: np.ndarray
+
+
+class TimingRecord(NamedTuple):
+    """One cycle's timing, s: wake-up after release, since the last wake-up, the phases, the slack."""
+    cycle: int
+    t_ns: int
+    latency: float
+    interval: float
+    phases: tuple[float, float, float, float]    # exchange, control, checks, log
+    slack: float
+    overrun: bool
+
+
+class EventRecord(NamedTuple):
+    cycle: int
+    t_ns: int
+    kind: str
+    message: str
+    fields: dict
+
+
+class FrameRecord(NamedTuple):
+    cycle: int
+    t_ns: int
+    can_id: int
+    data: bytes
+    is_rx: bool
+    is_error_frame: bool
+    is_extended_id: bool
+
+
 def schema(topic: str) -> bytes:
     name, properties = CHANNELS[topic]
     return json.dumps({"title": name, "type": "object", "properties": {"cycle": INTEGER, **properties},
                        "required": ["cycle", *properties]}).encode()
 
 
-def encode(record: tuple) -> list[tuple[str, int, bytes]]:
+def encode(record) -> list[tuple[str, int, bytes]]:
     """(topic, log time in ns, JSON bytes) for each message of one record."""
-    kind, k, t_ns = record[:3]
-    if kind == "cycle":
-        _, _, _, state, desired, parts, command, saturated, learning = record
-        q, qd, tau_measured, stale = state
-        q_d, qd_d, qdd_d = desired
-        tau_fb, tau_ce, tau_o, total, z = parts
-        d0_hat, theta_hat, tau_o_memory = learning
+    kind = type(record)
+    if kind is CycleRecord:
+        r = record
         messages = (
-            ("/joint_state", {"q": q, "qd": qd, "tau_measured": tau_measured, "stale": stale}),
-            ("/reference", {"q_d": q_d, "qd_d": qd_d, "qdd_d": qdd_d}),
-            ("/error", {"e": q_d - q, "ed": qd_d - qd, "z": z}),
-            ("/torque", {"tau_fb": tau_fb, "tau_ce": tau_ce, "tau_o": tau_o, "total": total,
-                         "command": command, "saturated": saturated}),
-            ("/learning", {"d0_hat": d0_hat, "theta_hat": theta_hat, "tau_o_memory": tau_o_memory}),
+            ("/joint_state", {"q": r.q, "qd": r.qd, "tau_measured": r.tau_measured, "stale": r.stale}),
+            ("/reference", {"q_d": r.q_d, "qd_d": r.qd_d, "qdd_d": r.qdd_d}),
+            ("/error", {"e": r.q_d - r.q, "ed": r.qd_d - r.qd, "z": r.z}),
+            ("/torque", {"tau_fb": r.tau_fb, "tau_ce": r.tau_ce, "tau_o": r.tau_o, "total": r.total,
+                         "command": r.command, "saturated": r.saturated}),
+            ("/learning", {"d0_hat": r.d0_hat, "theta_hat": r.theta_hat, "tau_o_memory": r.tau_o_memory}),
         )
-    elif kind == "timing":
-        _, _, _, latency, interval, phases, slack, overrun = record
-        exchange, control, checks, log = phases
-        messages = (("/timing", {"latency_us": latency * 1e6, "interval_us": interval * 1e6,
+    elif kind is TimingRecord:
+        exchange, control, checks, log = record.phases
+        messages = (("/timing", {"latency_us": record.latency * 1e6, "interval_us": record.interval * 1e6,
                                  "exchange_us": exchange * 1e6, "control_us": control * 1e6,
                                  "checks_us": checks * 1e6, "log_us": log * 1e6,
-                                 "slack_us": slack * 1e6, "overrun": overrun}),)
-    elif kind == "event":
-        _, _, _, event_kind, message, fields = record
-        messages = (("/events", {"kind": event_kind, "message": message, "fields": fields}),)
-    elif kind == "frame":
-        _, _, _, can_id, data, is_rx, is_error, extended = record
-        messages = (("/can", {"timestamp": t_ns / 1e9, "id": can_id, "dlc": len(data), "data": data.hex(),
-                              "direction": "rx" if is_rx else "tx", "error_frame": is_error,
-                              "extended": extended}),)
+                                 "slack_us": record.slack * 1e6, "overrun": record.overrun}),)
+    elif kind is EventRecord:
+        messages = (("/events", {"kind": record.kind, "message": record.message, "fields": record.fields}),)
+    elif kind is FrameRecord:
+        messages = (("/can", {"timestamp": record.t_ns / 1e9, "id": record.can_id, "dlc": len(record.data),
+                              "data": record.data.hex(), "direction": "rx" if record.is_rx else "tx",
+                              "error_frame": record.is_error_frame, "extended": record.is_extended_id}),)
     else:
-        raise ValueError(f"unknown log record kind {kind!r}")
-    return [(topic, t_ns, orjson.dumps({"cycle": k, **body}, option=orjson.OPT_SERIALIZE_NUMPY))
+        raise ValueError(f"unknown log record {record!r}")
+    return [(topic, record.t_ns, orjson.dumps({"cycle": record.cycle, **body}, option=orjson.OPT_SERIALIZE_NUMPY))
             for topic, body in messages]

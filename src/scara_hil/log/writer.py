@@ -124,7 +124,7 @@ class RunLog:
         self._thread.start()
         return self
 
-    def put(self, record: tuple) -> None:
+    def put(self, record) -> None:
         """Hand a record to the writer; never blocks (a full queue drops and counts)."""
         if len(self._pending) < self.queue_size:
             self._pending.append(record)
@@ -132,13 +132,13 @@ class RunLog:
             with self._drop_lock:
                 self.dropped += 1
 
-    def end_cycle(self, record: tuple) -> None:
+    def end_cycle(self, record) -> None:
         """Put the cycle's last record and wake the writer: the loop is about to sleep."""
         self.put(record)
         self._wake.set()
 
     def event(self, kind: str, message: str, /, **fields) -> None:
-        self.put(("event", self.cycle, time.time_ns(), kind, message, fields))
+        self.put(schemas.EventRecord(self.cycle, time.time_ns(), kind, message, fields))
 
     def close(self) -> None:
         """Write what is queued, finish the open trial file (fsync, rename), stop the thread."""
@@ -167,7 +167,7 @@ class RunLog:
                 stopping = self._stop       # read first: what was put before close() is written
                 while pending:
                     record = pending.popleft()
-                    wanted = max(record[1], 0) // self.samples_per_trial + 1
+                    wanted = max(record.cycle, 0) // self.samples_per_trial + 1
                     if current is None or wanted > trial:
                         if current is not None:
                             current.finish()
@@ -207,7 +207,7 @@ class RunLog:
             new = self.dropped - self._reported_drops
             self._reported_drops = self.dropped
             log.warning("log queue full: %d records dropped (%d in all)", new, self.dropped)
-            for topic, t, data in schemas.encode(("event", self.cycle, time.time_ns(), "log_drop",
+            for topic, t, data in schemas.encode(schemas.EventRecord(self.cycle, time.time_ns(), "log_drop",
                                                   f"{new} records dropped (queue full)", {"total": self.dropped})):
                 current.write(topic, t, data)
 

@@ -1,12 +1,62 @@
-"""Optional real-time set-up where the OS allows it; reports what was asked and what was granted."""
+"""The process set-up a run asks for, all undone when it ends: real-time scheduling where the
+OS allows it (reported as asked and granted), a short GIL switch interval, SIGTERM as a Fault,
+and the garbage collector kept out of the cycles."""
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import ctypes.util
 import gc
 import os
+import signal
+import sys
+import threading
+from collections.abc import Iterator
+
+from ..safety.faults import Fault
 
 MCL_CURRENT, MCL_FUTURE = 1, 2
+# Other threads (bus dispatch, emulator, log writer) hand the GIL back within this, not after
+# Python's default 5 ms: the loop waits at most this long for it when it wakes.
+GIL_SWITCH_INTERVAL = 0.0005
+
+
+@contextlib.contextmanager
+def tuned_process(safety) -> Iterator[dict]:
+    """For the run's duration: safety's real-time set-up (yields what was granted), the short
+    switch interval, SIGTERM raising Fault in the loop's thread (so it takes the safe path)."""
+    granted = setup(safety.rt_priority, safety.rt_cpu, safety.rt_lock_memory)
+    restore_signal = _fault_on_sigterm()
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL)
+    try:
+        yield granted
+    finally:
+        sys.setswitchinterval(interval)
+        restore_signal()
+
+
+@contextlib.contextmanager
+def collector_frozen(enabled: bool) -> Iterator[None]:
+    """gc frozen after the warm-up and collected only between trials (collect_garbage)."""
+    if not enabled:
+        yield
+        return
+    freeze_collector()
+    try:
+        yield
+    finally:
+        release_collector()
+
+
+def _fault_on_sigterm():
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+
+    def handler(signum, frame):
+        raise Fault("sigterm", "SIGTERM received")
+    previous = signal.signal(signal.SIGTERM, handler)
+    return lambda: signal.signal(signal.SIGTERM, previous)
 
 
 def setup(priority: int = 0, cpu: int | None = None, lock_memory: bool = False) -> dict:

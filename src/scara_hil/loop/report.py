@@ -22,7 +22,8 @@ from ..config import Experiment
 from ..log import FrameTap, LogError, RunLog, run_metadata
 from ..rig import open_rig
 from ..sim import simulate
-from .run import TrialRecord, run_trials
+from .run import run_trials
+from .trials import TrialRecord
 
 TRIAL_ROWS = "trials.jsonl"
 
@@ -53,8 +54,8 @@ def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace:
             rows_file.flush()
         result = run_trials(experiment, device, experiment.trials, pace=pace, progress=progress,
                             log=run_log, on_trial=keep_row)
-        identities = getattr(device, "identities", [])
-        events = list(getattr(device, "events", []))
+        identities = device.identities()
+        events = list(device.events())
     elapsed = time.perf_counter() - started
     lines = [json.loads(line) for line in (out / TRIAL_ROWS).read_text().splitlines()]
     metrics = metrics_array([line["metrics"] for line in lines])

@@ -1,57 +1,35 @@
-"""Trials through a Device on absolute deadlines, with every failure ending in the safe state.
+"""Trials through a Device on a deadline-monitored clock, every failure ending in the safe state.
 
     release k ──► device.exchange(τ_k) ──► controller.step(k, state_k, desired_k) ──► τ_{k+1}
-              ──► limits, watchdogs, miss policies ──► sleep until release k+1
+              ──► limits, watchdogs, miss policies ──► log (non-blocking) ──► next release
 
-Releases are on a fixed grid after the start, so lateness never accumulates as drift; a cycle
-that ends past its successor's release is an overrun, and the releases it covered are skipped
-(counted) so that the next cycle starts on the grid again. On a bus that sends SYNC itself
-(Device.paced_by_bus) the exchange waits for the SYNC and the grid only measures. Any fault —
-overrun or stale policy, drive heartbeat loss, EMCY, soft limit, NaN, Ctrl-C, SIGTERM — raises
-Fault; the one safe sequence (zero torque, quick stop, drives disabled) then runs in `finally`.
+Any fault — overrun or stale policy, drive heartbeat loss, EMCY, soft limit, NaN, Ctrl-C,
+SIGTERM, a DeviceFault — becomes a Fault; the one safe sequence (zero torque, quick stop,
+drives disabled) then runs in `finally`. The loop knows the rig only as a Device.
 """
 from __future__ import annotations
 
 import os
-import queue
-import signal
-import sys
-import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-import can
 import numpy as np
 from tqdm import tqdm
 
 from ..analysis.metrics import trial_metrics
-from ..can.drive_client import DriveError
+from ..analysis.timing import TrialTiming
+from ..config import Experiment
 from ..control import Controller
 from ..device import Device, DeviceFault
-from ..config import Experiment
 from ..log import RunLog
+from ..log.schemas import CycleRecord, TimingRecord
 from ..safety.faults import Fault
 from ..safety.limits import MissPolicy, SoftLimits, TorqueGuard
 from ..sim.spectrum import first_hf_bin
 from . import realtime
-from .timing import TrialTiming
-
-# Other threads (bus dispatch, emulator, log writer) hand the GIL back within this, not after
-# Python's default 5 ms: the loop waits at most this long for it when it wakes.
-GIL_SWITCH_INTERVAL = 0.0005
-
-
-@dataclass
-class TrialRecord:
-    metrics: np.ndarray
-    counters: dict
-    timing: dict
-    stale_cycles: int
-
-    @property
-    def overruns(self) -> int:
-        return self.timing["overruns"]
+from .clock import ReleaseClock
+from .trials import TrialBuffer, TrialFigures, TrialRecord
 
 
 @dataclass
@@ -69,176 +47,169 @@ class RunResult:
 def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: bool = True,
                progress: bool = False, controller: Controller | None = None, log: RunLog | None = None,
                on_trial: Callable[[TrialRecord], None] | None = None) -> RunResult:
-    """Open, arm and run `trials` periods; always disarm and close, whatever happens.
+    """Open and arm `device`, run `trials` periods of the experiment through it, and always end
+    disarmed and closed, whatever happens; a fault ends the run early (RunResult.fault).
 
+    pace: hold the sample period (False: as fast as the rig answers, no overrun policy);
     log: every cycle, its timing and the run's events go to the trial logs (never blocking);
     on_trial: gets each finished trial's figures (default: kept in RunResult.trials)."""
-    m, period = experiment.samples_per_trial, experiment.sample_period
-    safety = experiment.safety
-    table = experiment.trajectory.sampled(period)
+    m = experiment.samples_per_trial
     controller = controller or Controller(experiment, input_delay=device.input_delay)
-    warm = Controller(experiment, input_delay=device.input_delay)      # load compiled code, trial boundary too
-    for k in (0, m):
-        warm.step(k, *table[0, :2], *table[0])
-    guard = TorqueGuard(experiment.torque_limit)
-    soft = SoftLimits(safety.soft_position, safety.soft_velocity, safety.max_tracking_error)
-    overruns = MissPolicy("overrun", safety.overrun_consecutive, safety.overrun_max, safety.window)
-    stale_policy = MissPolicy("stale", safety.stale_consecutive, safety.stale_max, safety.window)
-    error, z, torque, tau_o = np.zeros((m, 2)), np.zeros((m, 2)), np.zeros((m, 2)), np.zeros((m, 2))
-    saturated, stale = np.zeros(m, bool), np.zeros(m, bool)
+    _warm_up(experiment, device, m)
     result = RunResult()
-    hf_bin = first_hf_bin(experiment.hf_cutoff_hz, m, period)
-    trial_metrics(error, z, torque, saturated, tau_o, hf_bin)   # compile now: not in a thread mid-run, holding the GIL
-    finished = _TrialFigures(on_trial or result.trials.append, hf_bin)
-    put = log.put if log is not None else None
-    events_seen = 0
-    result.realtime = realtime.setup(safety.rt_priority, safety.rt_cpu, safety.rt_lock_memory)
-    tau = np.zeros(2)
+    figures = TrialFigures(on_trial or result.trials.append, first_hf_bin(experiment.hf_cutoff_hz, m,
+                                                                          experiment.sample_period))
     bar = tqdm(total=trials, desc=f"run {experiment.controller.kind} ({device.name})", unit="trial",
                disable=not progress, leave=False)
-    restore = _fault_on_sigterm()
-    switch_interval = sys.getswitchinterval()
-    sys.setswitchinterval(GIL_SWITCH_INTERVAL)
-    device.open()
-    try:
-        device.arm()
-        if log is not None:
-            log.event("armed", f"{device.name} armed; realtime {result.realtime or 'not asked'}")
-        if safety.rt_gc_freeze:
-            realtime.freeze_collector()
+    events = _EventLog(device, log)
+    with realtime.tuned_process(experiment.safety) as granted:
+        result.realtime = granted
+        try:
+            device.open()
+            device.arm()
+            events.note("armed", f"{device.name} armed; realtime {granted or 'not asked'}")
+            with realtime.collector_frozen(experiment.safety.rt_gc_freeze):
+                _Cycles(experiment, device, controller, pace, log, events).run(trials, result, figures, bar)
+        except Fault as fault:
+            result.fault = fault
+        except KeyboardInterrupt:
+            result.fault = Fault("interrupt", "Ctrl-C")
+        except DeviceFault as exc:
+            result.fault = Fault(exc.kind, str(exc))
+        finally:
+            bar.close()
+            try:
+                device.disarm()
+            finally:
+                device.close()
+                events.closing(result.fault)       # after the safe sequence: nothing may delay it
+    figures.close()
+    return result
+
+
+def _warm_up(experiment: Experiment, device: Device, m: int) -> None:
+    """Load the compiled code before arming (the controller's trial boundary too, and the trial
+    figures' kernel): a cold numba cache would otherwise compile mid-run, holding the GIL."""
+    table = experiment.trajectory.sampled(experiment.sample_period)
+    warm = Controller(experiment, input_delay=device.input_delay)
+    for k in (0, m):
+        warm.step(k, *table[0, :2], *table[0])
+    records = np.zeros((m, 2))
+    trial_metrics(records, records, records, np.zeros(m, bool), records, 1)
+
+
+class _Cycles:
+    """The cycle body and what it needs between cycles: limits, policies, the clock, a trial's
+    records."""
+
+    def __init__(self, experiment: Experiment, device: Device, controller: Controller, pace: bool,
+                 log: RunLog | None, events: "_EventLog"):
+        safety = experiment.safety
+        self.experiment, self.device, self.controller, self.pace, self.log, self.events = (
+            experiment, device, controller, pace, log, events)
+        self.m, self.period = experiment.samples_per_trial, experiment.sample_period
+        self.table = experiment.trajectory.sampled(self.period)
+        self.guard = TorqueGuard(experiment.torque_limit)
+        self.soft = SoftLimits(safety.soft_position, safety.soft_velocity, safety.max_tracking_error)
+        self.overruns = MissPolicy("overrun", safety.overrun_consecutive, safety.overrun_max, safety.window)
+        self.stale = MissPolicy("stale", safety.stale_consecutive, safety.stale_max, safety.window)
+        self.clock = ReleaseClock(self.period, sleeps=pace and not device.paced_by_bus, resyncs=pace)
+        self.buffer = TrialBuffer(self.m)
+
+    def run(self, trials: int, result: RunResult, figures: TrialFigures, bar: tqdm) -> None:
+        device, controller, table, log, m = self.device, self.controller, self.table, self.log, self.m
+        tau = np.zeros(2)
         before = device.counters()
-        sleep_to_release = pace and not device.paced_by_bus
-        timing, spare_timing = TrialTiming(m, period), TrialTiming(m, period)
-        start = time.perf_counter()
+        timing, spare_timing = TrialTiming(m, self.period), TrialTiming(m, self.period)
+        start = self.clock.start()
         epoch_ns = time.time_ns() - int(start * 1e9)     # perf_counter → wall clock, for log times
         woke_last = start
-        slot = 0                     # release index: k·T after start, minus skipped releases
         for k in range(trials * m):
             j = k % m
-            release = start + slot * period
-            if sleep_to_release:
-                delay = release - time.perf_counter()
-                if delay > 0:
-                    time.sleep(delay)
+            release = self.clock.wait()
             woke = time.perf_counter()
             if log is not None:
                 log.cycle = k
-            state = device.exchange(tau)
+            state = device.exchange(tau)                              # RPDOs ─► SYNC ─► TPDOs
             t_exchange = time.perf_counter()
-            q_d, qd_d, qdd_d = table[j]
-            out = controller.step(k, state.q, state.qd, q_d, qd_d, qdd_d)
-            tau, saturated[j] = guard(out.total)
+            desired = table[j]
+            out = controller.step(k, state.q, state.qd, *desired)
+            tau, saturated = self.guard(out.total)                    # τ_{k+1}, within the limits
             t_control = time.perf_counter()
-            error[j], z[j], torque[j], tau_o[j], stale[j] = q_d - state.q, out.z, tau, out.tau_o, state.stale
-            stale_policy.record(state.stale)
-            if not state.stale:
-                soft.check(state.q, state.qd, error[j])
-            device.check()
+            error = desired[0] - state.q
+            self.buffer.record(j, error, out.z, tau, out.tau_o, saturated, state.stale)
+            self._check(state, error)
             t_checks = time.perf_counter()
             t_ns = epoch_ns + int(woke * 1e9)
-            if put is not None:
-                put(("cycle", k, t_ns, (state.q, state.qd, state.tau, state.stale), (q_d, qd_d, qdd_d),
-                     (out.tau_fb, out.tau_ce, out.tau_o, out.total, out.z), tau, bool(saturated[j]),
-                     controller.learning_state(j)))
-                events_seen = _log_new_events(log, device, events_seen)
-                if log.error:
-                    raise Fault("log", log.error)
+            if log is not None:
+                log.put(CycleRecord(k, t_ns, state.q, state.qd, state.tau, state.stale, *desired, out.tau_fb,
+                                    out.tau_ce, out.tau_o, out.total, out.z, tau, saturated,
+                                    *controller.learning_state(j)))
+                self.events.flush()
             end = time.perf_counter()
             phases = (t_exchange - woke, t_control - t_exchange, t_checks - t_control, end - t_checks)
-            missed = timing.record(woke - release, woke - woke_last, phases, release + period - end)
-            if put is not None:
-                log.end_cycle(("timing", k, t_ns, woke - release, woke - woke_last, phases, release + period - end,
-                               missed))
-            slot += 1
-            if pace:
-                overruns.record(missed)
-                if missed:           # skip the releases that passed: the next cycle starts on time
-                    slot = int((end - start) / period) + 1
+            slack = release + self.period - end
+            missed = timing.record(woke - release, woke - woke_last, phases, slack)
+            if log is not None:
+                log.end_cycle(TimingRecord(k, t_ns, woke - release, woke - woke_last, phases, slack, missed))
+            if self.pace:
+                self.overruns.record(missed)
+            self.clock.advance(end, missed)
             woke_last = woke
             result.cycles = k + 1
             if j == m - 1:      # hand the trial's records over; figures are computed off the cycle
                 after = device.counters()
                 counters = {key: after[key] - before.get(key, 0) for key in after}
                 counters["rss_kib"] = _rss_kib()
-                finished.put((error.copy(), z.copy(), torque.copy(), tau_o.copy(), saturated.copy(),
-                              int(stale.sum()), counters, timing))
-                before, timing = after, spare_timing
-                spare_timing = TrialTiming(m, period)
+                figures.put(self.buffer.take(), counters, timing)
+                before, timing, spare_timing = after, spare_timing, TrialTiming(m, self.period)
                 bar.update()
-                if safety.rt_gc_freeze:      # in this cycle's slack: only what is newer than the warm-up
+                if self.experiment.safety.rt_gc_freeze:      # in this cycle's slack
                     realtime.collect_garbage()
-    except Fault as fault:
-        result.fault = fault
-    except KeyboardInterrupt:
-        result.fault = Fault("interrupt", "Ctrl-C")
-    except (DeviceFault, DriveError) as exc:
-        result.fault = Fault("drive", str(exc))
-    except can.CanError as exc:
-        result.fault = Fault("bus", str(exc))
-    finally:
-        restore()
-        sys.setswitchinterval(switch_interval)
-        if safety.rt_gc_freeze:
-            realtime.release_collector()
-        bar.close()
-        try:
-            device.disarm()
-        finally:
-            device.close()
-            if log is not None:      # after the safe sequence: nothing may delay it
-                if result.fault is not None:
-                    log.event("fault", str(result.fault), kind=result.fault.kind, exit_code=result.fault.exit_code)
-                _log_new_events(log, device, events_seen)
-                log.event("disarmed", "zero torque, quick stop, drives disabled")
-    finished.close()
-    return result
+
+    def _check(self, state, error: np.ndarray) -> None:
+        """Stale policy, soft limits on fresh feedback, the device's watchdogs; each raises Fault."""
+        self.stale.record(state.stale)
+        if not state.stale:
+            self.soft.check(state.q, state.qd, error)
+        self.device.check()
 
 
-def _log_new_events(log: RunLog, device: Device, seen: int) -> int:
-    """Drive events (EMCY) the device collected since `seen`, into the log."""
-    events = getattr(device, "events", ())
-    for event in events[seen:]:
-        kind = ("emcy" if "emcy" in event else "drive_state" if "state" in event
-                else "bus_error" if "bus_error" in event else "drive")
-        log.event(kind, event.get("description", ""), **event)
-    return len(events)
+class _EventLog:
+    """The run's events into its log (if any): the loop's own and what the device reported."""
 
+    def __init__(self, device: Device, log: RunLog | None):
+        self.device, self.log, self.seen = device, log, 0
 
-class _TrialFigures:
-    """A worker that turns each finished trial's records into its figures, so that neither the
-    computation (ms) sits in a cycle nor the raw arrays pile up over a long run."""
+    def note(self, kind: str, message: str, /, **fields) -> None:
+        if self.log is not None:
+            self.log.event(kind, message, **fields)
 
-    def __init__(self, sink: Callable[[TrialRecord], None], hf_bin: int):
-        self._queue: queue.SimpleQueue = queue.SimpleQueue()
-        self._thread = threading.Thread(target=self._work, args=(sink, hf_bin), name="trial-figures", daemon=True)
-        self._thread.start()
+    def flush(self) -> None:
+        """The device's new events; a writer that failed ends the run."""
+        if self.log is not None:
+            self._device_events()
+            if self.log.error:
+                raise Fault("log", self.log.error)
 
-    def put(self, records) -> None:
-        self._queue.put(records)
+    def closing(self, fault: Fault | None) -> None:
+        if self.log is None:
+            return
+        if fault is not None:
+            self.note("fault", str(fault), kind=fault.kind, exit_code=fault.exit_code)
+        self._device_events()
+        self.note("disarmed", "zero torque, quick stop, drives disabled")
 
-    def close(self) -> None:
-        self._queue.put(None)
-        self._thread.join()
-
-    def _work(self, sink: Callable[[TrialRecord], None], hf_bin: int) -> None:
-        while (item := self._queue.get()) is not None:
-            error, z, torque, tau_o, saturated, stale_count, counters, timing = item
-            sink(TrialRecord(trial_metrics(error, z, torque, saturated, tau_o, hf_bin), counters, timing.summary(),
-                             stale_count))
+    def _device_events(self) -> None:
+        events = self.device.events()
+        for event in events[self.seen:]:
+            kind = ("emcy" if "emcy" in event else "drive_state" if "state" in event
+                    else "bus_error" if "bus_error" in event else "drive")
+            self.log.event(kind, event.get("description", ""), **event)
+        self.seen = len(events)
 
 
 def _rss_kib() -> int:
     """Resident set size now (Linux), for the soak's memory-growth figure."""
     with open("/proc/self/statm") as f:
         return int(f.read().split()[1]) * (os.sysconf("SC_PAGE_SIZE") // 1024)
-
-
-def _fault_on_sigterm():
-    """SIGTERM raises a Fault in the loop's thread, so it takes the same safe path as any fault."""
-    if threading.current_thread() is not threading.main_thread():
-        return lambda: None
-
-    def handler(signum, frame):
-        raise Fault("sigterm", "SIGTERM received")
-    previous = signal.signal(signal.SIGTERM, handler)
-    return lambda: signal.signal(signal.SIGTERM, previous)
