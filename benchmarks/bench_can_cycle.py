@@ -2,7 +2,7 @@
 
     python benchmarks/bench_can_cycle.py
 
-The host cost comes from scara_hil.loop.bench (also behind `scara-hil bench`); the bus load
+The host cost comes from scara_hil.app.bench (also behind `scara-hil bench`); the bus load
 from the frames' worst-case bit lengths.
 """
 from pathlib import Path
@@ -10,7 +10,7 @@ from pathlib import Path
 from scara_hil.can.bus_load import cycle_load, frame_bits
 from scara_hil.drive.description import DriveDescription
 from scara_hil.config import load_experiment
-from scara_hil.loop.bench import host_cycle_us
+from scara_hil.app.bench import host_cycle_us
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "paper.yaml"
 

@@ -39,7 +39,7 @@ def row(name, metrics, width=58):
 def bus_row(name, exp, faults, trials):
     """The same over the virtual bus, unpaced on the emulator's sync clock (deterministic: a
     dropped TPDO is a stale cycle after the unpaced feedback timeout), no policy stopping it."""
-    from scara_hil.loop.report import run_and_report
+    from scara_hil.app.run import run_and_report
 
     run = replace(exp, trials=trials, bus=replace(exp.bus, emulator=replace(exp.bus.emulator, faults=tuple(FaultSpec.from_dict(f) for f in faults))),
                   safety=replace(exp.safety, stale_consecutive=0, stale_max=0, overrun_consecutive=0, overrun_max=0))

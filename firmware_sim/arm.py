@@ -15,6 +15,7 @@ import can
 import canopen
 import numpy as np
 
+from scara_hil.drive import cob_id
 from scara_hil.drive.description import DriveDescription
 from scara_hil.config import Plant
 from scara_hil.model.plant import HeldTorquePlant
@@ -23,7 +24,6 @@ from .drive import JointDrive
 from .faults import FaultSpec, Injector
 
 log = logging.getLogger("firmware_sim")
-SYNC_ID = 0x80
 
 
 class ArmEmulator:
@@ -50,7 +50,7 @@ class ArmEmulator:
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread = None
-        self.network.subscribe(SYNC_ID, self._on_sync)
+        self.network.subscribe(cob_id.SYNC, self._on_sync)
 
     def start(self) -> "ArmEmulator":
         for drive, powered in zip(self.drives, self._boot):

@@ -9,7 +9,7 @@ import time
 import canopen
 from canopen.sdo import SdoAbortedError
 
-from scara_hil.drive import cia402
+from scara_hil.drive import cia402, cob_id
 from scara_hil.drive.cia402 import State
 from scara_hil.drive.description import DriveDescription, Scaling
 from scara_hil.drive.pdo import PdoLayout
@@ -152,7 +152,7 @@ class JointDrive:
         entry = self.value(0x1016, 1)
         node, self.consumer_time = (entry >> 16) & 0x7F, (entry & 0xFFFF) / 1000.0
         if node and self.consumer_time:
-            self.network.subscribe(0x700 + node, self._on_host_heartbeat)
+            self.network.subscribe(cob_id.heartbeat(node), self._on_host_heartbeat)
 
     def _on_host_heartbeat(self, can_id, data, timestamp) -> None:
         self.last_host_heartbeat = time.monotonic()
@@ -207,17 +207,17 @@ class JointDrive:
         self._rpdos, self._tpdos = {}, []
         for kind, base_comm, base_map in (("rpdo", 0x1400, 0x1600), ("tpdo", 0x1800, 0x1A00)):
             for n in range(4):
-                cob_id = self.value(base_comm + n, 1)
+                cob = self.value(base_comm + n, 1)
                 count = self.value(base_map + n, 0)
-                if cob_id & 0x80000000 or count == 0:
+                if cob & 0x80000000 or count == 0:
                     continue
                 words = [self.value(base_map + n, s) for s in range(1, count + 1)]
                 layout = PdoLayout.from_mapping_words(self.node.object_dictionary, words)
                 if kind == "rpdo":
-                    self._rpdos[cob_id & 0x7FF] = layout
-                    self.network.subscribe(cob_id & 0x7FF, self._on_rpdo)
+                    self._rpdos[cob & 0x7FF] = layout
+                    self.network.subscribe(cob & 0x7FF, self._on_rpdo)
                 else:
-                    self._tpdos.append((cob_id & 0x7FF, layout))
+                    self._tpdos.append((cob & 0x7FF, layout))
 
     def _on_rpdo(self, can_id, data, timestamp) -> None:
         layout = self._rpdos.get(can_id)

@@ -2,7 +2,7 @@
 fake /sys/class/net and `ip -details -json` output, as a PEAK adapter reports them)."""
 import pytest
 
-from scara_hil import doctor
+from scara_hil.app import doctor
 
 
 @pytest.fixture

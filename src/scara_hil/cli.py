@@ -101,7 +101,7 @@ def _load(args):
 
 
 def cmd_simulate(args) -> int:
-    from .analysis.experiment_report import run_one
+    from .app.simulate import run_one
 
     experiment = _load(args).with_controller(args.controller, args.lam, args.boundary_layer)
     spec = experiment.controller
@@ -121,7 +121,7 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_experiment(args) -> int:
-    from .analysis.experiment_report import run_experiment
+    from .app.simulate import run_experiment
 
     experiment = _load(args)
     run_experiment(experiment, args.out, progress=not args.no_progress)
@@ -131,12 +131,12 @@ def cmd_experiment(args) -> int:
 
 
 def cmd_run(args) -> int:
-    from .loop.report import run_and_report
+    from .app.run import run_and_report
 
     experiment = _load(args).with_controller(args.controller, args.lam)
     doctor = None
     if args.rig == "can" and experiment.bus.interface != "virtual":
-        from .doctor import diagnose
+        from .app.doctor import diagnose
         checks = diagnose(experiment)
         failed = [c for c in checks if not c.ok]
         doctor = {"passed": not failed, "overridden": bool(failed and args.override_doctor),
@@ -149,7 +149,7 @@ def cmd_run(args) -> int:
                 return 4
             print("scara-hil: WARNING: arming although doctor failed (--override-doctor)", file=sys.stderr)
     if args.dry_run:
-        from .doctor import dry_run
+        from .app.doctor import dry_run
         changes = dry_run(experiment)
         print("dry run: start-up, Operation Enabled at zero torque for 1 s, disabled:\n  " + "\n  ".join(changes))
         return 0
@@ -222,7 +222,7 @@ def cmd_replay(args) -> int:
 
 
 def cmd_doctor(args) -> int:
-    from .doctor import diagnose
+    from .app.doctor import diagnose
 
     experiment = _load(args)
     checks = diagnose(experiment)
@@ -237,7 +237,7 @@ def cmd_bench(args) -> int:
     import json
 
     from .config import load_experiment
-    from .loop.bench import bench
+    from .app.bench import bench
 
     figures = bench(load_experiment(args.config), args.seconds)
     if args.json:

@@ -291,7 +291,7 @@ def test_a_periodic_sync_from_the_bus_paces_the_loop_and_every_tpdo_is_accounted
     """bus.sync: kernel with the bus's own clock (SocketCAN: the kernel's broadcast manager;
     here python-can's thread): SYNC every period, and the host sends only its commands. Whether
     a loaded machine answers every SYNC in time is a figure for `scara-hil bench`, not a test."""
-    from scara_hil.loop.report import run_and_report
+    from scara_hil.app.run import run_and_report
     measure_only = replace(paper.safety, overrun_consecutive=0, overrun_max=0, stale_consecutive=0, stale_max=0)
     exp = replace(paper, trials=3, safety=measure_only,      # a loaded machine must not end it early
                   bus=replace(paper.bus, sync_source="kernel", feedback_timeout=0.1))
@@ -320,7 +320,7 @@ def logged_frames_of(folder):
 def test_an_unpaced_run_is_reproducible_and_predicted_by_simulate(paper, tmp_path):
     """Unpaced on the emulator's sync clock there is no deadline: the same run twice gives the
     same figures, no stale cycle, and simulate's CAN model predicts them (delay and wire units)."""
-    from scara_hil.loop.report import run_and_report
+    from scara_hil.app.run import run_and_report
     exp = replace(paper, trials=3)
     keys = ("rms_error_rad", "max_abs_z", "peak_torque_nm", "torque_hf_rms_nm", "tau_o_hf_rms_nm")
     runs = [run_and_report(exp, tmp_path / name, pace=False, log=False) for name in ("a", "b")]

@@ -19,7 +19,7 @@ from scara_hil.device.can_device import CanDevice
 from scara_hil.log import FrameTap, RunLog, read_trial, run_metadata, trial_files
 from scara_hil.log.export import write_candump, write_csv
 from scara_hil.log.resend import resend
-from scara_hil.loop.report import run_and_report
+from scara_hil.app.run import run_and_report
 from scara_hil.loop.run import run_trials
 from scara_hil.sim import simulate
 from tests.conftest import PAPER

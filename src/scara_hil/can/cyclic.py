@@ -1,5 +1,6 @@
 """The cyclic exchange of one control period: RPDOs (controlword, target torque) → SYNC →
-TPDOs (statusword, position, velocity, torque), decoded with precompiled layouts.
+TPDOs (statusword, position, velocity, torque), decoded with precompiled layouts; each object
+is found by its role in the drive description (drive/description.py), not by its index.
 
 TPDOs are collected by canopen's dispatch thread into per-drive slots; the control thread
 waits for all of them, up to the feedback timeout. Missing, late, short or out-of-range
@@ -17,11 +18,10 @@ import can
 import canopen
 import numpy as np
 
-from ..drive import cia402
+from ..drive import cia402, cob_id
 from ..drive.cia402 import State
 from .drive_client import DriveClient
 
-SYNC_ID = 0x80
 TX_RETRY_S = 0.0005     # how long a full tx queue may hold a cycle's commands back
 
 
@@ -62,25 +62,31 @@ class CyclicExchange:
         self.sync_period = sync_period
         self._sync_task = None
         self.counters = Counters()
-        self._rpdos = []                           # per drive: (cob_id, layout)
-        self._slots: dict[int, tuple[int, object]] = {}   # TPDO cob id -> (drive, layout)
+        self._rpdos = []                           # per drive: (COB-ID, layout, roles)
+        self._slots: dict[int, tuple[int, object, tuple]] = {}   # TPDO COB-ID -> (drive, layout, roles)
         for d, drive in enumerate(drives):
             spec = drive.description.rpdos[0]
-            self._rpdos.append((0x200 + 0x100 * (spec.number - 1) + drive.node_id, spec.layout))
+            self._rpdos.append((cob_id.pdo("rpdo", spec.number, drive.node_id), spec.layout,
+                                drive.description.roles_of(spec.layout)))
             for tpdo in drive.description.tpdos:
-                cob = 0x180 + 0x100 * (tpdo.number - 1) + drive.node_id
-                self._slots[cob] = (d, tpdo.layout)
-                network.subscribe(cob, self._on_tpdo)
+                cob = cob_id.pdo("tpdo", tpdo.number, drive.node_id)
+                self._slots[cob] = (d, tpdo.layout, drive.description.roles_of(tpdo.layout))
+                network.subscribe(cob, self.on_tpdo)
         self._expected = len(self._slots)
         self._values = [dict() for _ in drives]
         self._arrived: set[int] = set()
         self._waiting = False
         self._lock = threading.Lock()
         self._done = threading.Event()
-        self._sync = can.Message(arbitration_id=SYNC_ID, data=b"", is_extended_id=False)
+        self._sync = can.Message(arbitration_id=cob_id.SYNC, data=b"", is_extended_id=False)
 
-    def _on_tpdo(self, can_id, data, timestamp) -> None:
-        drive, layout = self._slots[can_id]
+    def tpdo_layouts(self) -> list[tuple[int, object]]:
+        """(COB-ID, layout) of every TPDO a cycle waits for."""
+        return [(cob, layout) for cob, (_, layout, _) in self._slots.items()]
+
+    def on_tpdo(self, can_id: int, data: bytes, timestamp: float) -> None:
+        """A TPDO as canopen's dispatch hands it over (the network subscribes this)."""
+        drive, layout, roles = self._slots[can_id]
         with self._lock:
             if not self._waiting:
                 self.counters.late_frames += 1
@@ -90,8 +96,8 @@ class CyclicExchange:
                 return
             self.counters.frames_received += 1
             values = self._values[drive]
-            for obj, value in zip(layout.objects, layout.unpack(bytes(data[:layout.size]))):
-                values[obj.index] = value
+            for role, value in zip(roles, layout.unpack(bytes(data[:layout.size]))):
+                values[role] = value
             values["t"] = timestamp
             self._arrived.add(can_id)
             if len(self._arrived) == self._expected:
@@ -107,8 +113,9 @@ class CyclicExchange:
                 values.clear()
             self._done.clear()
             self._waiting = True
-        commands = [can.Message(arbitration_id=cob, data=layout.pack(word, torque), is_extended_id=False)
-                    for (cob, layout), torque, word in zip(self._rpdos, torque_wire, words)]
+        commands = [can.Message(arbitration_id=cob, data=layout.pack(*(word if r == "controlword" else torque
+                                                                       for r in roles)), is_extended_id=False)
+                    for (cob, layout, roles), torque, word in zip(self._rpdos, torque_wire, words)]
         if self.sync_period is not None:
             return self._cycle_on_periodic_sync(commands)
         # Every drive's command, or no SYNC: a drive must not apply a stale target as if current.
@@ -171,15 +178,17 @@ class CyclicExchange:
         for d, (drive, v) in enumerate(zip(self.drives, values)):
             scale = drive.scaling
             try:
-                q[d] = scale.position_from_wire(v[0x6064])
-                qd[d] = scale.velocity_from_wire(v[0x606C])
-                tau[d] = scale.torque_from_wire(v[0x6077])
-                state = cia402.state_of(v[0x6041])
+                q[d] = scale.position_from_wire(v["position"])
+                qd[d] = scale.velocity_from_wire(v["velocity"])
+                tau[d] = scale.torque_from_wire(v["torque"])
             except KeyError:
                 stale = True
-                state = None
-            if state is None and 0x6041 in v:
+            word = v.get("statusword")
+            state = cia402.state_of(word) if word is not None else None
+            if word is not None and state is None:      # no CiA 402 state has this statusword
                 self.counters.malformed_frames += 1
+                stale = True
+            elif word is None:
                 stale = True
             states.append(state)
         if stale:

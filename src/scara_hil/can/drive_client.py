@@ -8,7 +8,7 @@ import time
 import canopen
 from canopen.sdo.exceptions import SdoAbortedError, SdoCommunicationError
 
-from ..drive import cia402
+from ..drive import cia402, cob_id
 from ..drive.cia402 import State
 from ..drive.description import DriveDescription, Scaling
 
@@ -30,7 +30,7 @@ class DriveClient:
         self._booted = threading.Event()
         self.last_heartbeat: float | None = None
         self.emergencies: list[canopen.emcy.EmcyError] = []
-        network.subscribe(0x700 + node_id, self._on_heartbeat)
+        network.subscribe(cob_id.heartbeat(node_id), self._on_heartbeat)
         self.node.emcy.add_callback(self.emergencies.append)
         self.scaling: Scaling | None = None
 
@@ -47,7 +47,7 @@ class DriveClient:
         self._booted.clear()
         self.node.nmt.send_command(NMT_RESET_NODE)
         if not self._booted.wait(timeout):
-            raise DriveError(f"{self.name()} never booted: no boot-up message (0x{0x700 + self.node_id:X}) "
+            raise DriveError(f"{self.name()} never booted: no boot-up message (0x{cob_id.heartbeat(self.node_id):X}) "
                              f"within {timeout:g} s of an NMT reset. Is it powered and on this bus?")
 
     def check_identity(self, vendor_id: int, product_code: int) -> dict:
@@ -70,15 +70,15 @@ class DriveClient:
         self.write(0x6072, 0, max_torque)
         self.write(0x1006, 0, int(round(sample_period * 1e6)))
         self.write(0x1017, 0, heartbeat_ms)
-        self._map("rpdo", 0x1400, 0x1600, 0x200, self.description.rpdos)
-        self._map("tpdo", 0x1800, 0x1A00, 0x180, self.description.tpdos)
+        self._map("rpdo", 0x1400, 0x1600, self.description.rpdos)
+        self._map("tpdo", 0x1800, 0x1A00, self.description.tpdos)
         return self.scaling
 
-    def _map(self, kind, comm_base, map_base, cob_base, pdos) -> None:
+    def _map(self, kind, comm_base, map_base, pdos) -> None:
         wanted = {p.number: p.layout for p in pdos}
         for n in range(1, 5):
-            cob_id = cob_base + 0x100 * (n - 1) + self.node_id
-            self.write(comm_base + n - 1, 1, COB_DISABLED | cob_id)
+            cob = cob_id.pdo(kind, n, self.node_id)
+            self.write(comm_base + n - 1, 1, COB_DISABLED | cob)
             if n not in wanted:
                 continue
             words = wanted[n].mapping_words()
@@ -87,7 +87,7 @@ class DriveClient:
                 self.write(map_base + n - 1, sub, word)
             self.write(map_base + n - 1, 0, len(words))
             self.write(comm_base + n - 1, 2, TRANSMISSION_SYNCHRONOUS)
-            self.write(comm_base + n - 1, 1, cob_id)
+            self.write(comm_base + n - 1, 1, cob)
 
     def start(self) -> None:
         self.node.nmt.state = "OPERATIONAL"

@@ -17,7 +17,7 @@ import numpy as np
 from ..can.bus_errors import BusErrorMonitor
 from ..can.cyclic import CyclicExchange, any_fault
 from ..can.drive_client import DriveClient, DriveError
-from ..drive import cia402
+from ..drive import cia402, cob_id
 from ..drive.description import DriveDescription
 from ..config import Plant
 from ..safety.faults import Fault
@@ -51,8 +51,7 @@ class CanDevice(Device):
         self.network = canopen.Network(bus)
         self.drives = [DriveClient(self.network, node, joint + 1, self.description)
                        for joint, node in enumerate(self.spec.nodes)]
-        known = {0x80} | {base + n for n in self.spec.nodes for base in (0x80, 0x180, 0x280, 0x380, 0x480,
-                                                                           0x580, 0x700)}
+        known = {cob_id.SYNC}.union(*(cob_id.sent_by(n) for n in self.spec.nodes))
         self._unknown = _UnknownFrames(known)
         self.bus_errors = BusErrorMonitor(plant.safety.max_error_frames)
         self.network.notifier = can.Notifier(bus, self.network.listeners + [self._unknown, self.bus_errors], 0.1)
@@ -84,7 +83,7 @@ class CanDevice(Device):
         safety = self.plant.safety
         if safety.host_heartbeat_ms:
             consumer_ms = int(round(safety.host_heartbeat_timeout * 1000))
-            self._heartbeat = self.network.send_periodic(0x700 + safety.host_node_id, [0x05],
+            self._heartbeat = self.network.send_periodic(cob_id.heartbeat(safety.host_node_id), [0x05],
                                                          safety.host_heartbeat_ms / 1000.0)
             for drive in self.drives:
                 drive.write(0x1016, 1, safety.host_node_id << 16 | consumer_ms)

@@ -17,6 +17,15 @@ class PdoSpec:
     layout: PdoLayout
 
 
+# What the host writes and reads each cycle, and the CiA 402 names of those objects; a vendor's
+# EDS may name them otherwise (`cyclic.roles:` in the description says which is which).
+COMMAND_ROLES = ("controlword", "target_torque")
+FEEDBACK_ROLES = ("statusword", "position", "velocity", "torque")
+CIA402_NAMES = {"controlword": "Controlword", "target_torque": "Target torque", "statusword": "Statusword",
+                "position": "Position actual value", "velocity": "Velocity actual value",
+                "torque": "Torque actual value"}
+
+
 @dataclass(frozen=True)
 class DriveDescription:
     path: Path
@@ -24,6 +33,11 @@ class DriveDescription:
     mode_of_operation: int
     rpdos: tuple[PdoSpec, ...]
     tpdos: tuple[PdoSpec, ...]
+    roles: dict[int, str]            # object index -> role (COMMAND_ROLES, FEEDBACK_ROLES)
+
+    def roles_of(self, layout: PdoLayout) -> tuple[str | None, ...]:
+        """The role of each object a PDO maps, in order (None: mapped, but not used here)."""
+        return tuple(self.roles.get(o.index) for o in layout.objects)
 
     @classmethod
     def load(cls, path: str | Path) -> "DriveDescription":
@@ -35,7 +49,19 @@ class DriveDescription:
         def pdos(kind):
             return tuple(PdoSpec(int(p["number"]), PdoLayout.from_names(od, p["objects"]))
                          for p in data["cyclic"][kind])
-        return cls(path, eds, int(data["mode_of_operation"]), pdos("rpdo"), pdos("tpdo"))
+        names = {**CIA402_NAMES, **data["cyclic"].get("roles", {})}
+        roles = {}
+        for role, name in names.items():
+            if name not in od:
+                raise ValueError(f"{path}: cyclic.roles.{role}: no object {name!r} in {eds.name}")
+            roles[od[name].index] = role
+        description = cls(path, eds, int(data["mode_of_operation"]), pdos("rpdo"), pdos("tpdo"), roles)
+        for kind, wanted in (("rpdo", COMMAND_ROLES), ("tpdo", FEEDBACK_ROLES)):
+            mapped = {r for spec in getattr(description, kind + "s") for r in description.roles_of(spec.layout)}
+            missing = [names[r] for r in wanted if r not in mapped]
+            if missing:
+                raise ValueError(f"{path}: cyclic.{kind} maps no {', '.join(missing)}")
+        return description
 
     def object_dictionary(self, node_id: int) -> canopen.ObjectDictionary:
         return canopen.import_od(str(self.eds), node_id)

@@ -22,8 +22,8 @@ from ..config import Experiment
 from ..log import FrameTap, LogError, RunLog, run_metadata
 from ..rig import open_rig
 from ..sim import simulate
-from .run import run_trials
-from .trials import TrialRecord
+from ..loop.run import run_trials
+from ..loop.trials import TrialRecord
 
 TRIAL_ROWS = "trials.jsonl"
 

@@ -7,12 +7,15 @@ import time
 from dataclasses import replace
 
 import can
+import canopen
 import numpy as np
 
-from ..control import Controller
+from ..can.cyclic import CyclicExchange
 from ..config import Experiment
+from ..control import Controller
+from ..drive import cob_id
+from ..loop.run import run_trials
 from ..rig import open_rig
-from .run import run_trials
 
 
 def controller_step_us(experiment: Experiment, calls: int = 4000) -> float:
@@ -30,16 +33,18 @@ def controller_step_us(experiment: Experiment, calls: int = 4000) -> float:
 
 
 class _LoopbackDrives(can.BusABC):
-    """Swallows the commands and, on SYNC, hands the host its TPDOs at once in the calling
+    """Swallows the commands and, on SYNC, hands `exchange` its TPDOs at once in the calling
     thread: the host's own cost, without a bus or another thread."""
 
-    def __init__(self, on_sync):
+    def __init__(self):
         super().__init__(channel="loopback")
-        self.on_sync = on_sync
+        self.answer: list[tuple[int, bytes]] = []
+        self.deliver = None
 
     def send(self, msg, timeout=None):
-        if msg.arbitration_id == 0x80:
-            self.on_sync()
+        if msg.arbitration_id == cob_id.SYNC:
+            for cob, data in self.answer:
+                self.deliver(cob, data, 0.0)
 
     def _recv_internal(self, timeout):
         time.sleep(timeout or 0.01)
@@ -52,20 +57,17 @@ def host_cycle_us(experiment: Experiment, cycles: int = 4000) -> dict:
     with open_rig(experiment, "can", 1) as (device, _):
         device.open()
         device.arm()
-        path = device.exchange_path
-        tpdos = [(cob, layout.pack(*([0x27] + [1000] * (len(layout.objects) - 1))))
-                 for cob, (_, layout) in path._slots.items()]
-        real_bus = path.bus
         whole = []
         for _ in range(min(cycles, 2000)):
             start = time.perf_counter()
             device.exchange(np.array([12.0, 1.5]))
             whole.append(time.perf_counter() - start)
-
-        def deliver():
-            for cob, data in tpdos:
-                path._on_tpdo(cob, data, 0.0)
-        path.bus = _LoopbackDrives(deliver)
+        # the same device over drives that answer at once: its exchange path is a public seam
+        over_the_bus, loopback = device.exchange_path, _LoopbackDrives()
+        device.exchange_path = CyclicExchange(canopen.Network(), loopback, device.drives, experiment.bus.feedback_timeout)
+        loopback.deliver = device.exchange_path.on_tpdo
+        loopback.answer = [(cob, layout.pack(*([0x27] + [1000] * (len(layout.objects) - 1))))
+                           for cob, layout in device.exchange_path.tpdo_layouts()]
         ctrl = Controller(experiment, input_delay=1)
         table = experiment.trajectory.sampled(experiment.sample_period)
         work, tau = [], np.zeros(2)
@@ -74,8 +76,8 @@ def host_cycle_us(experiment: Experiment, cycles: int = 4000) -> dict:
             state = device.exchange(tau)
             tau = ctrl.step(k, state.q, state.qd, *table[k % len(table)]).total
             work.append(time.perf_counter() - start)
-        path.bus.shutdown()
-        path.bus = real_bus
+        loopback.shutdown()
+        device.exchange_path = over_the_bus
         device.disarm()
         device.close()
     return {"host_cycle_us": statistics.median(work) * 1e6,

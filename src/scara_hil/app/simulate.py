@@ -9,8 +9,8 @@ from tqdm import tqdm
 
 from ..config import Experiment
 from ..sim import simulate
-from . import claims, plots
-from .summary import make_summary, write_summary
+from ..analysis import claims, plots
+from ..analysis.summary import make_summary, write_summary
 
 
 def run_one(experiment: Experiment, out: Path, *, progress: bool, label: str | None = None,

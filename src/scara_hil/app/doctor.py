@@ -14,9 +14,9 @@ from pathlib import Path
 
 import can
 
-from .device import DeviceFault
-from .config import Experiment
-from .loop import realtime
+from ..device import DeviceFault
+from ..config import Experiment
+from ..loop import realtime
 
 MIN_TXQUEUELEN = 100       # frames: a few cycles' worth of RPDOs and SYNCs, with room for SDO
 SYS_NET = Path("/sys/class/net")
@@ -86,7 +86,7 @@ def interface_checks(interface: str, channel: str, bitrate: int) -> list[Check]:
 def drive_checks(experiment: Experiment) -> list[Check]:
     """Start the drives as a run would (boot, identity, SDO set-up), check heartbeats and
     limits, then leave them disabled."""
-    from .rig import open_rig
+    from ..rig import open_rig
 
     checks = []
     with open_rig(experiment, "can", 1) as (device, _):
@@ -144,7 +144,7 @@ def dry_run(experiment: Experiment, seconds: float = 1.0) -> list[str]:
     the whole path except the torque. Returns the CiA 402 state changes the host saw."""
     import numpy as np
 
-    from .rig import open_rig
+    from ..rig import open_rig
 
     period = experiment.sample_period
     with open_rig(experiment, "can", 1) as (device, _):
