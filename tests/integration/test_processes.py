@@ -60,6 +60,10 @@ def test_no_drives_on_the_bus_is_a_clear_error(bus_config, tmp_path):
     assert proc.returncode == 4                       # doctor, before arming
     assert "[FAIL] drives" in proc.stderr and "never booted" in proc.stderr and "not arming" in proc.stderr
     assert "Traceback" not in proc.stderr and not (tmp_path / "none").exists()
+    # past the doctor, the refused start itself: one line of reason, no thread left reading the bus
+    proc = run_host(bus_config, tmp_path / "forced", "--override-doctor")
+    assert proc.returncode == 3 and "drives not ready" in proc.stderr and "never booted" in proc.stderr
+    assert "Traceback" not in proc.stderr and "Exception in thread" not in proc.stderr, proc.stderr
 
 
 def test_doctor_explains_a_ready_rig_and_a_dry_run_goes_up_and_back(bus_config, tmp_path):

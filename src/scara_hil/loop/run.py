@@ -48,7 +48,8 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
                progress: bool = False, controller: Controller | None = None, log: RunLog | None = None,
                on_trial: Callable[[TrialRecord], None] | None = None) -> RunResult:
     """Open and arm `device`, run `trials` periods of the experiment through it, and always end
-    disarmed and closed, whatever happens; a fault ends the run early (RunResult.fault).
+    disarmed and closed, whatever happens; a fault ends the run early (RunResult.fault). A
+    refused start raises DeviceFault from open(): no drive was enabled, there is nothing to stop.
 
     pace: hold the sample period (False: as fast as the rig answers, no overrun policy);
     log: every cycle, its timing and the run's events go to the trial logs (never blocking);
@@ -57,15 +58,15 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
     controller = controller or Controller(experiment, input_delay=device.input_delay)
     _warm_up(experiment, device, m)
     result = RunResult()
-    figures = TrialFigures(on_trial or result.trials.append, first_hf_bin(experiment.hf_cutoff_hz, m,
-                                                                          experiment.sample_period))
-    bar = tqdm(total=trials, desc=f"run {experiment.controller.kind} ({device.name})", unit="trial",
-               disable=not progress, leave=False)
     events = _EventLog(device, log)
     with realtime.tuned_process(experiment.safety) as granted:
         result.realtime = granted
+        device.open()       # refused (DeviceFault): nothing was enabled, the device closed itself
+        figures = TrialFigures(on_trial or result.trials.append, first_hf_bin(experiment.hf_cutoff_hz, m,
+                                                                              experiment.sample_period))
+        bar = tqdm(total=trials, desc=f"run {experiment.controller.kind} ({device.name})", unit="trial",
+                   disable=not progress, leave=False)
         try:
-            device.open()
             device.arm()
             events.note("armed", f"{device.name} armed; realtime {granted or 'not asked'}")
             with realtime.collector_frozen(experiment.safety.rt_gc_freeze):
