@@ -68,6 +68,11 @@ class Device(ABC):
         """Running totals (frames sent and received, stale cycles, ...), for per-trial figures."""
         return {}
 
+    def recover(self, hold_torque: np.ndarray | None = None) -> JointState:
+        """After a drive fault, enable again without a reset while the drives still enabled hold
+        `hold_torque` (None: what they report now); returns the state they report then."""
+        raise DeviceFault(f"the {self.name} rig has no drives to recover")
+
     def events(self) -> list[dict]:
         """What the rig reported so far, in order (EMCY, CiA 402 state changes, bus errors), each
         with a "description"; the list only grows, so a caller can log from where it stopped."""

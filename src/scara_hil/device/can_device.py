@@ -143,13 +143,14 @@ class CanDevice(Device):
             self.last_state = JointState(fb.q, fb.qd, fb.tau, fb.timestamp, False)
         return self.last_state
 
-    def recover(self, hold_torque: np.ndarray, max_cycles: int = 100) -> None:
+    def recover(self, hold_torque: np.ndarray | None = None, max_cycles: int = 100) -> JointState:
         """After a fault, in cyclic operation (SYNC keeps coming, so no drive's watchdog trips):
         each drive not enabled is walked up its state machine by controlword — fault reset
         (a rising edge), shutdown, switch on, enable — with zero torque, while enabled drives
         keep `hold_torque`. No NMT reset: the drives keep their configuration."""
         with _sealed("recovering the drives"):
-            self._recover(hold_torque, max_cycles)
+            self._recover(self.last_state.tau.copy() if hold_torque is None else hold_torque, max_cycles)
+        return self.last_state
 
     def _recover(self, hold_torque: np.ndarray, max_cycles: int) -> None:
         self.check_emergencies()

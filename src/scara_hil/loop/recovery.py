@@ -7,13 +7,14 @@ import numpy as np
 
 from ..control import Controller
 from ..config import Experiment
+from ..device import Device
 from ..safety.limits import TorqueGuard
 
 
-def recover_and_hold(experiment: Experiment, device, cycles: int, ramp: int = 40) -> dict:
+def recover_and_hold(experiment: Experiment, device: Device, cycles: int, ramp: int = 40) -> dict:
     """Recover the device and hold for `cycles`; returns the torques commanded and the drift."""
-    device.recover(device.last_state.tau.copy())     # enabled drives keep the torque they had
-    start_torque = device.last_state.tau.copy()      # what every drive reports now: no step from it
+    state = device.recover()                         # enabled drives keep the torque they had
+    start_torque = state.tau.copy()                  # what every drive reports now: no step from it
     hold = Controller(experiment.with_controller("pd"), input_delay=device.input_delay)
     guard = TorqueGuard(experiment.torque_limit)
     state = device.exchange(start_torque)
