@@ -90,6 +90,7 @@ class Experiment:
 
 
 def load_experiment(path: str | Path) -> Experiment:
+    """A configuration file as a validated Experiment (ConfigError names the file and the key)."""
     root = load_yaml(path)
     plant = read_plant(root)
     trials = root.integer("trials", minimum=1)

@@ -39,24 +39,30 @@ class JointState:
 
 
 class Device(ABC):
+    """A rig the loop runs trials through; it raises DeviceFault and nothing else."""
     input_delay = 0
     name = "device"
     paced_by_bus = False
 
     @abstractmethod
-    def open(self) -> None: ...
+    def open(self) -> None:
+        """Connect and configure, nothing enabled (so a refusal here needs no safe stop)."""
 
     @abstractmethod
-    def arm(self) -> None: ...
+    def arm(self) -> None:
+        """Enable the actuators: torque may flow from the next exchange on."""
 
     @abstractmethod
-    def exchange(self, tau: np.ndarray) -> JointState: ...
+    def exchange(self, tau: np.ndarray) -> JointState:
+        """One cycle: command `tau` (N·m per joint) and return the state sampled this cycle."""
 
     @abstractmethod
-    def disarm(self) -> None: ...
+    def disarm(self) -> None:
+        """Zero torque and disable: the one safe end, best effort, never raising."""
 
     @abstractmethod
-    def close(self) -> None: ...
+    def close(self) -> None:
+        """Release the bus or the plant; safe to call twice and after a refused open()."""
 
     def check(self) -> None:
         """Watchdogs between cycles (heartbeats, EMCY); raise safety.Fault when one trips."""

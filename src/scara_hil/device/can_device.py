@@ -40,6 +40,7 @@ class _UnknownFrames(can.Listener):
 
 
 class CanDevice(Device):
+    """Two CiA 402 drives over CANopen on a python-can bus: the lab rig, or firmware_sim."""
     name = "can"
     input_delay = cia402.CYCLIC_SYNC_INPUT_DELAY   # a target torque received before SYNC k acts from SYNC k on
 
@@ -104,6 +105,7 @@ class CanDevice(Device):
             tap.tap_sends(self.bus)
 
     def arm(self) -> None:
+        """Each drive up its CiA 402 state machine to Operation Enabled (a fault reset first)."""
         with _sealed("enabling the drives"):
             for drive in self.drives:
                 drive.enable()
@@ -116,6 +118,8 @@ class CanDevice(Device):
         return self._identities
 
     def exchange(self, tau: np.ndarray) -> JointState:
+        """RPDOs (clamped to the wire's range) → SYNC → TPDOs; a drive fault or a drive that left
+        Operation Enabled is a DeviceFault; a stale cycle's state is predicted, marked stale."""
         wire = [max(-INT16, min(INT16, d.scaling.torque_to_wire(t))) for d, t in zip(self.drives, tau)]
         try:
             fb = self.exchange_path.cycle(wire, cia402.ENABLE_OPERATION if self.armed else cia402.SHUTDOWN)
@@ -221,6 +225,7 @@ class CanDevice(Device):
         self._states = list(states)
 
     def check_emergencies(self) -> None:
+        """EMCY frames received since the last call, as events."""
         for drive in self.drives:
             while drive.emergencies:
                 e = drive.emergencies.pop(0)

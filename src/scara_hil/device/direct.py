@@ -9,17 +9,19 @@ from .base import Device, JointState
 
 
 class DirectDevice(Device):
+    """The plant in-process, no bus: what `simulate` computes, through the loop's own code."""
     name = "direct"
 
     def __init__(self, plant: Plant):
         self.plant = plant
 
     def open(self) -> None:
+        """A fresh plant at the configuration's initial state."""
         self.physics = HeldTorquePlant(self.plant)
         self.started = False
 
     def arm(self) -> None:
-        pass
+        """Nothing to enable: the simulated actuators take torque at once."""
 
     def exchange(self, tau: np.ndarray) -> JointState:
         """Hold tau over the last period (the command computed from the previous state)."""
@@ -31,7 +33,7 @@ class DirectDevice(Device):
                           self.physics.k * self.physics.dt)
 
     def disarm(self) -> None:
-        pass
+        """Nothing to disable: the next exchange's torque is the caller's."""
 
     def close(self) -> None:
-        pass
+        """Nothing held."""

@@ -61,6 +61,7 @@ class TrialLog:
 
 
 def read_trial(path: Path) -> TrialLog:
+    """One trial's log, finished or cut short by a crash (a .part is read up to its last chunk)."""
     path = Path(path)
     if not path.is_file():
         raise LogError(f"{path}: no such file")

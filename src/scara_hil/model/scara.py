@@ -29,18 +29,23 @@ class ScaraModel:
         return cls(arm.theta())
 
     def inertia(self, q) -> np.ndarray:
+        """D(q), 2x2, symmetric positive definite."""
         return kernels.inertia(self.theta, _vec(q))
 
     def coriolis(self, q, qd) -> np.ndarray:
+        """B(q, q̇), 2x2, with Ḋ − 2B skew (NOTES.md's signs)."""
         return kernels.coriolis(self.theta, _vec(q), _vec(qd))
 
     def friction(self, qd) -> np.ndarray:
+        """g(q̇): viscous plus Coulomb (the SCARA is horizontal: no gravity)."""
         return kernels.friction(self.theta, _vec(qd))
 
     def inverse_dynamics(self, q, qd, qdd) -> np.ndarray:
+        """τ that gives q̈ at (q, q̇)."""
         return kernels.inverse_dynamics(self.theta, _vec(q), _vec(qd), _vec(qdd))
 
     def forward_dynamics(self, q, qd, tau) -> np.ndarray:
+        """q̈ under τ at (q, q̇)."""
         return kernels.forward_dynamics(self.theta, _vec(q), _vec(qd), _vec(tau))
 
     def regressor(self, q, qd, v, a) -> np.ndarray:
