@@ -304,8 +304,8 @@ def test_a_tx_queue_that_stays_full_loses_the_cycle_and_sends_no_sync(exchange, 
     assert TX_RETRY_S < clock.now - start < 2 * TX_RETRY_S      # retried for TX_RETRY_S, then gave up
     assert fb.stale and np.isnan(fb.q).all() and fb.states == [None, None]
     assert fb.timestamp == clock.now            # no feedback at all: stamped with the send time
-    counters(exchange, tx_queue_full=len(bus.refused), tx_lost_cycles=1, stale_cycles=1,
-             missing_feedback=1)
+    counters(exchange, frames_sent=1, tx_queue_full=len(bus.refused), tx_lost_cycles=1, stale_cycles=1,
+             missing_feedback=1)                # 0x201 went out: counted as sent
 
 
 def test_other_bus_errors_are_raised_not_retried(exchange, bus):

@@ -122,7 +122,6 @@ class CyclicExchange:
         sent = all(self._send(msg) for msg in commands) and self._send(self._sync)
         sent_at = time.time()
         if sent:
-            self.counters.frames_sent += len(self._rpdos) + 1
             complete = self._done.wait(self.timeout)
         else:
             self.counters.tx_lost_cycles += 1
@@ -134,7 +133,6 @@ class CyclicExchange:
             self._sync_task = self.bus.send_periodic(self._sync, self.sync_period)
         sent = all(self._send(msg) for msg in commands)
         sent_at = time.time()
-        self.counters.frames_sent += len(commands)
         if not sent:
             self.counters.tx_lost_cycles += 1
         complete = self._done.wait(self.sync_period + self.timeout)
@@ -161,6 +159,7 @@ class CyclicExchange:
         while True:
             try:
                 self.bus.send(msg)
+                self.counters.frames_sent += 1          # what went on the wire, whatever follows
                 return True
             except can.CanOperationError as exc:
                 if exc.error_code != errno.ENOBUFS and "buffer full" not in str(exc):
