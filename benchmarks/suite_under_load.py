@@ -37,6 +37,10 @@ def main() -> int:
                   f"{time.monotonic() - start:.0f} s", flush=True)
             for name in failed:
                 print(f"  {name}", flush=True)
+            if failed:
+                (ROOT / "logs").mkdir(exist_ok=True)
+                (ROOT / "logs" / f"suite_under_load_{run}.txt").write_text(proc.stdout + proc.stderr)
+                print(f"  (output: logs/suite_under_load_{run}.txt)", flush=True)
     finally:
         for hog in hogs:
             hog.kill()

@@ -66,11 +66,14 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
                                                                               experiment.sample_period))
         bar = tqdm(total=trials, desc=f"run {experiment.controller.kind} ({device.name})", unit="trial",
                    disable=not progress, leave=False)
+        cycles = _Cycles(experiment, device, controller, pace, log, events)
         try:
-            device.arm()
-            events.note("armed", f"{device.name} armed; realtime {granted or 'not asked'}")
+            # the full collection before arming: it holds the GIL (≥ 100 ms on a loaded machine),
+            # and once the drives are enabled their watchdogs count the host heartbeat it delays
             with realtime.collector_frozen(experiment.safety.rt_gc_freeze):
-                _Cycles(experiment, device, controller, pace, log, events).run(trials, result, figures, bar)
+                device.arm()
+                events.note("armed", f"{device.name} armed; realtime {granted or 'not asked'}")
+                cycles.run(trials, result, figures, bar)
         except Fault as fault:
             result.fault = fault
         except KeyboardInterrupt:
