@@ -83,8 +83,11 @@ bus:                         # `scara-hil run`: the joint drives over CAN (CANop
 safety:                      # what ends a run in the safe state (zero torque, quick stop, disable)
   # On the virtual bus the emulated drives share this process (and its GIL) with the loop, and
   # single stalls of a few ms happen on a shared machine: an overrun skips the releases it
-  # covered; only a run of them, or too many in a trial, is a fault.
-  overrun: {consecutive: 8, max_in_window: 40}   # cycles whose work ran past the next release
+  # covered; only a run of them, or too many in a trial, is a fault. On the emulator's sync
+  # clock a late cycle costs the plant nothing; this 2-core VM gives 1-41 overruns a trial
+  # (18 runs of 6 trials, main and this code alike), so 80 keeps the demo from stopping on
+  # noise. A lab rig holds itself to its own (configs/rig-socketcan.yaml: 10).
+  overrun: {consecutive: 8, max_in_window: 80}   # cycles whose work ran past the next release
   stale: {consecutive: 4, max_in_window: 40}     # cycles without complete, timely feedback
   window: 400                # cycles of the "in window" counts (one trial)
   soft_limits:               # inside the mechanical stops: crossing is a fault
