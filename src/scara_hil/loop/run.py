@@ -59,6 +59,7 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
     _warm_up(experiment, device, m)
     result = RunResult()
     events = _EventLog(device, log)
+    cycles = _Cycles(experiment, device, controller, pace, log, events)
     with realtime.tuned_process(experiment.safety) as granted:
         result.realtime = granted
         device.open()       # refused (DeviceFault): nothing was enabled, the device closed itself
@@ -66,9 +67,8 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
                                                                               experiment.sample_period))
         bar = tqdm(total=trials, desc=f"run {experiment.controller.kind} ({device.name})", unit="trial",
                    disable=not progress, leave=False)
-        cycles = _Cycles(experiment, device, controller, pace, log, events)
         try:
-            # the full collection before arming: it holds the GIL (≥ 100 ms on a loaded machine),
+            # the full collection before arming: it holds the GIL (~90 ms idle, more when loaded),
             # and once the drives are enabled their watchdogs count the host heartbeat it delays
             with realtime.collector_frozen(experiment.safety.rt_gc_freeze):
                 device.arm()
