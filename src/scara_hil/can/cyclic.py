@@ -62,12 +62,16 @@ class CyclicExchange:
         self.sync_period = sync_period
         self._sync_task = None
         self.counters = Counters()
-        self._rpdos = []                           # per drive: (COB-ID, layout, roles)
+        self._rpdos = []                           # per drive: (COB-ID, layout, controlword first?)
         self._slots: dict[int, tuple[int, object, tuple]] = {}   # TPDO COB-ID -> (drive, layout, roles)
         for d, drive in enumerate(drives):
             spec = drive.description.rpdos[0]
+            roles = drive.description.roles_of(spec.layout)
+            if sorted(roles, key=str) != ["controlword", "target_torque"]:
+                raise ValueError(f"{drive.description.path}: RPDO{spec.number} must map the controlword and the "
+                                 f"target torque alone, not {spec.layout}")
             self._rpdos.append((cob_id.pdo("rpdo", spec.number, drive.node_id), spec.layout,
-                                drive.description.roles_of(spec.layout)))
+                                roles[0] == "controlword"))
             for tpdo in drive.description.tpdos:
                 cob = cob_id.pdo("tpdo", tpdo.number, drive.node_id)
                 self._slots[cob] = (d, tpdo.layout, drive.description.roles_of(tpdo.layout))
@@ -113,9 +117,9 @@ class CyclicExchange:
                 values.clear()
             self._done.clear()
             self._waiting = True
-        commands = [can.Message(arbitration_id=cob, data=layout.pack(*(word if r == "controlword" else torque
-                                                                       for r in roles)), is_extended_id=False)
-                    for (cob, layout, roles), torque, word in zip(self._rpdos, torque_wire, words)]
+        commands = [can.Message(arbitration_id=cob, is_extended_id=False,
+                                data=layout.pack(word, torque) if controlword_first else layout.pack(torque, word))
+                    for (cob, layout, controlword_first), torque, word in zip(self._rpdos, torque_wire, words)]
         if self.sync_period is not None:
             return self._cycle_on_periodic_sync(commands)
         # Every drive's command, or no SYNC: a drive must not apply a stale target as if current.
