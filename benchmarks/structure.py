@@ -96,8 +96,8 @@ def main() -> None:
         for node in ast.walk(ast.parse(p.read_text())):
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
                 functions.append((node.end_lineno - node.lineno + 1, f"{m}.{node.name}"))
-    print(f"largest modules (lines): " + ", ".join(f"{m} {n}" for n, m in sizes[:top]))
-    print(f"largest functions (lines): " + ", ".join(f"{f} {n}" for n, f in sorted(functions, reverse=True)[:top]))
+    print("largest modules (lines): " + ", ".join(f"{m} {n}" for n, m in sizes[:top]))
+    print("largest functions (lines): " + ", ".join(f"{f} {n}" for n, f in sorted(functions, reverse=True)[:top]))
     module_cycles = cycles(graph)
     print(f"module import cycles: {len(module_cycles)}" + "".join(f"\n  {' <-> '.join(c)}" for c in module_cycles))
     packages = defaultdict(set)

@@ -261,8 +261,8 @@ class JointDrive:
             return
         values = {0x6041: cia402.statusword_of(self.state), 0x6064: position, 0x606C: velocity,
                   0x6077: self.applied_torque, 0x6061: self.mode, 0x603F: self.error_code}
-        for cob_id, layout in self._tpdos:
-            self.network.send_message(cob_id, layout.pack(*(values[o.index] for o in layout.objects)))
+        for cob, layout in self._tpdos:
+            self.network.send_message(cob, layout.pack(*(values[o.index] for o in layout.objects)))
             self.counters["tpdo"] += 1
 
     # -- faults ------------------------------------------------------------------------------

@@ -12,8 +12,6 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import can
-
 from ..device import DeviceFault
 from ..config import Experiment
 from ..loop import realtime

@@ -12,8 +12,6 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
-
 from ..analysis import plots
 from ..analysis.summary import make_summary, metrics_array, trial_rows, write_summary
 from ..config import config_files
