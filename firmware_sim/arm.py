@@ -53,16 +53,19 @@ class ArmEmulator:
         self.network.subscribe(cob_id.SYNC, self._on_sync)
 
     def start(self) -> "ArmEmulator":
-        for drive, powered in zip(self.drives, self._boot):
-            if powered:
-                drive.boot()
-            else:
-                drive.power_off()
+        """Encoders sampled, clocks and watchdog running, and only then the boot-up messages:
+        until its boot-up a drive answers nothing, after it everything."""
+        q, qd = self.physics.state[:2], self.physics.state[2:]
+        for i, drive in enumerate(self.drives):
+            drive.sample(drive.scaling.position_to_wire(q[i]), drive.scaling.velocity_to_wire(qd[i]))
         if self.clock == "realtime":
             self._thread = threading.Thread(target=self._run_realtime, name="plant", daemon=True)
             self._thread.start()
         self._watchdog = threading.Thread(target=self._run_watchdog, name="watchdog", daemon=True)
         self._watchdog.start()
+        for drive, powered in zip(self.drives, self._boot):
+            if powered:                     # one without power never boots
+                drive.boot()
         return self
 
     def _run_watchdog(self, tick: float = 0.005) -> None:
@@ -123,7 +126,7 @@ class ArmEmulator:
             self._apply_timed_faults()
             for drive in self.drives:
                 if drive.powered:
-                    drive.last_command = now
+                    drive.last_sync = now
             q, qd = self.physics.state[:2].copy(), self.physics.state[2:].copy()
             for drive in self.drives:
                 drive.latch_torque(self.dt)

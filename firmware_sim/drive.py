@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import struct
+import threading
 import time
 
 import canopen
@@ -18,7 +19,13 @@ log = logging.getLogger("firmware_sim")
 
 EMCY_PDO_LENGTH = 0x8210          # PDO not processed due to length error
 EMCY_OVER_CURRENT = 0x2310        # continuous over-current
+EMCY_HEARTBEAT = 0x8130           # life guard / heartbeat error
+EMCY_RPDO_TIMEOUT = 0x8250        # RPDO timeout: here no SYNC or no RPDO within the timeout
 ABORT_VALUE_RANGE = 0x06090030    # value range of parameter exceeded
+ABORT_NOT_MAPPABLE = 0x06040041   # object cannot be mapped to the PDO
+ABORT_PDO_LENGTH = 0x06040042     # the mapped objects exceed the PDO length
+# What the drive measures or decides now, not a stored parameter: read live by SDO and TPDO.
+PROCESS_VALUES = (0x6041, 0x6061, 0x6064, 0x606C, 0x6077, 0x603F)
 NMT_START, NMT_STOP, NMT_PRE_OP, NMT_RESET_NODE, NMT_RESET_COMM = 1, 2, 128, 129, 130
 
 
@@ -34,16 +41,24 @@ class JointDrive:
         self._motor = (rated_torque_nm, counts_per_rev, product_code)
         self.supported_modes = supported_modes
         network.add_node(self.node)
+        # NMT and SDO pass through this drive first: silent until boot() and while unpowered.
+        network.unsubscribe(0, self.node.nmt.on_command)
+        network.unsubscribe(self.node.sdo.rx_cobid, self.node.sdo.on_request)
         network.subscribe(0, self._on_nmt)
+        network.subscribe(self.node.sdo.rx_cobid, self._on_sdo)
         self.network = network
         self.node.add_write_callback(self._on_write)
         self.node.add_read_callback(self._on_read)
         self._wrap_set_data()
         self.counters = {"rpdo": 0, "rpdo_bad_length": 0, "rpdo_ignored": 0, "tpdo": 0, "emcy": 0}
-        self.powered = True
-        self.consumer_time = 0.0
-        serve = self.node.sdo.on_request
-        self.node.sdo.on_request = lambda *args: serve(*args) if self.powered else None
+        self.powered = False                         # until boot(): nothing answered before the boot-up
+        self._boot_lock = threading.RLock()          # a master's NMT or SDO waits for boot() to end
+        self.position = self.velocity = 0            # the encoder as last sampled (wire units)
+        # Why the drive last stopped outlives an NMT reset, for a restarted host to read.
+        self.error_code = 0                          # 0x603F
+        self.errors: list[int] = []                  # 0x1003, newest first
+        od = self.node.object_dictionary
+        self._history_size = len(od[0x1003].subindices) - 1 if 0x1003 in od else 0
         self._reset_application()
 
     # -- state ------------------------------------------------------------------------------
@@ -64,13 +79,14 @@ class JointDrive:
         self._store(0x608F, 1, int(counts))
         if product is not None:
             self._store(0x1018, 2, product)
+        if 0x6502 in self.node.object_dictionary:    # bit m - 1: mode m accepted by 0x6060
+            self._store(0x6502, 0, sum(1 << (m - 1) for m in self.supported_modes if 1 <= m <= 32))
         self.state = State.SWITCH_ON_DISABLED        # NOT READY passes on its own after self-test
         self.controlword = 0
         self.target_torque = 0                       # per mille of rated
         self.applied_torque = 0                      # per mille, what the motor produces
-        self.error_code = 0
-        self.last_command = None                     # time of the last SYNC or RPDO (monotonic)
-        self.last_host_heartbeat = None
+        self.last_sync = self.last_rpdo = None       # when the last one came (monotonic)
+        self.consumer_time, self.last_host_heartbeat = 0.0, None     # 0x1016 back to its default
         self.aborted_at = None                       # when a watchdog tripped (monotonic)
         self._rpdos: dict[int, PdoLayout] = {}
         self._tpdos: list[tuple[int, PdoLayout]] = []
@@ -105,33 +121,41 @@ class JointDrive:
         self.powered = False
         self.node.nmt.stop_heartbeat()
 
-    def power_off(self) -> None:
-        """A drive without power: silent to NMT, SDO and SYNC (for 'never boots' tests)."""
-        self.powered = False
-        self.node.nmt.stop_heartbeat()
-
     def boot(self) -> None:
-        """Boot-up message, then PRE-OPERATIONAL with the heartbeat of 0x1017."""
-        self.node.nmt.state = "INITIALISING"
-        self.node.nmt.state = "PRE-OPERATIONAL"
+        """Boot-up message, then PRE-OPERATIONAL with the heartbeat of 0x1017: the last step of a
+        power-on or reset, so a master that answers the boot-up at once finds the drive ready."""
+        with self._boot_lock:
+            self.powered = True
+            self.node.nmt.state = "INITIALISING"
+            self.node.nmt.state = "PRE-OPERATIONAL"
 
     def shutdown(self) -> None:
         self.node.nmt.stop_heartbeat()
 
     # -- NMT and SDO ----------------------------------------------------------------------------
+    def _on_sdo(self, can_id, data, timestamp) -> None:
+        with self._boot_lock:
+            if self.powered:
+                self.node.sdo.on_request(can_id, data, timestamp)
+
     def _on_nmt(self, can_id, data, timestamp) -> None:
-        if not self.powered or len(data) != 2 or data[1] not in (0, self.node_id):
+        if len(data) != 2 or data[1] not in (0, self.node_id):
             return
         command = data[0]
-        if command in (NMT_RESET_NODE, NMT_RESET_COMM):
-            self.node.nmt.stop_heartbeat()
-            if command == NMT_RESET_NODE:
-                self._reset_application()
-            self.boot()
-        elif command == NMT_START:
-            self._build_pdos()
-        elif command in (NMT_STOP, NMT_PRE_OP) and self.state is State.OPERATION_ENABLED:
-            self._abort_connection()
+        with self._boot_lock:
+            if not self.powered:
+                return
+            if command in (NMT_STOP, NMT_PRE_OP, NMT_RESET_COMM) and self.state is State.OPERATION_ENABLED:
+                self._abort_connection()
+            if command in (NMT_RESET_NODE, NMT_RESET_COMM):
+                self.node.nmt.stop_heartbeat()
+                if command == NMT_RESET_NODE:
+                    self._reset_application()
+                self.boot()
+                return
+            self.node.nmt.on_command(can_id, data, timestamp)
+            if command == NMT_START:
+                self._build_pdos()
 
     def _on_write(self, index, subindex, od, data) -> None:
         if index == 0x6060:
@@ -140,6 +164,25 @@ class JointDrive:
                 raise SdoAbortedError(ABORT_VALUE_RANGE)
         elif index == 0x6040:
             self._controlword(struct.unpack("<H", data)[0])
+        elif index == 0x1003:                        # sub 0 (the rest is read-only): 0 clears it
+            if data[0]:
+                raise SdoAbortedError(ABORT_VALUE_RANGE)
+            self.errors = []
+        elif (0x1600 <= index <= 0x1603 or 0x1A00 <= index <= 0x1A03) and subindex == 0 and data[0]:
+            self._check_mapping(index, data[0])
+
+    def _check_mapping(self, index: int, count: int) -> None:
+        """A PDO mapping is checked when its count (sub 0) is written and refused by SDO abort,
+        as CiA 301 has it, rather than found unusable at NMT start."""
+        words = [self.value(index, s) for s in range(1, count + 1)]
+        if sum(word & 0xFF for word in words) > 64:
+            raise SdoAbortedError(ABORT_PDO_LENGTH)
+        try:
+            layout = PdoLayout.from_mapping_words(self.node.object_dictionary, words)
+        except (KeyError, ValueError):
+            raise SdoAbortedError(ABORT_NOT_MAPPABLE) from None
+        if not all(self._od(o.index, o.subindex).pdo_mappable for o in layout.objects):
+            raise SdoAbortedError(ABORT_NOT_MAPPABLE)
 
     def _after_write(self, index, subindex, od, data) -> None:
         if index in (0x6060, 0x6072, 0x6076, 0x6087, 0x605A, 0x608F):
@@ -158,35 +201,37 @@ class JointDrive:
         self.last_host_heartbeat = time.monotonic()
 
     def watchdog(self, now: float, sync_timeout: float, dt: float) -> None:
-        """Called every few ms, SYNC or not: communication lost while enabled → 0x6007; and a
-        quick stop keeps ramping the torque down even when no SYNC comes any more. A drive
-        that is off the bus (bus-off) still runs this: its power stage is on."""
+        """Called every few ms, SYNC or not: communication lost while enabled (SYNC, RPDO or
+        host heartbeat, each watched from its first arrival) → EMCY, then 0x6007; and a quick
+        stop keeps ramping the torque down even when no SYNC comes any more. A drive that is
+        off the bus (bus-off) still runs this: its power stage is on."""
         if self.state is State.OPERATION_ENABLED:
-            reason = None
-            if self.last_command is not None and now - self.last_command > sync_timeout:
-                reason = "SYNC/RPDO timeout"
+            lost = None
+            if any(t is not None and now - t > sync_timeout for t in (self.last_sync, self.last_rpdo)):
+                lost = EMCY_RPDO_TIMEOUT, "SYNC/RPDO timeout"
             elif (self.consumer_time and self.last_host_heartbeat is not None
                   and now - self.last_host_heartbeat > self.consumer_time):
-                reason = "host heartbeat lost"
-                self.emergency(0x8130, fault=False)          # life guard / heartbeat error
-            if reason:
-                log.warning("node %d: %s -> abort connection (0x6007 = %d)", self.node_id, reason,
-                            self.value(0x6007))
+                lost = EMCY_HEARTBEAT, "host heartbeat lost"
+            if lost:
+                log.warning("node %d: %s -> EMCY 0x%04X, abort connection (0x6007 = %d)", self.node_id,
+                            lost[1], lost[0], self.value(0x6007))
                 self.aborted_at = now
-                self._abort_connection()
-        if self.state is State.QUICK_STOP_ACTIVE and self.last_command is not None \
-                and now - self.last_command > dt:
+                self._abort_connection(lost[0])
+        if self.state is State.QUICK_STOP_ACTIVE and self.last_sync is not None and now - self.last_sync > dt:
             self.latch_torque(dt)
 
+    def _process_values(self) -> dict[int, int]:
+        """PROCESS_VALUES now: state, mode, torque and error as they are, the encoder as sampled."""
+        return {0x6041: cia402.statusword_of(self.state), 0x6061: self.mode, 0x6064: self.position,
+                0x606C: self.velocity, 0x6077: self.applied_torque, 0x603F: self.error_code}
+
     def _on_read(self, index, subindex, od):
-        if index == 0x6041:
-            return cia402.statusword_of(self.state)
-        if index == 0x6061:
-            return self.mode
-        if index == 0x6077:
-            return self.applied_torque
-        if index == 0x603F:
-            return self.error_code
+        if index in PROCESS_VALUES:
+            return self._process_values()[index]
+        if index == 0x1003:
+            if subindex == 0:
+                return len(self.errors)
+            return self.errors[subindex - 1] if subindex <= len(self.errors) else 0
         return None
 
     def _controlword(self, word: int) -> None:
@@ -229,7 +274,7 @@ class JointDrive:
             self.emergency(EMCY_PDO_LENGTH, fault=False)
             return
         self.counters["rpdo"] += 1
-        self.last_command = time.monotonic()
+        self.last_rpdo = time.monotonic()
         for obj, value in zip(layout.objects, layout.unpack(bytes(data[:layout.size]))):
             if obj.index == 0x6040:
                 self._controlword(value)
@@ -255,34 +300,50 @@ class JointDrive:
             self.applied_torque = 0
         return self.applied_torque
 
+    def sample(self, position: int, velocity: int) -> None:
+        """The encoder (wire units) at a SYNC, or at power-on: what 0x6064 and 0x606C report."""
+        self.position, self.velocity = position, velocity
+
     def transmit(self, position: int, velocity: int) -> None:
-        """TPDOs of this SYNC (transmission type 1), from the values sampled at the SYNC."""
+        """TPDOs of this SYNC (transmission type 1), from the values sampled at the SYNC; any
+        other object a master mapped is sent as the object dictionary holds it."""
+        self.sample(position, velocity)
         if not self.powered or self.nmt_state != "OPERATIONAL":
             return
-        values = {0x6041: cia402.statusword_of(self.state), 0x6064: position, 0x606C: velocity,
-                  0x6077: self.applied_torque, 0x6061: self.mode, 0x603F: self.error_code}
+        values = self._process_values()
         for cob, layout in self._tpdos:
-            self.network.send_message(cob, layout.pack(*(values[o.index] for o in layout.objects)))
+            self.network.send_message(cob, layout.pack(*(values[o.index] if o.index in values
+                                                         else self.value(o.index, o.subindex)
+                                                         for o in layout.objects)))
             self.counters["tpdo"] += 1
 
     # -- faults ------------------------------------------------------------------------------
     def emergency(self, code: int, *, fault: bool) -> None:
-        """EMCY frame; with fault, the drive goes to FAULT and drops the torque."""
-        register = 0x01 | (0x02 if code & 0xF000 == 0x2000 else 0)
+        """EMCY frame, the code kept in 0x603F and 0x1003 and its class in 0x1001 (generic,
+        current, communication); with fault, the drive goes to FAULT and drops the torque. Off
+        the bus (bus-off) the error is recorded, not sent."""
+        kind = {0x2000: 0x02, 0x8000: 0x10}.get(code & 0xF000, 0)
+        register = self.value(0x1001) | 0x01 | kind
         if fault:
             self.state = State.FAULT
             self.applied_torque = 0
-            self.error_code = code
-            self._store(0x1001, 0, register)
-        self.node.emcy.send(code, register if fault else 0x01)
+        self.error_code = code
+        self.errors = [code, *self.errors][:self._history_size]
+        self._store(0x1001, 0, register)
+        if self.powered:
+            self.node.emcy.send(code, register)
         self.counters["emcy"] += 1
 
-    def _abort_connection(self) -> None:
-        """Communication lost while enabled: 0x6007 says what to do (3 = quick stop)."""
+    def _abort_connection(self, code: int | None = None) -> None:
+        """Communication lost while enabled: an EMCY with `code` says why (none for an NMT stop
+        or reset, which the master commanded), then 0x6007 what to do: 1 fault, 2 disable
+        voltage, 3 quick stop."""
         option = self.value(0x6007)
         if option == 1:
-            self.emergency(0x8130, fault=True)
-        elif option == 2:
+            self.emergency(code or EMCY_HEARTBEAT, fault=True)
+        elif code is not None:
+            self.emergency(code, fault=False)
+        if option == 2:
             self.state = State.SWITCH_ON_DISABLED
         elif option == 3:
             self.state = State.QUICK_STOP_ACTIVE
