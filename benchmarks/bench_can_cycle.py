@@ -8,7 +8,6 @@ from the frames' worst-case bit lengths.
 from pathlib import Path
 
 from scara_hil.can.bus_load import cycle_load, frame_bits
-from scara_hil.drive.description import DriveDescription
 from scara_hil.config import load_experiment
 from scara_hil.app.bench import host_cycle_us
 
@@ -19,8 +18,9 @@ def main():
     paper = load_experiment(CONFIG)
     period = paper.sample_period
     figures = host_cycle_us(paper)
-    drive = DriveDescription.load(paper.bus.drive)
-    sizes = [p.layout.size for p in drive.rpdos] * 2 + [0] + [p.layout.size for p in drive.tpdos] * 2
+    drives = [d.description for d in paper.bus.drives]
+    sizes = ([p.layout.size for d in drives for p in d.rpdos] + [0]
+             + [p.layout.size for d in drives for p in d.tpdos])
     load = cycle_load(sizes, period, paper.bus.bitrate)
     print(f"host work per cycle (encode 2 RPDOs + SYNC, decode 4 TPDOs, CiA 402 check, controller step): "
           f"median {figures['host_cycle_us']:.1f} µs = {figures['host_cycle_us'] / (period * 1e6):.3f} of the period")

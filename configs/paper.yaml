@@ -69,9 +69,12 @@ bus:                         # `scara-hil run`: the joint drives over CAN (CANop
   interface: virtual         # python-can's in-process bus: the emulated drives start with the run
   channel: scara-hil
   bitrate: 1000000           # bit/s
-  drive: ../drivers/scara_joint_drive.yaml
-  nodes: [1, 2]              # joint 1, joint 2
-  identity: {vendor_id: 0x539, product_code: 0x5CA1}   # 0x1018, checked at start-up
+  defaults:                  # every joint's drive (then joints: what differs, per joint)
+    drive: ../drivers/scara_joint_drive.yaml   # EDS, mode of operation, cyclic PDO mapping
+    identity: {vendor_id: 0x539, product_code: 0x5CA1}   # 0x1018, checked at start-up
+  joints:                    # joint 1, joint 2
+    - {node_id: 1}
+    - {node_id: 2}
   heartbeat_ms: 100          # drive heartbeat (0x1017)
   options: {}                # extra can.Bus keyword arguments (e.g. {port: 43113} for udp_multicast)
   feedback_timeout: 0.0015   # s: TPDOs later than this after SYNC make the cycle stale

@@ -54,11 +54,14 @@ bus:
   interface: socketcan       # python-can interface
   channel: can0              # <- your interface
   bitrate: 1000000           # must match `ip link ... bitrate` (SocketCAN sets it, not us)
-  drive: ../drivers/scara_joint_drive.yaml   # <- your drives' description (EDS + PDO map)
-  nodes: [1, 2]              # <- node ids of joint 1 and joint 2
-  identity:                  # <- 0x1018 of your drives: start-up refuses any other
-    vendor_id: 0x539
-    product_code: 0x5CA1
+  defaults:                  # every joint's drive; see configs/rig-geared.yaml for a vendor's
+    drive: ../drivers/scara_joint_drive.yaml   # <- your drives' description (EDS + PDO map)
+    identity:                # <- 0x1018 of your drives: start-up refuses any other
+      vendor_id: 0x539
+      product_code: 0x5CA1
+  joints:                    # <- node ids of joint 1 and joint 2 (and what differs per joint)
+    - {node_id: 1}
+    - {node_id: 2}
   heartbeat_ms: 100
   boot_timeout: 5.0          # s: real drives take longer to boot than the emulator
   feedback_timeout: 0.0015   # s after SYNC: later TPDOs make the cycle stale

@@ -16,7 +16,6 @@ import canopen
 import numpy as np
 
 from scara_hil.drive import cob_id
-from scara_hil.drive.description import DriveDescription
 from scara_hil.config import Plant
 from scara_hil.model.plant import HeldTorquePlant
 
@@ -33,17 +32,19 @@ class ArmEmulator:
                  faults: list[FaultSpec] = ()):
         self.plant = plant
         self.clock = clock or plant.bus.emulator.clock
-        self.description = DriveDescription.load(plant.bus.drive)
         self.network = canopen.Network(bus)
         self.injector = Injector(list(faults), self.network.send_message)
         self.network.send_message = self.injector.send
         self.network.notifier = can.Notifier(bus, self.network.listeners, 0.1)
-        self.drives = [JointDrive(node, self.description, self.network, rated, counts,
-                                  product_code=product, supported_modes=supported_modes)
-                       for node, rated, counts, product in zip(plant.bus.nodes, plant.bus.emulator.rated_torque,
-                                                               plant.bus.emulator.encoder_counts, product_codes)]
+        emulated = plant.bus.emulator
+        self.drives = [JointDrive(profile.node_id, profile.description, self.network, emulated.rated_torque[j],
+                                  emulated.encoder_counts[j], product_code=product, supported_modes=supported_modes,
+                                  mounting=(emulated.gear_ratio[j], emulated.polarity[j], emulated.zero_offset[j]))
+                       for j, (profile, product) in enumerate(zip(plant.bus.drives, product_codes))]
         self._boot = boot
         self.physics = HeldTorquePlant(plant)
+        if emulated.start_pose is not None:          # at rest where it was left
+            self.physics.state[:] = [*emulated.start_pose, 0.0, 0.0]
         self.dt = plant.sample_period
         self.syncs = 0
         self.applied = np.zeros(2)          # N·m held by the motors

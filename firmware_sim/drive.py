@@ -6,6 +6,7 @@ import logging
 import struct
 import threading
 import time
+from fractions import Fraction
 
 import canopen
 from canopen.sdo import SdoAbortedError
@@ -22,6 +23,7 @@ EMCY_OVER_CURRENT = 0x2310        # continuous over-current
 EMCY_HEARTBEAT = 0x8130           # life guard / heartbeat error
 EMCY_RPDO_TIMEOUT = 0x8250        # RPDO timeout: here no SYNC or no RPDO within the timeout
 ABORT_VALUE_RANGE = 0x06090030    # value range of parameter exceeded
+POLARITY_REVERSED = 0xC0          # 0x607E: position and velocity polarity
 ABORT_NOT_MAPPABLE = 0x06040041   # object cannot be mapped to the PDO
 ABORT_PDO_LENGTH = 0x06040042     # the mapped objects exceed the PDO length
 # What the drive measures or decides now, not a stored parameter: read live by SDO and TPDO.
@@ -34,11 +36,12 @@ class JointDrive:
 
     def __init__(self, node_id: int, description: DriveDescription, network: canopen.Network,
                  rated_torque_nm: float, counts_per_rev: int, *, product_code: int | None = None,
-                 supported_modes: tuple[int, ...] = (10,)):
+                 supported_modes: tuple[int, ...] = (10,), mounting: tuple[float, int, int] = (1.0, 1, 0)):
         self.node_id = node_id
         self.description = description
         self.node = canopen.LocalNode(node_id, description.object_dictionary(node_id))
         self._motor = (rated_torque_nm, counts_per_rev, product_code)
+        self._mounting = mounting                    # gear ratio, polarity, zero offset (increments)
         self.supported_modes = supported_modes
         network.add_node(self.node)
         # NMT and SDO pass through this drive first: silent until boot() and while unpowered.
@@ -79,6 +82,15 @@ class JointDrive:
         self._store(0x608F, 1, int(counts))
         if product is not None:
             self._store(0x1018, 2, product)
+        gear, polarity, zero = self._mounting
+        if 0x6091 in self.node.object_dictionary:    # 0x6091: motor / shaft revolutions
+            revolutions = Fraction(gear).limit_denominator(1000)
+            self._store(0x6091, 1, revolutions.numerator)
+            self._store(0x6091, 2, revolutions.denominator)
+        if 0x607E in self.node.object_dictionary:
+            self._store(0x607E, 0, POLARITY_REVERSED if polarity < 0 else 0)
+        if 0x607C in self.node.object_dictionary:
+            self._store(0x607C, 0, zero)
         if 0x6502 in self.node.object_dictionary:    # bit m - 1: mode m accepted by 0x6060
             self._store(0x6502, 0, sum(1 << (m - 1) for m in self.supported_modes if 1 <= m <= 32))
         self.state = State.SWITCH_ON_DISABLED        # NOT READY passes on its own after self-test
@@ -105,7 +117,12 @@ class JointDrive:
 
     def _refresh_parameters(self) -> None:
         """Parameters the cyclic path uses, read from the OD once per change, not per SYNC."""
-        self.scaling = Scaling(self.value(0x6076) / 1000.0, self.value(0x608F, 1) / self.value(0x608F, 2))
+        od = self.node.object_dictionary
+        gear = self.value(0x6091, 1) / self.value(0x6091, 2) if 0x6091 in od else 1.0
+        sign = -1 if 0x607E in od and self.value(0x607E) & POLARITY_REVERSED else 1
+        zero = self.value(0x607C) if 0x607C in od else 0
+        self.scaling = Scaling(self.value(0x6076) / 1000.0, self.value(0x608F, 1) / self.value(0x608F, 2),
+                               gear, sign, zero)
         self.max_torque = self.value(0x6072)
         self.torque_slope = self.value(0x6087)
         self.quick_stop_option = self.value(0x605A)
@@ -185,7 +202,7 @@ class JointDrive:
             raise SdoAbortedError(ABORT_NOT_MAPPABLE)
 
     def _after_write(self, index, subindex, od, data) -> None:
-        if index in (0x6060, 0x6072, 0x6076, 0x6087, 0x605A, 0x608F):
+        if index in (0x6060, 0x6072, 0x6076, 0x6087, 0x605A, 0x608F, 0x6091, 0x607E, 0x607C):
             self._refresh_parameters()
         elif index == 0x1016:
             self._watch_host_heartbeat()

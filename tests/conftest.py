@@ -26,7 +26,7 @@ def write_config(tmp_path):
     """
     def write(changes: dict, name: str = "variant.yaml") -> Path:
         data = yaml.safe_load(PAPER.read_text())
-        data.setdefault("bus", {})["drive"] = str(ROOT / "drivers" / "scara_joint_drive.yaml")
+        data.setdefault("bus", {}).setdefault("defaults", {})["drive"] = str(ROOT / "drivers" / "scara_joint_drive.yaml")
         for dotted, value in changes.items():
             *parents, leaf = dotted.split(".")
             node = data

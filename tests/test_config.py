@@ -103,7 +103,7 @@ def test_a_configuration_extends_another_and_keeps_its_relative_paths(tmp_path):
     base = load_experiment(PAPER)
     assert exp.sample_period == 0.005 and exp.bus.channel == "vcan9" and exp.controller.beta == 0.3
     assert exp.bus.interface == base.bus.interface and exp.controller.L.tolist() == base.controller.L.tolist()
-    assert exp.bus.drive == base.bus.drive         # the base's ../drivers/…, from the base's folder
+    assert exp.bus.drives[0].description.path == base.bus.drives[0].description.path   # the base's ../drivers/…
 
 
 def test_extends_a_missing_file_names_it(tmp_path):

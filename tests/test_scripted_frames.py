@@ -22,6 +22,7 @@ from scara_hil.can.cyclic import TX_RETRY_S, CyclicExchange
 from scara_hil.can.drive_client import DriveClient, DriveError
 from scara_hil.drive.cia402 import State
 from scara_hil.drive.description import DriveDescription, Scaling
+from scara_hil.drive.profile import DriveProfile
 
 DRIVE_YAML = Path(__file__).resolve().parents[1] / "drivers" / "scara_joint_drive.yaml"
 TX, RX, FULL, ALWAYS_FULL = "tx", "rx", "full", "always full"
@@ -169,7 +170,7 @@ def bus(network):
 
 
 def make_drive(network, description, node, joint=None):
-    drive = DriveClient(network, node, joint or node, description)
+    drive = DriveClient(network, DriveProfile(joint or node, node, description, 0x539, 0x5CA1))
     drive.node.sdo.RESPONSE_TIMEOUT = 0.05    # answers are synchronous; a script gap fails fast
     return drive
 
@@ -322,53 +323,6 @@ NODE = 2
 # 0x6076 = 20 000 mN·m, 0x608F = 2^20 increments per 4 revolutions
 SCALING_READS = (sdo_read(NODE, 0x6076, 0, 20000, 4) + sdo_read(NODE, 0x608F, 1, 2**20, 4)
                  + sdo_read(NODE, 0x608F, 2, 4, 4))
-# configure(200 N·m, 2.5 ms, 50 ms) of node 2: every write, in order, each read back.
-CONFIGURE_WRITES = [          # (index, subindex, value, bytes)
-    (0x6060, 0, 10, 1),                   # modes of operation: CST
-    (0x6072, 0, 10000, 2),                # max torque: 200 N·m = 10 000 ‰ of 20 N·m
-    (0x1006, 0, 2500, 4),                 # communication cycle period, µs
-    (0x1017, 0, 50, 2),                   # producer heartbeat, ms
-    (0x1400, 1, 0x80000202, 4),           # RPDO1 off, mapped, synchronous, on
-    (0x1600, 0, 0, 1), (0x1600, 1, 0x60400010, 4), (0x1600, 2, 0x60710010, 4), (0x1600, 0, 2, 1),
-    (0x1400, 2, 1, 1), (0x1400, 1, 0x00000202, 4),
-    (0x1401, 1, 0x80000302, 4), (0x1402, 1, 0x80000402, 4), (0x1403, 1, 0x80000502, 4),
-    (0x1800, 1, 0x80000182, 4),           # TPDO1: statusword, position
-    (0x1A00, 0, 0, 1), (0x1A00, 1, 0x60410010, 4), (0x1A00, 2, 0x60640020, 4), (0x1A00, 0, 2, 1),
-    (0x1800, 2, 1, 1), (0x1800, 1, 0x00000182, 4),
-    (0x1801, 1, 0x80000282, 4),           # TPDO2: velocity, torque
-    (0x1A01, 0, 0, 1), (0x1A01, 1, 0x606C0020, 4), (0x1A01, 2, 0x60770010, 4), (0x1A01, 0, 2, 1),
-    (0x1801, 2, 1, 1), (0x1801, 1, 0x00000282, 4),
-    (0x1802, 1, 0x80000382, 4), (0x1803, 1, 0x80000482, 4),
-]
-
-
-def configure_script(writes=CONFIGURE_WRITES):
-    return SCALING_READS + [step for w in writes for step in sdo_write_verified(NODE, *w)]
-
-
-def test_configure_writes_and_reads_back_every_object_in_order(network, bus, description):
-    drive = make_drive(network, description, NODE)
-    bus.expect(configure_script())
-    scaling = drive.configure(200.0, 0.0025, 50)
-    bus.assert_done()
-    assert scaling == drive.scaling == Scaling(20.0, 2**20 / 4)
-    assert bus.sent[0] == (0x602, b"\x40\x76\x60\x00\x00\x00\x00\x00")        # upload 0x6076:0
-    assert bus.sent[3] == (0x602, b"\x2f\x60\x60\x00\x0a\x00\x00\x00")        # download 0x6060 = 10
-    assert bus.sent[4] == (0x602, b"\x40\x60\x60\x00\x00\x00\x00\x00")        # its read-back
-    assert len(bus.sent) == 3 + 2 * len(CONFIGURE_WRITES)
-
-
-def test_an_sdo_abort_on_a_write_is_a_drive_error_naming_node_and_object(network, bus, description):
-    drive = make_drive(network, description, NODE)
-    refused = CONFIGURE_WRITES.index((0x1A00, 2, 0x60640020, 4))
-    bus.expect(configure_script(CONFIGURE_WRITES[:refused]),
-               sdo_write(NODE, 0x1A00, 2, 0x60640020, 4)[0], sdo_abort(NODE, 0x1A00, 2, 0x06040041))
-    with pytest.raises(DriveError, match=r"^joint 2 \(node 2\): writing 0x1A00:2 \(Mapped object 2\) = "
-                                         r"1617166368 was refused: Code 0x06040041, Object cannot be mapped"):
-        drive.configure(200.0, 0.0025, 50)
-    bus.assert_done()                          # and nothing was sent after the abort
-
-
 def test_a_value_that_reads_back_different_is_a_drive_error(network, bus, description):
     drive = make_drive(network, description, NODE)
     bus.expect(SCALING_READS, sdo_write_verified(NODE, 0x6060, 0, 10, 1),

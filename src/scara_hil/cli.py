@@ -46,6 +46,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", type=Path, help="the run's folder (trial_NNNN.mcap, summary.json); "
                                                "default: logs/RUN_ID, RUN_ID = UTC time and controller")
     run.add_argument("--no-log", action="store_true", help="no MCAP trial logs (summary.json only)")
+    run.add_argument("--park", action="store_true", help="after the last trial, move the arm to rest at "
+                                                         "approach.park (logged as park.mcap)")
     run.add_argument("--dry-run", action="store_true", help="start-up to Operation Enabled, 1 s at zero "
                                                            "torque, and back to disabled; no trials")
     run.add_argument("--override-doctor", action="store_true", help="arm a rig even when `scara-hil doctor` "
@@ -71,6 +73,13 @@ def _parser() -> argparse.ArgumentParser:
     doc = commands.add_parser("doctor", help="is the rig ready to arm? interface, drives, heartbeats, limits, "
                                              "real-time set-up, each explained")
     doc.add_argument("config", type=Path)
+
+    dbc = commands.add_parser("dbc", help="the rig's cyclic frames (SYNC, RPDOs, TPDOs) as a DBC file for "
+                                          "CAN tools")
+    dbc.add_argument("config", type=Path)
+    dbc.add_argument("--out", type=Path, help="default: print it")
+    dbc.add_argument("--units-from-drives", action="store_true", help="start the drives (as doctor does) and "
+                     "scale the signals to joint units from what they report; default: wire units")
 
     bench = commands.add_parser("bench", help="the loop's timing, the highest sustained rate, and the "
                                               "controller and CAN path costs")
@@ -151,11 +160,12 @@ def cmd_run(args) -> int:
     if args.dry_run:
         from .app.doctor import dry_run
         changes = dry_run(experiment)
-        print("dry run: start-up, Operation Enabled at zero torque for 1 s, disabled:\n  " + "\n  ".join(changes))
+        print("dry run: start-up, units, the approach (planned, not made), Operation Enabled at zero torque "
+              "for 1 s, disabled:\n  " + "\n  ".join(changes))
         return 0
     out = args.out or Path("logs") / f"{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}-{experiment.controller.kind}"
     summary = run_and_report(experiment, out, rig=args.rig, pace=not args.no_pacing,
-                             progress=not args.no_progress, log=not args.no_log, doctor=doctor)
+                             progress=not args.no_progress, log=not args.no_log, doctor=doctor, park=args.park)
     trials = summary["trials"]
     if trials:
         last, ref = trials[-1], summary["simulation_reference"]
@@ -233,6 +243,21 @@ def cmd_doctor(args) -> int:
     return 4 if failed else 0
 
 
+def cmd_dbc(args) -> int:
+    from .app.doctor import drive_scalings
+    from .can.dbc import cyclic_database
+
+    experiment = _load(args)
+    scalings = drive_scalings(experiment) if args.units_from_drives else None
+    text = cyclic_database(experiment.bus.drives, scalings).as_dbc_string()
+    if args.out:
+        args.out.write_text(text)
+        print(f"wrote {args.out}")
+    else:
+        print(text)
+    return 0
+
+
 def cmd_bench(args) -> int:
     import json
 
@@ -263,7 +288,7 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         return {"simulate": cmd_simulate, "experiment": cmd_experiment, "run": cmd_run, "replay": cmd_replay,
-                "doctor": cmd_doctor, "bench": cmd_bench}[args.command](args)
+                "doctor": cmd_doctor, "dbc": cmd_dbc, "bench": cmd_bench}[args.command](args)
     except ConfigError as exc:
         print(f"scara-hil: configuration refused: {exc}", file=sys.stderr)
         return 2

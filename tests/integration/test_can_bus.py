@@ -228,7 +228,7 @@ def test_a_standard_canopen_master_can_remap_the_drive(rig):
     r = rig()
     net = canopen.Network(r.injector)
     net.notifier = can.Notifier(r.injector, net.listeners, 0.1)
-    node = net.add_node(1, r.emulator.description.object_dictionary(1))
+    node = net.add_node(1, r.emulator.drives[0].description.object_dictionary(1))
     node.nmt.state = "PRE-OPERATIONAL"
     node.tpdo.read()
     node.tpdo[1].clear()

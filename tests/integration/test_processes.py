@@ -19,8 +19,8 @@ def bus_config(tmp_path):
     group = f"239.74.{random.randint(1, 250)}.{random.randint(1, 250)}"
     # A group and a port of its own: Linux delivers a port's multicast to every socket on it.
     data["bus"].update(interface="udp_multicast", channel=group, feedback_timeout=0.02,
-                       options={"port": random.randint(40000, 60000)},
-                       drive=str(ROOT / "drivers" / "scara_joint_drive.yaml"))
+                       options={"port": random.randint(40000, 60000)})
+    data["bus"]["defaults"]["drive"] = str(ROOT / "drivers" / "scara_joint_drive.yaml")
     path = tmp_path / "udp.yaml"
     path.write_text(yaml.safe_dump(data))
     return path

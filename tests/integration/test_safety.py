@@ -165,8 +165,8 @@ def test_a_silenced_emulator_is_a_fault_within_the_stale_policy(bench, paper):
 def udp_config(tmp_path):
     data = yaml.safe_load(PAPER.read_text())
     data["bus"].update(interface="udp_multicast", channel=f"239.75.{random.randint(1, 250)}.{random.randint(1, 250)}",
-                       options={"port": random.randint(40000, 60000)}, feedback_timeout=0.02,
-                       drive=str(ROOT / "drivers" / "scara_joint_drive.yaml"))
+                       options={"port": random.randint(40000, 60000)}, feedback_timeout=0.02)
+    data["bus"]["defaults"]["drive"] = str(ROOT / "drivers" / "scara_joint_drive.yaml")
     # These tests kill the host: its own timing policies must not end the run first on a busy machine.
     data["safety"]["overrun"] = {"consecutive": 0, "max_in_window": 0}
     data["safety"]["stale"] = {"consecutive": 0, "max_in_window": 0}

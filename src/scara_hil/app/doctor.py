@@ -15,6 +15,8 @@ from pathlib import Path
 from ..device import DeviceFault
 from ..config import Experiment
 from ..loop import realtime
+from ..loop.approach import plan_approach
+from ..safety.faults import Fault
 
 MIN_TXQUEUELEN = 100       # frames: a few cycles' worth of RPDOs and SYNCs, with room for SDO
 SYS_NET = Path("/sys/class/net")
@@ -98,10 +100,25 @@ def drive_checks(experiment: Experiment) -> list[Check]:
             checks.append(Check("drives", True, f"booted, identity as expected, configured ({ids})"))
             checks.append(_heartbeats(device, experiment.bus.heartbeat_ms / 1000.0))
             checks.append(_limits(device, experiment))
+            checks += [Check(f"units of {d.name()}", True, d.scaling.describe()) for d in device.drives]
+            checks.append(_approach(device, experiment))
         finally:
             device.disarm()
             device.close()
     return checks
+
+
+def drive_scalings(experiment: Experiment) -> list:
+    """Each joint's units as its drive reports them (start-up as a run does, nothing enabled)."""
+    from ..rig import open_rig
+
+    with open_rig(experiment, "can", 1) as (device, _):
+        device.open()
+        try:
+            return [d.scaling for d in device.drives]
+        finally:
+            device.disarm()
+            device.close()
 
 
 def _heartbeats(device, period: float) -> Check:
@@ -117,11 +134,12 @@ def _heartbeats(device, period: float) -> Check:
 
 
 def _limits(device, experiment: Experiment) -> Check:
-    """The torque each drive will enforce (0x6072 × 0x6076, read back) against the configuration's."""
+    """The torque each drive will enforce at its joint (0x6072 × 0x6076 × gear, read back) against
+    the configuration's."""
     mismatched, found = [], []
     for drive, limit in zip(device.drives, experiment.torque_limit):
-        enforced = drive.read(0x6072) / 1000.0 * drive.read(0x6076) / 1000.0
-        step = drive.read(0x6076) / 1e6
+        enforced = abs(drive.scaling.torque_from_wire(drive.read(0x6072)))
+        step = drive.scaling.joint_resolution()[1]
         found.append(f"{drive.name()} {enforced:g} N·m")
         if abs(enforced - limit) > step:
             mismatched.append(f"{drive.name()} enforces {enforced:g} N·m, the configuration says {limit:g}")
@@ -137,9 +155,19 @@ def _link_details(channel: str) -> dict:
         return {}
 
 
+def _approach(device, experiment: Experiment) -> Check:
+    """Where the arm is (read by SDO) and the move a run would make from there to trial 1's start."""
+    try:
+        move = plan_approach(experiment, device.read_state())
+    except (Fault, DeviceFault) as exc:
+        return Check("approach", False, str(exc))
+    return Check("approach", True, move.describe() if move else "none: the arm is at the trajectory's start")
+
+
 def dry_run(experiment: Experiment, seconds: float = 1.0) -> list[str]:
     """Start-up to Operation Enabled, `seconds` of zero-torque cycles, and back to disabled:
-    the whole path except the torque. Returns the CiA 402 state changes the host saw."""
+    the whole path except the torque. Returns each joint's units, the approach a run would make
+    (planned, not moved) and the CiA 402 state changes the host saw."""
     import numpy as np
 
     from ..rig import open_rig
@@ -148,6 +176,8 @@ def dry_run(experiment: Experiment, seconds: float = 1.0) -> list[str]:
     with open_rig(experiment, "can", 1) as (device, _):
         device.open()
         try:
+            steps = [c.line().strip() for c in [Check(f"units of {d.name()}", True, d.scaling.describe())
+                                                 for d in device.drives] + [_approach(device, experiment)]]
             device.arm()
             start = time.perf_counter()
             for k in range(int(seconds / period)):
@@ -157,4 +187,4 @@ def dry_run(experiment: Experiment, seconds: float = 1.0) -> list[str]:
         finally:
             device.disarm()
             device.close()
-    return [e["description"] for e in device.events()]
+    return steps + [e["description"] for e in device.events()]

@@ -27,7 +27,7 @@ TRIAL_ROWS = "trials.jsonl"
 
 
 def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace: bool = True,
-                   progress: bool = False, log: bool = True, doctor: dict | None = None) -> dict:
+                   progress: bool = False, log: bool = True, doctor: dict | None = None, park: bool = False) -> dict:
     spec = experiment.controller
     out = Path(out)
     started = time.perf_counter()
@@ -41,7 +41,8 @@ def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace:
         if log:
             metadata = run_metadata(experiment, out.name, rig_name, gains)
             configs = {path.name: path.read_bytes() for path in config_files(experiment.source)}
-            run_log = stack.enter_context(RunLog(out, experiment.samples_per_trial, metadata, configs))
+            run_log = stack.enter_context(RunLog(out, experiment.samples_per_trial, metadata, configs,
+                                                 planned_trials=experiment.trials))
             device.record_frames(FrameTap(run_log))
             if doctor and doctor["overridden"]:
                 run_log.event("doctor_overridden", "armed although doctor failed", **doctor)
@@ -51,7 +52,7 @@ def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace:
             rows_file.write(json.dumps(_trial_line(record)) + "\n")
             rows_file.flush()
         result = run_trials(experiment, device, experiment.trials, pace=pace, progress=progress,
-                            log=run_log, on_trial=keep_row)
+                            log=run_log, on_trial=keep_row, park=park)
         identities = device.identities()
         events = list(device.events())
     elapsed = time.perf_counter() - started
@@ -63,9 +64,9 @@ def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace:
                            hf_cutoff_hz=experiment.hf_cutoff_hz,
                            wall_time_s=elapsed, robot_time_s=len(metrics) * experiment.trajectory.period,
                            paced=pace, stopped_by=result.stopped_by, realtime=result.realtime,
-                           cycles=result.cycles, events=events,
+                           cycles=result.cycles, events=events, approach=result.approach, park=result.park,
                            drives=[{k: hex(v) for k, v in ident.items()} for ident in identities], doctor=doctor,
-                           logs={"trial_files": run_log.trials, "messages": run_log.messages,
+                           logs={"trial_files": run_log.trials, "moves": run_log.moves, "messages": run_log.messages,
                                  "dropped_records": run_log.dropped, "error": run_log.error} if run_log else None)
     for row, line in zip(summary["trials"], lines):
         row.update(line["figures"])

@@ -1,5 +1,6 @@
-"""One joint drive seen from the host: boot-up, identity, SDO configuration with read-back, and
-the CiA 402 state machine up to Operation Enabled and back down."""
+"""One joint drive seen from the host: boot-up, identity, SDO configuration with read-back (its
+units from its own objects, the configured `sdo:` writes, the PDO mapping through canopen's PDO
+API), and the CiA 402 state machine up to Operation Enabled and back down."""
 from __future__ import annotations
 
 import threading
@@ -10,11 +11,11 @@ from canopen.sdo.exceptions import SdoAbortedError, SdoCommunicationError
 
 from ..drive import cia402, cob_id
 from ..drive.cia402 import State
-from ..drive.description import DriveDescription, Scaling
+from ..drive.description import Scaling
+from ..drive.profile import DriveProfile
 
-TRANSMISSION_SYNCHRONOUS = 1
 NMT_RESET_NODE = 0x81
-COB_DISABLED = 0x80000000
+POSITION_POLARITY, VELOCITY_POLARITY = 0x80, 0x40      # 0x607E bits
 
 
 class DriveError(RuntimeError):
@@ -22,15 +23,16 @@ class DriveError(RuntimeError):
 
 
 class DriveClient:
-    def __init__(self, network: canopen.Network, node_id: int, joint: int,
-                 description: DriveDescription):
-        self.node_id, self.joint, self.description = node_id, joint, description
-        self.node = network.add_node(node_id, description.object_dictionary(node_id))
+    def __init__(self, network: canopen.Network, profile: DriveProfile):
+        self.profile, self.description = profile, profile.description
+        self.node_id, self.joint = profile.node_id, profile.joint
+        self.network = network
+        self.node = network.add_node(profile.node_id, profile.description.object_dictionary(profile.node_id))
         self.node.sdo.RESPONSE_TIMEOUT = 1.0     # drives answer in ms; this only bounds a dead one
         self._booted = threading.Event()
         self.last_heartbeat: float | None = None
         self.emergencies: list[canopen.emcy.EmcyError] = []
-        network.subscribe(cob_id.heartbeat(node_id), self._on_heartbeat)
+        network.subscribe(cob_id.heartbeat(self.node_id), self._on_heartbeat)
         self.node.emcy.add_callback(self.emergencies.append)
         self.scaling: Scaling | None = None
 
@@ -50,7 +52,8 @@ class DriveClient:
             raise DriveError(f"{self.name()} never booted: no boot-up message (0x{cob_id.heartbeat(self.node_id):X}) "
                              f"within {timeout:g} s of an NMT reset. Is it powered and on this bus?")
 
-    def check_identity(self, vendor_id: int, product_code: int) -> dict:
+    def check_identity(self) -> dict:
+        vendor_id, product_code = self.profile.vendor_id, self.profile.product_code
         identity = {"vendor_id": self.read(0x1018, 1), "product_code": self.read(0x1018, 2),
                     "revision": self.read(0x1018, 3), "serial": self.read(0x1018, 4)}
         if (identity["vendor_id"], identity["product_code"]) != (vendor_id, product_code):
@@ -60,34 +63,105 @@ class DriveClient:
         return identity
 
     def configure(self, torque_limit_nm: float, sample_period: float, heartbeat_ms: int) -> Scaling:
-        """CST mode, max torque, sync period, heartbeat and the cyclic PDO mapping, each read back."""
-        self.scaling = Scaling(self.read(0x6076) / 1000.0, self.read(0x608F, 1) / self.read(0x608F, 2))
-        max_torque = self.scaling.torque_to_wire(torque_limit_nm)
+        """Units from the drive's objects, CST mode, max torque, sync period, heartbeat, the
+        configured `sdo:` writes and the cyclic PDO mapping: each written value read back."""
+        self.scaling = self.read_scaling()
+        max_torque = self.scaling.torque_limit_to_wire(torque_limit_nm)
         if not 0 < max_torque <= 0xFFFF:
             raise DriveError(f"{self.name()}: torque limit {torque_limit_nm:g} N·m is {max_torque} ‰ of its "
-                             f"rated {self.scaling.rated_torque_nm:g} N·m, outside 0x6072's range")
+                             f"rated {self.scaling.rated_torque_nm:g} N·m × gear {self.scaling.gear_ratio:g}, "
+                             f"outside 0x6072's range")
         self.write(0x6060, 0, self.description.mode_of_operation)
         self.write(0x6072, 0, max_torque)
         self.write(0x1006, 0, int(round(sample_period * 1e6)))
         self.write(0x1017, 0, heartbeat_ms)
-        self._map("rpdo", 0x1400, 0x1600, self.description.rpdos)
-        self._map("tpdo", 0x1800, 0x1A00, self.description.tpdos)
+        for entry in self.profile.sdo:
+            self.write(entry.index, entry.subindex, entry.value)
+        self._map(self.node.rpdo, "rpdo", self.description.rpdos)
+        self._map(self.node.tpdo, "tpdo", self.description.tpdos)
         return self.scaling
 
-    def _map(self, kind, comm_base, map_base, pdos) -> None:
-        wanted = {p.number: p.layout for p in pdos}
-        for n in range(1, 5):
-            cob = cob_id.pdo(kind, n, self.node_id)
-            self.write(comm_base + n - 1, 1, COB_DISABLED | cob)
-            if n not in wanted:
-                continue
-            words = wanted[n].mapping_words()
-            self.write(map_base + n - 1, 0, 0)
-            for sub, word in enumerate(words, start=1):
-                self.write(map_base + n - 1, sub, word)
-            self.write(map_base + n - 1, 0, len(words))
-            self.write(comm_base + n - 1, 2, TRANSMISSION_SYNCHRONOUS)
-            self.write(comm_base + n - 1, 1, cob)
+    def read_scaling(self) -> Scaling:
+        """Joint-side units: the configuration's overrides, else the drive's own 0x6076, 0x608F,
+        0x6091, 0x607E and 0x607C (an EDS without one: CiA 402's default, 1 or 0)."""
+        units = self.profile.units
+
+        def value(override, index, read, default):
+            if override is not None:
+                return override
+            return read() if index in self.node.object_dictionary else default
+        rated = value(units.rated_torque_nm, 0x6076, lambda: self.read(0x6076) / 1000.0, None)
+        counts = value(units.counts_per_rev, 0x608F, lambda: self.read(0x608F, 1) / self.read(0x608F, 2), None)
+        gear = value(units.gear_ratio, 0x6091, lambda: self.read(0x6091, 1) / self._nonzero(0x6091, 2), 1.0)
+        sign = value(units.polarity, 0x607E, self._polarity, 1)
+        zero = value(units.zero_offset, 0x607C, lambda: self.read(0x607C), 0)
+        for name, v, index in (("rated torque", rated, 0x6076), ("encoder resolution", counts, 0x608F)):
+            if v is None:
+                raise DriveError(f"{self.name()}: its EDS has no 0x{index:04X} ({name}); give units."
+                                 f"{'rated_torque_nm' if index == 0x6076 else 'counts_per_rev'} in its profile")
+        try:
+            return Scaling(rated, counts, gear, sign, zero)
+        except ValueError as exc:
+            raise DriveError(f"{self.name()}: unusable units ({exc}); check 0x6076/0x608F/0x6091 or give "
+                             f"units: in its profile") from None
+
+    def _nonzero(self, index: int, subindex: int) -> int:
+        value = self.read(index, subindex)
+        if value == 0:
+            raise DriveError(f"{self.name()}: 0x{index:04X}:{subindex} reads 0; give units.gear_ratio in its profile")
+        return value
+
+    def _polarity(self) -> int:
+        bits = self.read(0x607E) & (POSITION_POLARITY | VELOCITY_POLARITY)
+        if bits not in (0, POSITION_POLARITY | VELOCITY_POLARITY):
+            raise DriveError(f"{self.name()}: 0x607E = 0x{bits:02X} reverses position or velocity but not both; "
+                             f"set both bits (0xC0) or neither, or give units.polarity")
+        return -1 if bits else 1
+
+    def _map(self, maps, kind: str, wanted) -> None:
+        """Every PDO of `kind` through canopen's PdoMap (clear, add_variable, save), then read
+        back from the drive; the ones not configured are disabled. canopen's own decoding is
+        unsubscribed: the cyclic path has its precompiled layouts (can/cyclic.py)."""
+        specs = {p.number: p for p in wanted}
+        try:
+            for number, pdo in maps.map.items():
+                if number > 4:
+                    continue
+                pdo.read()
+                pdo.clear()
+                pdo.cob_id = cob_id.pdo(kind, number, self.node_id)
+                spec = specs.get(number)
+                pdo.enabled = spec is not None
+                if spec is not None:
+                    for obj in spec.layout.objects:
+                        pdo.add_variable(obj.index, obj.subindex)
+                    pdo.trans_type = spec.transmission
+                pdo.save()
+            for number, pdo in maps.map.items():
+                if number <= 4:
+                    pdo.read()
+        except SdoAbortedError as exc:
+            raise DriveError(f"{self.name()}: the drive refused its {kind.upper()} configuration: {exc}. Does its "
+                             f"EDS allow this mapping?") from None
+        except SdoCommunicationError as exc:
+            raise DriveError(f"{self.name()}: no SDO answer configuring its {kind.upper()}s: {exc}") from None
+        for pdo in maps.map.values():
+            for can_id, callbacks in list(self.network.subscribers.items()):
+                if pdo.on_message in callbacks:
+                    self.network.unsubscribe(can_id, pdo.on_message)
+        for number, pdo in maps.map.items():
+            spec = specs.get(number)
+            got = [(v.index, v.subindex, v.length) for v in pdo.map] if pdo.enabled else None
+            expected = [(o.index, o.subindex, o.bits) for o in spec.layout.objects] if spec else None
+            if number <= 4 and (got != expected or (spec and pdo.trans_type != spec.transmission)):
+                raise DriveError(f"{self.name()}: {kind.upper()}{number} reads back {got} (type {pdo.trans_type}), "
+                                 f"configured {expected}" + (f" (type {spec.transmission})" if spec else ""))
+
+    def read_joint_state(self) -> tuple[float, float]:
+        """(q, q̇) at the joint, from the position and velocity objects read by SDO."""
+        index = {role: i for i, role in self.description.roles.items()}
+        return (self.scaling.position_from_wire(self.read(index["position"])),
+                self.scaling.velocity_from_wire(self.read(index["velocity"])))
 
     def start(self) -> None:
         self.node.nmt.state = "OPERATIONAL"

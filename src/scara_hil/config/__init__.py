@@ -5,7 +5,8 @@
 """
 from .experiment import ALPHA_MIN, CONTROLLERS, RIG_DELAY, Experiment, RunSpec, load_experiment
 from .faults import FaultSpec, FaultSpecError
-from .plant import BusSpec, Disturbance, EmulatorSpec, Plant, SafetySpec, load_plant
+from .bus import BusSpec, EmulatorSpec
+from .plant import Disturbance, Plant, SafetySpec, load_plant
 from .reader import ConfigError, Section, config_files, load_yaml
 
 __all__ = ["ALPHA_MIN", "CONTROLLERS", "RIG_DELAY", "BusSpec", "ConfigError", "Disturbance", "EmulatorSpec",

@@ -13,6 +13,7 @@ from ..control.spec import ControllerSpec
 from ..drive.cia402 import CYCLIC_SYNC_INPUT_DELAY
 from ..model.parameters import Arm
 from ..model.trajectory import Trajectory
+from .approach import ApproachSpec, read_approach
 from .plant import BusSpec, Disturbance, Plant, SafetySpec, read_arm, read_plant
 from .reader import ConfigError, Section, load_yaml
 
@@ -48,6 +49,7 @@ class Experiment:
     rig_model: str
     hf_cutoff_hz: float
     runs: tuple[RunSpec, ...]
+    approach: ApproachSpec
     bus: BusSpec
     safety: SafetySpec
 
@@ -104,8 +106,10 @@ def load_experiment(path: str | Path) -> Experiment:
     period = plant["trajectory"].period
     controller = _read_controller(root.section("controller"), period, plant["torque_limit"], plant["sample_period"])
     runs = _read_runs(root, controller, period)
+    approach = read_approach(root.section("approach", default={}))
     root.finish()
-    experiment = Experiment(trials=trials, nominal=nominal, controller=controller, runs=runs, **plant)
+    experiment = Experiment(trials=trials, nominal=nominal, controller=controller, runs=runs, approach=approach,
+                            **plant)
     _check_conditions(experiment)
     for run in runs:
         experiment.for_run(run)

@@ -10,7 +10,7 @@ import numpy as np
 
 from ..model.parameters import LINK_KEYS, Arm, Link
 from ..model.trajectory import Trajectory, TrajectoryError
-from .faults import FaultSpec, parse_faults
+from .bus import BusSpec, read_bus
 from .reader import ConfigError, Section, load_yaml
 
 
@@ -21,33 +21,6 @@ class Disturbance:
     sin: np.ndarray      # (2, H) N·m
     bound: float         # d0, N·m
     seed: int
-
-
-@dataclass(frozen=True)
-class EmulatorSpec:
-    """The emulated drives' side of bus.emulator: what a real drive has built in."""
-    clock: str                   # sync (each SYNC advances the plant one period) | realtime
-    rated_torque: np.ndarray     # N·m per joint (0x6076)
-    encoder_counts: tuple[int, int]  # increments per revolution (0x608F)
-    faults: tuple[FaultSpec, ...]    # to inject (config/faults.py)
-
-
-@dataclass(frozen=True)
-class BusSpec:
-    """The CAN side of a rig: where the drives are and what they should be."""
-    interface: str               # python-can interface: virtual | socketcan | ...
-    channel: str
-    bitrate: int                 # bit/s, for the bus-load figure and real interfaces
-    drive: Path                  # the drive description (drivers/*.yaml)
-    nodes: tuple[int, int]       # CANopen node id of joint 1 and joint 2
-    vendor_id: int               # expected identity (0x1018)
-    product_code: int
-    heartbeat_ms: int            # drive producer heartbeat (0x1017)
-    boot_timeout: float          # s to wait for each drive's boot-up
-    feedback_timeout: float      # s to wait for the TPDOs after a SYNC
-    sync_source: str             # host: the loop sends SYNC each cycle; kernel: SocketCAN's broadcast manager
-    options: dict                # extra keyword arguments for can.Bus (e.g. port of udp_multicast)
-    emulator: EmulatorSpec       # what firmware_sim plays on this bus when no real drive answers
 
 
 @dataclass(frozen=True)
@@ -125,7 +98,7 @@ def read_plant(root: Section) -> dict:
     if hf_cutoff >= nyquist:
         raise analysis.error("hf_cutoff_hz", f"must be below the Nyquist frequency {nyquist:g} Hz")
     analysis.finish()
-    bus = _read_bus(root.section("bus", default={}), Path(root.source).parent)
+    bus = read_bus(root.section("bus", default={}), Path(root.source).parent)
     safety = _read_safety(root.section("safety", default={}))
     return dict(source=root.source, sample_period=sample_period, robot=robot, torque_limit=torque_limit,
                 disturbance=disturbance, trajectory=trajectory, substeps=substeps,
@@ -164,54 +137,6 @@ def _read_safety(section: Section) -> SafetySpec:
         sub.finish()
     section.finish()
     return spec
-
-
-def _read_bus(section: Section, base: Path) -> BusSpec:
-    identity = section.section("identity", default={})
-    emulator = section.section("emulator", default={})
-    nodes = section.array("nodes", (2,), (1, 2))
-    if not all(1 <= n <= 127 and n == int(n) for n in nodes) or nodes[0] == nodes[1]:
-        raise section.error("nodes", f"must be two different node ids in 1..127, got {nodes.tolist()}")
-    drive = (base / section.string("drive", "../drivers/scara_joint_drive.yaml")).resolve()
-    if not drive.exists():
-        raise section.error("drive", f"no drive description at {drive}")
-    spec = BusSpec(
-        interface=section.string("interface", "virtual"), channel=section.string("channel", "scara-hil"),
-        bitrate=section.integer("bitrate", 1_000_000, minimum=10_000), drive=drive,
-        nodes=(int(nodes[0]), int(nodes[1])),
-        vendor_id=identity.integer("vendor_id", 0x539, minimum=0),
-        product_code=identity.integer("product_code", 0x5CA1, minimum=0),
-        heartbeat_ms=section.integer("heartbeat_ms", 100, minimum=0),
-        boot_timeout=section.number("boot_timeout", 2.0, positive=True),
-        feedback_timeout=section.number("feedback_timeout", 0.002, positive=True),
-        sync_source=section.choice("sync", ("host", "kernel"), "host"),
-        options=_bus_options(section),
-        emulator=_read_emulator(emulator),
-    )
-    identity.finish()
-    section.finish()
-    return spec
-
-
-def _read_emulator(section: Section) -> EmulatorSpec:
-    counts = section.array("encoder_counts", (2,), (2**20, 2**20), positive=True)
-    faults = section.raw("faults", [])
-    if not isinstance(faults, list):
-        raise section.error("faults", "must be a list of mappings, each with a kind")
-    spec = EmulatorSpec(clock=section.choice("clock", ("sync", "realtime"), "sync"),
-                        rated_torque=section.array("rated_torque", (2,), (100.0, 20.0), positive=True),
-                        encoder_counts=(int(counts[0]), int(counts[1])),
-                        faults=parse_faults(faults, section.source))
-    section.finish()
-    return spec
-
-
-def _bus_options(section: Section) -> dict:
-    options = section.raw("options", {})
-    if not isinstance(options, dict) or not all(
-            isinstance(k, str) and isinstance(v, (str, int, float, bool)) for k, v in options.items()):
-        raise section.error("options", "must be a mapping of python-can Bus keyword arguments to scalars")
-    return dict(options)
 
 
 def _read_trajectory(section: Section, base: Path) -> Trajectory:

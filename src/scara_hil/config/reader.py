@@ -60,17 +60,28 @@ def config_files(path: str | Path) -> list[Path]:
     return files
 
 
-# Keys whose values are paths relative to the file that names them.
-PATH_KEYS = (("bus", "drive"), ("trajectory", "file"))
+# Keys whose values are paths relative to the file that names them ("*": each item of a list).
+PATH_KEYS = (("bus", "defaults", "drive"), ("bus", "defaults", "eds"), ("bus", "joints", "*", "drive"),
+             ("bus", "joints", "*", "eds"), ("trajectory", "file"))
 
 
 def _anchored(data: dict, folder: Path) -> dict:
     """A base file's relative paths made absolute, so they keep pointing where the base meant."""
-    for section, key in PATH_KEYS:
-        value = data.get(section, {}).get(key) if isinstance(data.get(section), dict) else None
-        if isinstance(value, str) and not Path(value).is_absolute():
-            data[section] = {**data[section], key: str((folder / value).resolve())}
+    for keys in PATH_KEYS:
+        _anchor(data, keys, folder)
     return data
+
+
+def _anchor(node, keys: tuple, folder: Path) -> None:
+    head, rest = keys[0], keys[1:]
+    if head == "*":
+        for item in node if isinstance(node, list) else ():
+            _anchor(item, rest, folder)
+    elif isinstance(node, dict) and head in node:
+        if rest:
+            _anchor(node[head], rest, folder)
+        elif isinstance(node[head], str) and not Path(node[head]).is_absolute():
+            node[head] = str((folder / node[head]).resolve())
 
 
 def _merged(base: dict, override: dict) -> dict:

@@ -1,6 +1,7 @@
 """One interface for every rig, after python-can's BusABC: a few verbs, the rest is the rig's.
 
     open()            connect and configure (nothing moves)
+    read_state()      where the arm is, before anything is enabled
     arm()             enable: torque may flow from the next exchange on
     exchange(tau)     one cycle: send the commands, return the joint state of this cycle
     disarm()          zero torque, stop, disable
@@ -73,6 +74,10 @@ class Device(ABC):
     def counters(self) -> dict:
         """Running totals (frames sent and received, stale cycles, ...), for per-trial figures."""
         return {}
+
+    def read_state(self) -> JointState:
+        """Where the arm is now, without a cycle and with nothing enabled (after open())."""
+        raise DeviceFault(f"the {self.name} rig cannot tell where the arm is")
 
     def recover(self, hold_torque: np.ndarray | None = None) -> JointState:
         """After a drive fault, enable again without a reset while the drives still enabled hold

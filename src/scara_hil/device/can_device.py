@@ -18,7 +18,6 @@ from ..can.bus_errors import BusErrorMonitor
 from ..can.cyclic import CyclicExchange, any_fault
 from ..can.drive_client import DriveClient, DriveError
 from ..drive import cia402, cob_id
-from ..drive.description import DriveDescription
 from ..config import Plant
 from ..safety.faults import Fault
 from .base import Device, DeviceFault, JointState
@@ -48,10 +47,8 @@ class CanDevice(Device):
         self.plant, self.bus = plant, bus
         self.echoes_own_frames = echoes_own_frames
         self.spec = plant.bus
-        self.description = DriveDescription.load(self.spec.drive)
         self.network = canopen.Network(bus)
-        self.drives = [DriveClient(self.network, node, joint + 1, self.description)
-                       for joint, node in enumerate(self.spec.nodes)]
+        self.drives = [DriveClient(self.network, profile) for profile in self.spec.drives]
         known = {cob_id.SYNC}.union(*(cob_id.sent_by(n) for n in self.spec.nodes))
         self._unknown = _UnknownFrames(known)
         self.bus_errors = BusErrorMonitor(plant.safety.max_error_frames)
@@ -79,7 +76,7 @@ class CanDevice(Device):
         for drive in self.drives:
             drive.reset_and_wait_for_boot(self.spec.boot_timeout)
         for drive, limit in zip(self.drives, self.plant.torque_limit):
-            self._identities.append(drive.check_identity(self.spec.vendor_id, self.spec.product_code))
+            self._identities.append(drive.check_identity())
             drive.configure(float(limit), self.plant.sample_period, self.spec.heartbeat_ms)
         safety = self.plant.safety
         if safety.host_heartbeat_ms:
@@ -110,6 +107,12 @@ class CanDevice(Device):
             for drive in self.drives:
                 drive.enable()
         self.armed = True
+
+    def read_state(self) -> JointState:
+        """Each drive's position and velocity actual values by SDO (no SYNC, nothing enabled)."""
+        with _sealed("reading where the arm is"):
+            q, qd = np.array([d.read_joint_state() for d in self.drives]).T
+        return JointState(q, qd, np.zeros(2), time.time(), False)
 
     def events(self) -> list[dict]:
         return self._events

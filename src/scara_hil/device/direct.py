@@ -32,6 +32,10 @@ class DirectDevice(Device):
         return JointState(state[:2].copy(), state[2:].copy(), np.asarray(tau, float),
                           self.physics.k * self.physics.dt)
 
+    def read_state(self) -> JointState:
+        state = self.physics.state
+        return JointState(state[:2].copy(), state[2:].copy(), np.zeros(2), self.physics.k * self.physics.dt)
+
     def disarm(self) -> None:
         """Nothing to disable: the next exchange's torque is the caller's."""
 

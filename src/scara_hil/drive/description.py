@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import canopen
@@ -15,6 +15,7 @@ from .pdo import PdoLayout
 class PdoSpec:
     number: int              # 1..4: RPDO/TPDO n, communication 0x1400/0x1800 + n − 1
     layout: PdoLayout
+    transmission: int = 1    # 0x1400/0x1800 sub 2: 1 = synchronous, every SYNC
 
 
 # What the host writes and reads each cycle, and the CiA 402 names of those objects; a vendor's
@@ -24,6 +25,17 @@ FEEDBACK_ROLES = ("statusword", "position", "velocity", "torque")
 CIA402_NAMES = {"controlword": "Controlword", "target_torque": "Target torque", "statusword": "Statusword",
                 "position": "Position actual value", "velocity": "Velocity actual value",
                 "torque": "Torque actual value"}
+# Synchronous transmission types (CiA 301): the loop needs feedback after every SYNC.
+TPDO_TRANSMISSIONS = (1,)
+RPDO_TRANSMISSIONS = tuple(range(0, 241)) + (254, 255)
+
+
+class DescriptionError(ValueError):
+    """A drive description or mapping the loop cannot run on; `key` is where, under cyclic."""
+
+    def __init__(self, key: str, message: str):
+        self.key = key
+        super().__init__(f"{key}: {message}")
 
 
 @dataclass(frozen=True)
@@ -34,57 +46,126 @@ class DriveDescription:
     rpdos: tuple[PdoSpec, ...]
     tpdos: tuple[PdoSpec, ...]
     roles: dict[int, str]            # object index -> role (COMMAND_ROLES, FEEDBACK_ROLES)
+    od: canopen.ObjectDictionary = field(compare=False, repr=False)   # the EDS, no node id
 
     def roles_of(self, layout: PdoLayout) -> tuple[str | None, ...]:
         """The role of each object a PDO maps, in order (None: mapped, but not used here)."""
         return tuple(self.roles.get(o.index) for o in layout.objects)
 
     @classmethod
-    def load(cls, path: str | Path) -> "DriveDescription":
+    def load(cls, path: str | Path, eds: str | Path | None = None, cyclic: dict | None = None) -> "DriveDescription":
+        """drivers/NAME.yaml, optionally with another EDS (a vendor's, or a DCF) and another
+        cyclic mapping than the file's: each mapped object must be in the EDS, each PDO fit 8
+        bytes, and the mapping carry every role the loop uses (DescriptionError says which)."""
         path = Path(path)
         data = yaml.safe_load(path.read_text())
-        eds = path.parent / data["eds"]
+        eds = Path(eds) if eds is not None else path.parent / data["eds"]
         od = canopen.import_od(str(eds))
-
-        def pdos(kind):
-            return tuple(PdoSpec(int(p["number"]), PdoLayout.from_names(od, p["objects"]))
-                         for p in data["cyclic"][kind])
-        names = {**CIA402_NAMES, **data["cyclic"].get("roles", {})}
+        cyclic = {**data["cyclic"], **(cyclic or {})}
+        names = {**CIA402_NAMES, **cyclic.get("roles", {})}
         roles = {}
         for role, name in names.items():
             if name not in od:
-                raise ValueError(f"{path}: cyclic.roles.{role}: no object {name!r} in {eds.name}")
+                raise DescriptionError(f"cyclic.roles.{role}", f"no object {name!r} in {eds.name}; "
+                                       f"name the object that holds the {role} in this EDS")
             roles[od[name].index] = role
-        description = cls(path, eds, int(data["mode_of_operation"]), pdos("rpdo"), pdos("tpdo"), roles)
+        rpdos, tpdos = (_pdos(od, eds, cyclic, kind) for kind in ("rpdo", "tpdo"))
+        description = cls(path, eds, int(data["mode_of_operation"]), rpdos, tpdos, roles, od)
         for kind, wanted in (("rpdo", COMMAND_ROLES), ("tpdo", FEEDBACK_ROLES)):
             mapped = {r for spec in getattr(description, kind + "s") for r in description.roles_of(spec.layout)}
             missing = [names[r] for r in wanted if r not in mapped]
             if missing:
-                raise ValueError(f"{path}: cyclic.{kind} maps no {', '.join(missing)}")
+                raise DescriptionError(f"cyclic.{kind}", f"maps no {', '.join(missing)}: the loop "
+                                       f"{'writes' if kind == 'rpdo' else 'reads'} it every cycle; add it to a "
+                                       f"{kind.upper()}")
         return description
 
     def object_dictionary(self, node_id: int) -> canopen.ObjectDictionary:
         return canopen.import_od(str(self.eds), node_id)
 
 
+def _pdos(od, eds: Path, cyclic: dict, kind: str) -> tuple[PdoSpec, ...]:
+    allowed = TPDO_TRANSMISSIONS if kind == "tpdo" else RPDO_TRANSMISSIONS
+    specs = []
+    for i, entry in enumerate(cyclic.get(kind) or ()):
+        key = f"cyclic.{kind}[{i}]"
+        if not isinstance(entry, dict) or "number" not in entry or "objects" not in entry:
+            raise DescriptionError(key, "needs number (1..4) and objects (names or 0xINDEX[:SUB])")
+        number, transmission = entry["number"], entry.get("transmission", 1)
+        if number not in (1, 2, 3, 4) or number in (s.number for s in specs):
+            raise DescriptionError(f"{key}.number", f"must be a distinct 1..4, got {number!r}")
+        if transmission not in allowed:
+            raise DescriptionError(f"{key}.transmission", f"{transmission!r}: a {kind.upper()} here must be "
+                                   + ("synchronous every SYNC (1): the loop reads all feedback each cycle"
+                                      if kind == "tpdo" else "0..240 (synchronous) or 254/255 (event)"))
+        try:
+            layout = PdoLayout.from_names(od, entry["objects"])
+        except KeyError as exc:
+            raise DescriptionError(f"{key}.objects", f"no object {exc.args[0]} in {eds.name}") from None
+        except ValueError as exc:
+            raise DescriptionError(f"{key}.objects", f"{exc}; split it over two {kind.upper()}s") from None
+        specs.append(PdoSpec(number, layout, transmission))
+    return tuple(specs)
+
+
 @dataclass(frozen=True)
 class Scaling:
-    """CiA 402 wire units of one drive, from its 0x6076 and 0x608F."""
-    rated_torque_nm: float          # 0x6076 / 1000
-    counts_per_rev: float           # 0x608F sub 1 / sub 2
+    """Joint-side units of one drive: its CiA 402 wire units (0x6076 rated torque, 0x608F
+    encoder), through the gear (0x6091), the mounting sign (0x607E) and the encoder's count at
+    the joint's zero (0x607C). The drive reports motor-side values; the host converts both ways."""
+    rated_torque_nm: float          # motor: 0x6076 / 1000
+    counts_per_rev: float           # motor: 0x608F sub 1 / sub 2
+    gear_ratio: float = 1.0         # motor revolutions per joint revolution: 0x6091 sub 1 / sub 2
+    sign: int = 1                   # −1: the joint turns against the motor
+    zero_counts: int = 0            # position actual value at the joint's zero
+
+    def __post_init__(self):
+        for name in ("rated_torque_nm", "counts_per_rev", "gear_ratio"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be positive, got {value:g}")
+        if self.sign not in (1, -1):
+            raise ValueError(f"sign must be 1 or -1, got {self.sign}")
+
+    @property
+    def _counts_per_rad(self) -> float:
+        return self.counts_per_rev * self.gear_ratio / (2 * math.pi)
+
+    @property
+    def _nm_per_mille(self) -> float:
+        return self.rated_torque_nm * self.gear_ratio / 1000.0
 
     def torque_to_wire(self, tau_nm: float) -> int:
-        """N·m → per mille of rated torque, rounded (INTEGER16 range enforced by the caller)."""
-        return int(round(tau_nm * 1000.0 / self.rated_torque_nm))
+        """Joint N·m → per mille of the motor's rated torque, rounded (INTEGER16 range enforced
+        by the caller)."""
+        return int(round(self.sign * tau_nm / self._nm_per_mille))
 
     def torque_from_wire(self, per_mille: int) -> float:
-        return per_mille * self.rated_torque_nm / 1000.0
+        return self.sign * per_mille * self._nm_per_mille
+
+    def torque_limit_to_wire(self, limit_nm: float) -> int:
+        """A joint torque limit as 0x6072 (per mille of rated, unsigned)."""
+        return int(round(limit_nm / self._nm_per_mille))
 
     def position_to_wire(self, rad: float) -> int:
-        return int(round(rad * self.counts_per_rev / (2 * math.pi)))
+        return self.zero_counts + int(round(self.sign * rad * self._counts_per_rad))
 
     def position_from_wire(self, counts: int) -> float:
-        return counts * 2 * math.pi / self.counts_per_rev
+        return self.sign * (counts - self.zero_counts) / self._counts_per_rad
 
-    velocity_to_wire = position_to_wire      # increments per second
-    velocity_from_wire = position_from_wire
+    def velocity_to_wire(self, rad_s: float) -> int:
+        """Joint rad/s → motor increments per second."""
+        return int(round(self.sign * rad_s * self._counts_per_rad))
+
+    def velocity_from_wire(self, counts_s: int) -> float:
+        return self.sign * counts_s / self._counts_per_rad
+
+    def describe(self) -> str:
+        rad, nm = self.joint_resolution()
+        return (f"rated {self.rated_torque_nm:g} N·m × gear {self.gear_ratio:g} = {nm:.4g} N·m per ‰ at the joint; "
+                f"{self.counts_per_rev:g} increments/rev × {self.gear_ratio:g} = {rad:.3g} rad per increment; "
+                f"polarity {self.sign:+d}; joint zero at {self.zero_counts} increments")
+
+    def joint_resolution(self) -> tuple[float, float]:
+        """(rad per increment, N·m per ‰) at the joint: what the wire quantizes to."""
+        return 1.0 / self._counts_per_rad, self._nm_per_mille

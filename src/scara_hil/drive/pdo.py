@@ -46,7 +46,8 @@ class PdoLayout:
 
     @classmethod
     def from_names(cls, od, names) -> "PdoLayout":
-        return cls(tuple(_mapped(od[name]) for name in names))
+        """The layout of objects given by EDS name or as "0xINDEX[:SUB]" (KeyError: not in the EDS)."""
+        return cls(tuple(_mapped(lookup(od, name)) for name in names))
 
     @classmethod
     def from_mapping_words(cls, od, words) -> "PdoLayout":
@@ -63,6 +64,20 @@ class PdoLayout:
 
     def mapping_words(self) -> list[int]:
         return [o.mapping_word for o in self.objects]
+
+
+def lookup(od, ref: str) -> ODVariable:
+    """An object by its EDS name, or as "0xINDEX" / "0xINDEX:SUB" (KeyError if the EDS lacks it)."""
+    if not (isinstance(ref, str) and ref.lower().startswith("0x")):
+        obj = od[ref]
+    else:
+        index, _, sub = ref.partition(":")
+        obj = od[int(index, 16)]
+        if not isinstance(obj, ODVariable):
+            obj = obj[int(sub, 0) if sub else 0]
+    if not isinstance(obj, ODVariable):
+        raise KeyError(f"{ref!r} (a record or array: give the sub-index)")
+    return obj
 
 
 def _mapped(obj: ODVariable) -> MappedObject:

@@ -98,7 +98,8 @@ def read_trial(path: Path) -> TrialLog:
     if header.profile != PROFILE or metadata is None:
         raise LogError(f"{path}: an MCAP file from another program (library {header.library!r}, "
                        f"profile {header.profile!r}), not a scara-hil trial log")
-    lacking = [key for key in REQUIRED_METADATA if key not in metadata]
+    lacking = [key for key in REQUIRED_METADATA if key not in metadata
+               and not (key == "trial" and "segment" in metadata)]      # approach.mcap, park.mcap
     if lacking:
         raise LogError(f"{path}: its metadata lacks {', '.join(lacking)}; not a complete scara-hil trial log")
     finished = damage is None and not path.name.endswith(".part")

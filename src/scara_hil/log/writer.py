@@ -75,17 +75,24 @@ class TrialFile:
             os.close(directory)
 
 
+# Cycles at or below this are the approach's (loop/run.py numbers them −n−1 … −2); −1 is start-up.
+APPROACH_CYCLES = -2
+
+
 class RunLog:
     """The run's trial logs under `folder`, fed by `put` from the loop and by the frame tap.
 
     `cycle` is the loop's current cycle: frames that arrive meanwhile are stamped with it.
-    Records go to the file of the trial their cycle belongs to (k < 0: start-up, trial 1).
+    Records go to the file of the trial their cycle belongs to (−1: start-up, trial 1); the
+    approach's cycles to approach.mcap, and cycles past `planned_trials` to park.mcap.
     """
 
     def __init__(self, folder: Path, samples_per_trial: int, metadata: dict[str, str],
                  attachments: dict[str, bytes] | None = None, *, queue_size: int = 65536,
-                 flush_interval: float = 0.5, drain_interval: float = 0.05):
+                 flush_interval: float = 0.5, drain_interval: float = 0.05, planned_trials: int | None = None):
         self.folder, self.samples_per_trial = Path(folder), samples_per_trial
+        self.planned_trials = planned_trials     # cycles past these trials are the park's
+        self.moves: list[str] = []               # approach / park files opened
         self.metadata, self.attachments = metadata, attachments or {}
         self.queue_size, self.flush_interval, self.drain_interval = queue_size, flush_interval, drain_interval
         self.cycle = -1
@@ -108,7 +115,8 @@ class RunLog:
         rather than a silent loss later."""
         try:
             self.folder.mkdir(parents=True, exist_ok=True)
-            for stale in [*self.folder.glob("trial_*.mcap"), *self.folder.glob("trial_*.mcap.part")]:
+            for stale in [*self.folder.glob("trial_*.mcap"), *self.folder.glob("trial_*.mcap.part"),
+                          *self.folder.glob("approach.mcap*"), *self.folder.glob("park.mcap*")]:
                 stale.unlink()
             probe = self.folder / ".write-probe"
             probe.write_bytes(b"x")
@@ -159,6 +167,7 @@ class RunLog:
 
     def _work(self) -> None:
         current: TrialFile | None = None
+        moves: dict[str, TrialFile] = {}       # approach.mcap, park.mcap: open beside the trial's
         trial = 0
         pending = self._pending
         next_flush = time.monotonic() + self.flush_interval
@@ -168,13 +177,19 @@ class RunLog:
                 while pending:
                     record = pending.popleft()
                     wanted = max(record.cycle, 0) // self.samples_per_trial + 1
-                    if current is None or wanted > trial:
-                        if current is not None:
-                            current.finish()
-                        trial = wanted
-                        current = self._open_trial(trial)
+                    segment = ("approach" if record.cycle <= APPROACH_CYCLES
+                               else "park" if self.planned_trials and wanted > self.planned_trials else None)
+                    if segment is not None:
+                        target = moves.get(segment) or moves.setdefault(segment, self._open_move(segment))
+                    else:
+                        if current is None or wanted > trial:
+                            if current is not None:
+                                current.finish()
+                            trial = wanted
+                            current = self._open_trial(trial)
+                        target = current
                     for topic, log_time, data in schemas.encode(record):
-                        current.write(topic, log_time, data)
+                        target.write(topic, log_time, data)
                         self.messages += 1
                 if stopping:
                     break
@@ -182,12 +197,16 @@ class RunLog:
                     if current is not None:
                         self._note_drops(current)
                         current.flush()
+                    for move in moves.values():
+                        move.flush()
                     next_flush = time.monotonic() + self.flush_interval
                 self._wake.wait(self.drain_interval)
                 self._wake.clear()
             if current is not None:
                 self._note_drops(current)
                 current.finish()
+            for move in moves.values():
+                move.finish()
         except OSError as exc:
             self.error = f"writing {current.part if current else self.folder} failed: {exc.strerror or exc}"
             log.error("%s", self.error)
@@ -195,6 +214,11 @@ class RunLog:
                 pending.clear()
                 self._wake.wait(self.drain_interval)
                 self._wake.clear()
+
+    def _open_move(self, name: str) -> TrialFile:
+        self.moves.append(name)
+        return TrialFile(self.folder / f"{name}.mcap", {**self.metadata, "segment": name,
+                                                         "flush_interval_s": repr(self.flush_interval)}, self.attachments)
 
     def _open_trial(self, trial: int) -> TrialFile:
         path = trial_path(self.folder, trial)

@@ -23,11 +23,13 @@ from ..config import Experiment
 from ..control import Controller
 from ..device import Device, DeviceFault
 from ..log import RunLog
+from ..log.writer import APPROACH_CYCLES
 from ..log.schemas import CycleRecord, TimingRecord
 from ..safety.faults import Fault
 from ..safety.limits import MissPolicy, SoftLimits, TorqueGuard
 from ..sim.spectrum import first_hf_bin
 from . import realtime
+from .approach import Move, MoveController, move_gains, on_goal, plan_approach, plan_park
 from .clock import ReleaseClock
 from .trials import TrialBuffer, TrialFigures, TrialRecord
 
@@ -38,6 +40,8 @@ class RunResult:
     fault: Fault | None = None          # what ended the run early, if anything
     realtime: dict = field(default_factory=dict)
     cycles: int = 0
+    approach: dict | None = None        # the move into trial 1's start (Cycles.move's figures)
+    park: dict | None = None
 
     @property
     def stopped_by(self) -> str | None:
@@ -46,14 +50,17 @@ class RunResult:
 
 def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: bool = True,
                progress: bool = False, controller: Controller | None = None, log: RunLog | None = None,
-               on_trial: Callable[[TrialRecord], None] | None = None) -> RunResult:
+               on_trial: Callable[[TrialRecord], None] | None = None, park: bool = False) -> RunResult:
     """Open and arm `device`, run `trials` periods of the experiment through it, and always end
     disarmed and closed, whatever happens; a fault ends the run early (RunResult.fault). A
     refused start raises DeviceFault from open(): no drive was enabled, there is nothing to stop.
 
     pace: hold the sample period (False: as fast as the rig answers, no overrun policy);
     log: every cycle, its timing and the run's events go to the trial logs (never blocking);
-    on_trial: gets each finished trial's figures (default: kept in RunResult.trials)."""
+    on_trial: gets each finished trial's figures (default: kept in RunResult.trials);
+    park: after the last trial, move to approach.park (as approach.park_after does).
+    Before trial 1 an approach brings the arm from where it is to the trajectory's start
+    (loop/approach.py), unless it is there already or approach.enabled is false."""
     m = experiment.samples_per_trial
     controller = controller or Controller(experiment, input_delay=device.input_delay)
     _warm_up(experiment, device, m)
@@ -70,10 +77,18 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
         try:
             # the full collection before arming: it holds the GIL (~90 ms idle, more when loaded),
             # and once the drives are enabled their watchdogs count the host heartbeat it delays
+            # planned before anything is enabled: a move that cannot be made is refused here
+            approach = plan_approach(experiment, device.read_state())
+            parking = plan_park(experiment) if park or experiment.approach.park_after else None
             with realtime.collector_frozen(experiment.safety.rt_gc_freeze):
                 device.arm()
                 events.note("armed", f"{device.name} armed; realtime {granted or 'not asked'}")
+                cycles.start()
+                if approach is not None:
+                    result.approach = cycles.move(approach, APPROACH_CYCLES + 1 - approach.cycles)
                 cycles.run(trials, result, figures, bar)
+                if parking is not None:
+                    result.park = cycles.move(parking, trials * m)
         except Fault as fault:
             result.fault = fault
         except KeyboardInterrupt:
@@ -120,49 +135,27 @@ class _Cycles:
         self.clock = ReleaseClock(self.period, sleeps=pace and not device.paced_by_bus, resyncs=pace)
         self.buffer = TrialBuffer(self.m)
 
-    def run(self, trials: int, result: RunResult, figures: TrialFigures, bar: tqdm) -> None:
-        device, controller, table, log, m = self.device, self.controller, self.table, self.log, self.m
-        tau = np.zeros(2)
-        before = device.counters()
-        timing, spare_timing = TrialTiming(m, self.period), TrialTiming(m, self.period)
+    def start(self) -> None:
+        """The release grid starts here; approach, trials and park follow on it without a gap."""
         start = self.clock.start()
-        epoch_ns = time.time_ns() - int(start * 1e9)     # perf_counter → wall clock, for log times
-        woke_last = start
+        self.epoch_ns = time.time_ns() - int(start * 1e9)     # perf_counter → wall clock, for log times
+        self.woke_last = start
+        self.tau = np.zeros(2)
+
+    def run(self, trials: int, result: RunResult, figures: TrialFigures, bar: tqdm) -> None:
+        m, table = self.m, self.table
+        before = self.device.counters()
+        timing, spare_timing = TrialTiming(m, self.period), TrialTiming(m, self.period)
         for k in range(trials * m):
             j = k % m
-            release = self.clock.wait()
-            woke = time.perf_counter()
-            if log is not None:
-                log.cycle = k
-            state = device.exchange(tau)                              # RPDOs ─► SYNC ─► TPDOs
-            t_exchange = time.perf_counter()
-            desired = table[j]
-            out = controller.step(k, state.q, state.qd, *desired)
-            tau, saturated = self.guard(out.total)                    # τ_{k+1}, within the limits
-            t_control = time.perf_counter()
-            error = desired[0] - state.q
-            self.buffer.record(j, error, out.z, tau, out.tau_o, saturated, state.stale)
-            self._check(state, error)
-            t_checks = time.perf_counter()
-            t_ns = epoch_ns + int(woke * 1e9)
-            if log is not None:
-                log.put(CycleRecord(k, t_ns, state.q, state.qd, state.tau, state.stale, *desired, out.tau_fb,
-                                    out.tau_ce, out.tau_o, out.total, out.z, tau, saturated,
-                                    *controller.learning_state(j)))
-                self.events.flush()
-            end = time.perf_counter()
-            phases = (t_exchange - woke, t_control - t_exchange, t_checks - t_control, end - t_checks)
-            slack = release + self.period - end
-            missed = timing.record(woke - release, woke - woke_last, phases, slack)
-            if log is not None:
-                log.end_cycle(TimingRecord(k, t_ns, woke - release, woke - woke_last, phases, slack, missed))
-            if self.pace:
-                self.overruns.record(missed)
-            self.clock.advance(end, missed)
-            woke_last = woke
+            state, out, saturated = self._cycle(k, table[j], self.controller, j, timing)
+            if k == 0 and result.approach is not None:       # the move's last command → trial 1's first
+                result.approach["handover_step_nm"] = np.abs(self.tau - self.handed_over).tolist()
+            self.buffer.record(j, table[j][0] - state.q, out.z, self.tau, out.tau_o, saturated, state.stale)
+            self._finish(k, j, state, table[j], out, saturated, self.controller, timing)
             result.cycles = k + 1
             if j == m - 1:      # hand the trial's records over; figures are computed off the cycle
-                after = device.counters()
+                after = self.device.counters()
                 counters = {key: after[key] - before.get(key, 0) for key in after}
                 counters["rss_kib"] = _rss_kib()
                 figures.put(self.buffer.take(), counters, timing)
@@ -170,6 +163,70 @@ class _Cycles:
                 bar.update()
                 if self.experiment.safety.rt_gc_freeze:      # in this cycle's slack
                     realtime.collect_garbage()
+
+    def move(self, move: Move, first_cycle: int) -> dict:
+        """A Move through the same cycle (limits, watchdogs, log) as a trial; its figures."""
+        kp, kd = move_gains(self.experiment, self.device.input_delay)
+        controller = MoveController(move, kp, kd, self.experiment.controller.a, first_cycle)
+        timing = TrialTiming(move.cycles, self.period)
+        if self.log is not None:
+            self.log.cycle = first_cycle          # the note goes into the move's own file
+        self.events.note(move.name, move.describe())
+        peak_torque, peak_velocity = np.zeros(2), np.zeros(2)
+        for i, desired in enumerate(move.table):
+            k = first_cycle + i
+            state, out, saturated = self._cycle(k, desired, controller, 0, timing)
+            self._finish(k, 0, state, desired, out, saturated, controller, timing)
+            peak_torque = np.maximum(peak_torque, np.abs(self.tau))
+            if not state.stale:
+                peak_velocity = np.maximum(peak_velocity, np.abs(state.qd))
+        self.handed_over = self.tau.copy()
+        error = desired[0] - state.q
+        figures = {"from_rad": move.start[0].tolist(), "to_rad": move.goal[0].tolist(), "duration_s": move.duration,
+                   "final_error_rad": error.tolist(), "final_velocity_error_rad_s": (desired[1] - state.qd).tolist(),
+                   "peak_torque_nm": peak_torque.tolist(), "peak_velocity_rad_s": peak_velocity.tolist(),
+                   "overruns": timing.summary()["overruns"], "stiffness": kp.tolist(), "damping": kd.tolist()}
+        if not on_goal(self.experiment, state.q, state.qd, desired):
+            raise Fault("approach", f"{move.name} did not arrive: error {np.round(error, 4).tolist()} rad, "
+                                    f"{np.round(desired[1] - state.qd, 3).tolist()} rad/s (tolerance "
+                                    f"{self.experiment.approach.tolerance:g} rad, "
+                                    f"{self.experiment.approach.velocity_tolerance:g} rad/s)")
+        return figures
+
+    def _cycle(self, k: int, desired, controller, j: int, timing: TrialTiming):
+        """Wait for the release, exchange the last command for the state, compute the next one."""
+        self.release = self.clock.wait()
+        self.woke = time.perf_counter()
+        if self.log is not None:
+            self.log.cycle = k
+        state = self.device.exchange(self.tau)                         # RPDOs ─► SYNC ─► TPDOs
+        self.t_exchange = time.perf_counter()
+        out = controller.step(k, state.q, state.qd, *desired)
+        self.tau, saturated = self.guard(out.total)                    # τ_{k+1}, within the limits
+        self.t_control = time.perf_counter()
+        return state, out, saturated
+
+    def _finish(self, k: int, j: int, state, desired, out, saturated: bool, controller, timing: TrialTiming) -> None:
+        """Watchdogs and limits, the cycle's log records, its timing and the overrun policy."""
+        self._check(state, desired[0] - state.q)
+        t_checks = time.perf_counter()
+        log, woke = self.log, self.woke
+        t_ns = self.epoch_ns + int(woke * 1e9)
+        if log is not None:
+            log.put(CycleRecord(k, t_ns, state.q, state.qd, state.tau, state.stale, *desired, out.tau_fb,
+                                out.tau_ce, out.tau_o, out.total, out.z, self.tau, saturated,
+                                *controller.learning_state(j)))
+            self.events.flush()
+        end = time.perf_counter()
+        phases = (self.t_exchange - woke, self.t_control - self.t_exchange, t_checks - self.t_control, end - t_checks)
+        slack = self.release + self.period - end
+        missed = timing.record(woke - self.release, woke - self.woke_last, phases, slack)
+        if log is not None:
+            log.end_cycle(TimingRecord(k, t_ns, woke - self.release, woke - self.woke_last, phases, slack, missed))
+        if self.pace:
+            self.overruns.record(missed)
+        self.clock.advance(end, missed)
+        self.woke_last = woke
 
     def _check(self, state, error: np.ndarray) -> None:
         """Stale policy, soft limits on fresh feedback, the device's watchdogs; each raises Fault."""

@@ -3,7 +3,7 @@
 `direct`: nothing (the torque computed from sample k is held over [k, k+1)). `can`: what the
 CiA 402 drives add, as firmware_sim does it: the cyclic-synchronous command delay, the torque
 in 0.1 % steps of each drive's rated torque (0x6076), position and velocity in encoder
-increments (0x608F).
+increments (0x608F), both through the joint's gear (0x6091).
 """
 from __future__ import annotations
 
@@ -23,5 +23,7 @@ def rig_model(experiment: Experiment, kind: str | None = None) -> RigModel:
     if kind not in RIG_DELAY:
         raise ValueError(f"rig model must be one of {', '.join(RIG_DELAY)}, got {kind!r}")
     drives = experiment.bus.emulator
-    increment = np.array([2 * math.pi / c for c in drives.encoder_counts])
-    return RigModel(RIG_DELAY[kind], np.asarray(drives.rated_torque, float) / 1000.0, increment, increment.copy())
+    gear = np.asarray(drives.gear_ratio, float)
+    increment = 2 * math.pi / (np.asarray(drives.encoder_counts, float) * gear)       # at the joint
+    return RigModel(RIG_DELAY[kind], np.asarray(drives.rated_torque, float) * gear / 1000.0, increment,
+                    increment.copy())

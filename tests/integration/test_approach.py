@@ -1,0 +1,117 @@
+"""Approach and park on the geared rig: the arm is brought from where it rests to the
+trajectory's start smoothly and within its limits, hands over to trial 1 without a torque
+step, and every failure on the way takes the run's safe path."""
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy.interpolate import BPoly
+
+from scara_hil.config import FaultSpec, load_experiment
+from scara_hil.drive.cia402 import State
+from scara_hil.control.controller import gains_for
+from scara_hil.log import RunLog, run_metadata
+from scara_hil.log.reader import read_trial
+from scara_hil.loop.approach import quintic, trajectory_start
+from scara_hil.loop.run import run_trials
+from tests.conftest import ROOT
+from tests.integration.test_drive_profiles import Rig
+
+GEARED = load_experiment(ROOT / "configs" / "rig-geared.yaml")
+
+
+def geared(start_pose=None, trials=1, **approach):
+    emulator = replace(GEARED.bus.emulator, start_pose=None if start_pose is None else np.array(start_pose, float))
+    return replace(GEARED, trials=trials, bus=replace(GEARED.bus, emulator=emulator),
+                   approach=replace(GEARED.approach, **approach))
+
+
+@pytest.fixture
+def rig():
+    made = []
+
+    def make(experiment, **options):
+        made.append(Rig(experiment, **options))
+        return made[-1]
+    yield make
+    for r in made:
+        r.close()
+
+
+def test_the_quintic_meets_its_six_boundary_conditions_as_scipy_does():
+    start, goal = np.array([[0.3, -1.0], [0.0, 0.5], [0.0, 0.0]]), np.array([[0.0, 1.2], [3.29, -3.29], [1.0, 0.0]])
+    t = np.linspace(0.0, 1.7, 200)
+    path = quintic(start, goal, 1.7, t)
+    for j in range(2):
+        reference = BPoly.from_derivatives([0.0, 1.7], [start[:, j], goal[:, j]])
+        for d in range(3):
+            assert np.allclose(path[:, d, j], reference.derivative(d)(t), atol=1e-9)
+
+
+@pytest.mark.parametrize("pose", [[0.3, -0.4], [-1.0, 1.2]])
+def test_the_approach_reaches_trial_1s_start_within_limits_and_hands_over_without_a_step(rig, pose):
+    exp = geared(pose)
+    r = rig(exp)
+    result = run_trials(r.experiment, r.device, 1, pace=False)
+    assert result.fault is None, result.fault
+    a = result.approach
+    assert np.allclose(a["from_rad"], pose, atol=1e-4) and a["duration_s"] >= exp.approach.min_duration
+    assert np.all(np.abs(a["final_error_rad"]) <= exp.approach.tolerance)
+    assert np.all(np.array(a["peak_torque_nm"]) <= exp.torque_limit)
+    peak_speed = np.abs(exp.trajectory.sampled(exp.sample_period)[:, 1]).max(axis=0)
+    assert np.all(np.array(a["peak_velocity_rad_s"]) <= 1.05 * peak_speed)
+    assert np.all(np.array(a["handover_step_nm"]) <= 0.1 * exp.torque_limit)
+    assert len(result.trials) == 1
+
+
+def test_an_arm_already_at_the_start_gets_no_approach(rig):
+    exp = geared(None)          # the emulated arm starts on the trajectory
+    r = rig(exp)
+    result = run_trials(r.experiment, r.device, 1, pace=False)
+    assert result.fault is None and result.approach is None
+
+
+def test_the_approach_and_the_park_are_logged_in_their_own_files(rig, tmp_path):
+    exp = geared([0.3, -0.4], park=np.array([0.2, 0.4]))
+    r = rig(exp)
+    metadata = run_metadata(r.experiment, "approach-test", "can", gains_for(r.experiment, 1))
+    with RunLog(tmp_path, exp.samples_per_trial, metadata, planned_trials=1) as log:
+        result = run_trials(r.experiment, r.device, 1, pace=False, log=log, park=True)
+    assert result.fault is None
+    assert np.all(np.abs(result.park["final_error_rad"]) <= exp.approach.tolerance)
+    assert np.allclose(r.emulator.physics.state[:2], [0.2, 0.4], atol=exp.approach.tolerance)
+    approach, trial, park = (read_trial(tmp_path / name) for name in ("approach.mcap", "trial_0001.mcap", "park.mcap"))
+    m = exp.samples_per_trial
+    assert len(approach.messages["/joint_state"]) == round(result.approach["duration_s"] / exp.sample_period)
+    assert [msg["cycle"] for msg in trial.messages["/joint_state"]] == list(range(m))
+    assert park.messages["/joint_state"][0]["cycle"] == m and park.metadata["segment"] == "park"
+    kinds = [e["kind"] for e in approach.messages["/events"]]
+    assert "approach" in kinds
+
+
+def test_a_move_the_limits_forbid_is_refused_before_anything_is_enabled(rig):
+    exp = geared([0.3, -0.4], max_acceleration=np.array([1e-3, 1e-3]))
+    r = rig(exp)
+    result = run_trials(r.experiment, r.device, 1, pace=False)
+    assert result.fault.kind == "approach" and "raise approach.max_velocity" in result.fault.reason
+    assert result.cycles == 0 and all(d.counters["rpdo"] == 0 for d in r.emulator.drives)
+    assert [d.state for d in r.emulator.drives] == [State.SWITCH_ON_DISABLED] * 2
+
+
+def test_a_drive_fault_during_the_approach_takes_the_safe_path(rig):
+    exp = geared([0.3, -0.4])
+    r = rig(exp, faults=[FaultSpec("drive_fault", at=100, node=6, code=0x2310)])
+    result = run_trials(r.experiment, r.device, 1, pace=False)
+    assert result.fault.kind == "drive" and "0x2310" in result.fault.reason
+    assert result.approach is None and result.trials == []          # stopped inside the approach
+    assert all(d.applied_torque == 0 for d in r.emulator.drives)
+    assert all(d.state is not State.OPERATION_ENABLED for d in r.emulator.drives)
+
+
+def test_a_joint_that_does_not_arrive_stops_the_run_before_trial_1(rig):
+    exp = geared([0.3, -0.4])
+    r = rig(exp, faults=[FaultSpec("stuck_joint", at=30, joint=2)])
+    result = run_trials(r.experiment, r.device, 1, pace=False)
+    assert result.fault.kind in ("approach", "limit") and result.trials == []
+    start = trajectory_start(exp)
+    assert not np.allclose(r.emulator.physics.state[:2], start[0], atol=exp.approach.tolerance)
