@@ -15,6 +15,7 @@ class ApproachSpec:
     max_acceleration: np.ndarray | None  # rad/s² per joint; None: half the trajectory's peak
     torque_share: float                # the move's predicted torque stays below this share of the limit
     min_duration: float                # s
+    whole_periods: bool                # the approach lasts whole trajectory periods (see loop/approach.py)
     stiffness: np.ndarray | None       # N·m/rad per joint; None: from the damping, critically damped
     damping: np.ndarray | None         # N·m·s/rad per joint; None: half the delayed loop's limit
     tolerance: float                   # rad: |e| allowed at the hand-over to trial 1 (or at the park pose)
@@ -32,6 +33,7 @@ def read_approach(section: Section) -> ApproachSpec:
         max_acceleration=optional("max_acceleration", positive=True),
         torque_share=section.number("torque_share", 0.5, positive=True, maximum=1.0),
         min_duration=section.number("min_duration", 1.0, positive=True),
+        whole_periods=section.boolean("whole_periods", True),
         stiffness=optional("stiffness", positive=True),
         damping=optional("damping", positive=True),
         tolerance=section.number("tolerance", 0.01, positive=True),

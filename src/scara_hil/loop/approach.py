@@ -4,10 +4,15 @@ feedforward, from where the arm is to where the trials start (or to a park pose)
 The move is a quintic per joint from the measured state (q, q̇, q̈ = 0) to the goal's (q, q̇, q̈):
 into the trajectory's start it ends at the trajectory's own velocity and acceleration, so the
 hand-over to trial 1 needs no torque step. Its duration is the shortest (from min_duration, in
-steps of 50 ms) whose velocity, acceleration and predicted torque stay within the limits.
+steps of 50 ms) whose velocity, acceleration and predicted torque stay within the limits; for
+the approach, a whole number of trajectory periods (approach.whole_periods), so that whatever
+repeats with the period on the arm's own clock (the disturbance d1) meets trial 1 in the phase
+it has in `simulate`: 1.45 s instead of 2 s left the emulated d1 0.45 periods out of phase and
+joint 2's PD error at 0.0137 rad instead of 0.0090 (configs/rig-geared.yaml).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -111,7 +116,9 @@ def plan_move(experiment: Experiment, name: str, start: np.ndarray, goal: np.nda
     torque_max = spec.torque_share * experiment.torque_limit
     model = ScaraModel(experiment.nominal.theta())
     q = start[0]
-    for duration in np.arange(spec.min_duration, MAX_DURATION + 1e-9, DURATION_STEP):
+    step = experiment.trajectory.period if name == "approach" and spec.whole_periods else DURATION_STEP
+    first = math.ceil(spec.min_duration / step - 1e-9) * step
+    for duration in np.arange(first, MAX_DURATION + 1e-9, step):
         cycles = int(round(duration / period))
         path = quintic(start, goal, cycles * period, np.arange(cycles) * period)
         if np.any(np.abs(path[:, 1]) > v_max * (1 + 1e-9)) or np.any(np.abs(path[:, 2]) > a_max * (1 + 1e-9)):
