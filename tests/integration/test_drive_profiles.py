@@ -203,3 +203,35 @@ def test_the_dbc_decodes_a_tpdo_to_joint_units(rig, geared):
     decoded = again.decode_message(0x186, frame)
     assert decoded["j2_position"] == pytest.approx(-0.4, abs=two.joint_resolution()[0])
     assert decoded["j2_torque"] == pytest.approx(5.0, abs=two.joint_resolution()[1])
+
+
+# -- what a user sees before anything moves --------------------------------------------------
+def test_doctor_reports_each_joints_units_and_the_approach_it_would_make(capsys):
+    from scara_hil.cli import main
+
+    assert main(["doctor", str(GEARED)]) == 0
+    out = capsys.readouterr().out
+    assert "[ok] units of joint 2 (node 6): rated 0.2 N·m × gear 100 = 0.02 N·m per ‰ at the joint" in out
+    assert "polarity -1; joint zero at 150000 increments" in out
+    assert "[ok] torque limits: joint 1 (node 5) 400 N·m, joint 2 (node 6) 200 N·m" in out
+    assert "[ok] approach: approach from [0.3, -0.4] rad to [0.0, 0.0] rad in 2.00 s" in out
+
+
+def test_a_dry_run_plans_the_approach_but_moves_nothing(capsys):
+    from scara_hil.cli import main
+
+    assert main(["run", str(GEARED), "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert "approach from [0.3, -0.4] rad" in out and "operation enabled" in out
+
+
+def test_the_dbc_command_writes_every_cyclic_frame(tmp_path, geared):
+    from cantools.database import load_file
+
+    from scara_hil.cli import main
+
+    assert main(["dbc", str(GEARED), "--out", str(tmp_path / "rig.dbc")]) == 0
+    database = load_file(tmp_path / "rig.dbc")
+    assert sorted(m.frame_id for m in database.messages) == [0x80, 0x185, 0x186, 0x205, 0x206, 0x285, 0x286]
+    rpdo = database.get_message_by_frame_id(0x205)
+    assert rpdo.encode({"j1_target_torque": -5, "j1_controlword": 0x0F}) == b"\xfb\xff\x0f\x00"   # vendor order
