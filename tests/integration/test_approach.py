@@ -15,7 +15,6 @@ from scara_hil.log.reader import read_trial
 from scara_hil.loop.approach import quintic, trajectory_start
 from scara_hil.loop.run import run_trials
 from tests.conftest import ROOT
-from tests.integration.test_drive_profiles import Rig
 
 GEARED = load_experiment(ROOT / "configs" / "rig-geared.yaml")
 
@@ -24,18 +23,6 @@ def geared(start_pose=None, trials=1, **approach):
     emulator = replace(GEARED.bus.emulator, start_pose=None if start_pose is None else np.array(start_pose, float))
     return replace(GEARED, trials=trials, bus=replace(GEARED.bus, emulator=emulator),
                    approach=replace(GEARED.approach, **approach))
-
-
-@pytest.fixture
-def rig():
-    made = []
-
-    def make(experiment, **options):
-        made.append(Rig(experiment, **options))
-        return made[-1]
-    yield make
-    for r in made:
-        r.close()
 
 
 def test_the_quintic_meets_its_six_boundary_conditions_as_scipy_does():

@@ -1,6 +1,5 @@
 """The host and the emulated drives over python-can's virtual bus: start-up, cycles, bad input."""
 import time
-import uuid
 from dataclasses import replace
 
 import can
@@ -11,9 +10,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from firmware_sim import ArmEmulator
 from scara_hil.device import DeviceFault
-from scara_hil.device.can_device import CanDevice
 from scara_hil.drive.cia402 import State
 from scara_hil.loop.run import run_trials
 from scara_hil.analysis.summary import trial_rows
@@ -49,41 +46,6 @@ class LockstepSyncBus(VirtualBus):
             if self.commands == self.commands_per_sync:
                 self.commands, self.syncs = 0, self.syncs + 1
                 super().send(self.sync, timeout)
-
-
-class Rig:
-    """An emulator and a host device on a private virtual channel, plus a third bus to inject on."""
-
-    def __init__(self, experiment, host_bus=None, **emulator_options):
-        channel = f"test-{uuid.uuid4().hex[:8]}"
-        # Generous feedback timeout: these tests check behaviour, not timing, on a shared machine.
-        self.experiment = replace(experiment, bus=replace(experiment.bus, channel=channel, boot_timeout=0.3,
-                                                          feedback_timeout=0.1))
-        self.buses = [can.Bus(interface="virtual", channel=channel) for _ in range(3)]
-        if host_bus is not None:
-            self.buses[1].shutdown()
-            self.buses[1] = host_bus(channel)
-        self.emulator = ArmEmulator(self.experiment, self.buses[0], **emulator_options).start()
-        self.device = CanDevice(self.experiment, self.buses[1])
-        self.injector = self.buses[2]
-
-    def close(self):
-        self.device.close()
-        self.emulator.stop()
-        for bus in self.buses:
-            bus.shutdown()
-
-
-@pytest.fixture
-def rig(paper):
-    made = []
-
-    def make(experiment=paper, **options):
-        made.append(Rig(experiment, **options))
-        return made[-1]
-    yield make
-    for r in made:
-        r.close()
 
 
 def test_start_up_configures_every_drive_by_sdo_and_enables_it(rig):

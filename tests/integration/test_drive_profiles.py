@@ -2,20 +2,15 @@
 (configs/rig-geared.yaml), each bad description refused before anything is enabled, and the
 PDO configuration as it reaches the drive."""
 import math
-import uuid
-from dataclasses import replace
 
-import can
 import numpy as np
 import pytest
 import yaml
 
-from firmware_sim import ArmEmulator
 from scara_hil.can.dbc import cyclic_database
 from scara_hil.can.drive_client import DriveClient
 from scara_hil.config import ConfigError, load_experiment
 from scara_hil.device import DeviceFault
-from scara_hil.device.can_device import CanDevice
 from scara_hil.drive.cia402 import State
 from tests.conftest import ROOT
 
@@ -25,36 +20,6 @@ GEARED = ROOT / "configs" / "rig-geared.yaml"
 @pytest.fixture(scope="module")
 def geared():
     return load_experiment(GEARED)
-
-
-class Rig:
-    """Emulator and host on a private virtual channel."""
-
-    def __init__(self, experiment, **emulator_options):
-        channel = f"test-{uuid.uuid4().hex[:8]}"
-        self.experiment = replace(experiment, bus=replace(experiment.bus, channel=channel, boot_timeout=0.5,
-                                                          feedback_timeout=0.1))
-        self.buses = [can.Bus(interface="virtual", channel=channel) for _ in range(2)]
-        self.emulator = ArmEmulator(self.experiment, self.buses[0], **emulator_options).start()
-        self.device = CanDevice(self.experiment, self.buses[1])
-
-    def close(self):
-        self.device.close()
-        self.emulator.stop()
-        for bus in self.buses:
-            bus.shutdown()
-
-
-@pytest.fixture
-def rig():
-    made = []
-
-    def make(experiment, **options):
-        made.append(Rig(experiment, **options))
-        return made[-1]
-    yield make
-    for r in made:
-        r.close()
 
 
 def test_the_host_reads_each_drives_units_and_sees_the_arm_in_joint_units(rig, geared):
