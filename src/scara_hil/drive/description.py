@@ -101,7 +101,8 @@ def _pdos(od, eds: Path, cyclic: dict, kind: str) -> tuple[PdoSpec, ...]:
         try:
             layout = PdoLayout.from_names(od, entry["objects"])
         except KeyError as exc:
-            raise DescriptionError(f"{key}.objects", f"no object {exc.args[0]} in {eds.name}") from None
+            raise DescriptionError(f"{key}.objects", f"no object {exc.args[0]} in {eds.name} (EDS ParameterName, "
+                                   f"or \"0xINDEX:SUB\")") from None
         except ValueError as exc:
             raise DescriptionError(f"{key}.objects", f"{exc}; split it over two {kind.upper()}s") from None
         specs.append(PdoSpec(number, layout, transmission))

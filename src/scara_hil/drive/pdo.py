@@ -68,13 +68,16 @@ class PdoLayout:
 
 def lookup(od, ref: str) -> ODVariable:
     """An object by its EDS name, or as "0xINDEX" / "0xINDEX:SUB" (KeyError if the EDS lacks it)."""
-    if not (isinstance(ref, str) and ref.lower().startswith("0x")):
-        obj = od[ref]
-    else:
-        index, _, sub = ref.partition(":")
-        obj = od[int(index, 16)]
-        if not isinstance(obj, ODVariable):
-            obj = obj[int(sub, 0) if sub else 0]
+    try:
+        if not (isinstance(ref, str) and ref.lower().startswith("0x")):
+            obj = od[ref]
+        else:
+            index, _, sub = ref.partition(":")
+            obj = od[int(index, 16)]
+            if not isinstance(obj, ODVariable):
+                obj = obj[int(sub, 0) if sub else 0]
+    except (KeyError, ValueError):
+        raise KeyError(repr(ref)) from None
     if not isinstance(obj, ODVariable):
         raise KeyError(f"{ref!r} (a record or array: give the sub-index)")
     return obj
