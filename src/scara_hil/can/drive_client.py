@@ -76,7 +76,10 @@ class DriveClient:
         self.write(0x1006, 0, int(round(sample_period * 1e6)))
         self.write(0x1017, 0, heartbeat_ms)
         for entry in self.profile.sdo:
-            self.write(entry.index, entry.subindex, entry.value)
+            try:
+                self.write(entry.index, entry.subindex, entry.value)
+            except DriveError as exc:
+                raise DriveError(f"{exc}; it is in the profile's sdo: list: correct or remove that entry") from None
         self._map(self.node.rpdo, "rpdo", self.description.rpdos)
         self._map(self.node.tpdo, "tpdo", self.description.tpdos)
         return self.scaling
