@@ -16,9 +16,9 @@ $(STAMP): pyproject.toml
 
 .PHONY: demo test bench clean
 demo: $(STAMP)
-	$(BIN)/scara-hil run configs/paper.yaml --out logs/run/learning
-	$(BIN)/scara-hil replay logs/run/learning --report logs/run/learning/replay --no-progress
-	$(BIN)/scara-hil experiment configs/paper.yaml --out logs/paper
+	$(BIN)/scara-hil run configs/paper.yaml --out logs/run/learning --overwrite
+	$(BIN)/scara-hil replay logs/run/learning --report logs/run/learning/replay --overwrite --no-progress
+	$(BIN)/scara-hil experiment configs/paper.yaml --out logs/paper --overwrite
 
 # The vcan stage (tests/vcan/ on kernel SocketCAN, natively or in a micro-VM) runs where the
 # machine allows it; VCAN_STAGE=required (CI) makes "cannot run here" a failure.

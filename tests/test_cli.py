@@ -1,7 +1,12 @@
 """The command line: what a user runs, and what it leaves on disk."""
 import json
 
+import pytest
+import yaml
+
 from scara_hil.cli import main
+from scara_hil.config import ConfigError, load_experiment
+from tests.conftest import PAPER, ROOT
 
 
 def test_simulate_writes_summary_and_plots(paper, tmp_path, capsys):
@@ -55,3 +60,108 @@ def test_rig_example_configuration_is_valid():
     from scara_hil.config import load_experiment
     exp = load_experiment("configs/rig-socketcan.yaml")
     assert (exp.bus.interface, exp.bus.channel, exp.bus.nodes) == ("socketcan", "can0", (1, 2))
+
+
+# -- what a user gets for a mistake --------------------------------------------------------------
+def write(tmp_path, text, name="c.yaml"):
+    path = tmp_path / name
+    path.write_text(f"extends: {PAPER}\n" + text)
+    return path
+
+
+@pytest.mark.parametrize("text, message", [
+    ("controller: {betta: 0.6}\n", "controller.betta: unknown key (did you mean beta?)"),
+    ("controller: {boundry_layer: auto}\n", "controller.boundry_layer: unknown key (did you mean boundary_layer?)"),
+    ("disturbance: {periodic: {cos: [[1.0], [0.2, 0.0]]}}\n",
+     "disturbance.periodic.cos: must be two rows of numbers of the same length"),
+])
+def test_a_mistake_in_a_configuration_is_named_with_its_fix(tmp_path, capsys, text, message):
+    assert main(["simulate", str(write(tmp_path, text)), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_misspelt_required_key_is_reported_as_the_misspelling(tmp_path):
+    data = yaml.safe_load(PAPER.read_text())
+    data["controller"]["betta"] = data["controller"].pop("beta")
+    data["bus"]["defaults"]["drive"] = str(PAPER.parent.parent / "drivers" / "scara_joint_drive.yaml")
+    path = tmp_path / "c.yaml"
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError, match=r"controller\.betta: unknown key \(did you mean beta\?\)"):
+        load_experiment(path)
+
+
+def test_an_output_folder_that_cannot_be_written_is_not_a_bus_error(capsys):
+    assert main(["simulate", "configs/paper.yaml", "--trials", "1", "--out", "/proc/scara-hil", "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "cannot write in /proc/scara-hil" in err and "bus" not in err
+
+
+def test_a_folder_that_holds_a_run_is_never_overwritten_unless_asked(tmp_path, capsys):
+    out = tmp_path / "run"
+    args = ["run", "configs/paper.yaml", "--rig", "direct", "--out", str(out), "--no-progress"]
+    assert main([*args, "--trials", "2"]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    assert main([*args, "--trials", "1"]) == 2
+    assert "already holds a run" in capsys.readouterr().err
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before     # nothing lost
+    assert main([*args, "--trials", "1", "--overwrite"]) == 0
+    assert not (out / "trial_0002.mcap").exists() and len(json.loads((out / "summary.json").read_text())["trials"]) == 1
+
+
+@pytest.mark.parametrize("command", [["simulate", "configs/paper.yaml", "--trials", "1"],
+                                     ["experiment", "configs/paper.yaml", "--trials", "1"]])
+def test_every_writing_command_refuses_a_held_folder(tmp_path, capsys, command):
+    out = tmp_path / "held"
+    out.mkdir()
+    (out / "summary.json").write_text("{}")
+    assert main([*command, "--out", str(out), "--no-progress"]) == 2
+    assert "already holds a run" in capsys.readouterr().err and (out / "summary.json").read_text() == "{}"
+
+
+def test_a_replay_report_refuses_a_held_folder(tmp_path, capsys):
+    run = tmp_path / "run"
+    assert main(["run", "configs/paper.yaml", "--rig", "direct", "--trials", "1", "--out", str(run), "--no-progress"]) == 0
+    report = tmp_path / "report"
+    report.mkdir()
+    (report / "summary.json").write_text("{}")
+    assert main(["replay", str(run), "--report", str(report), "--no-progress"]) == 2
+    assert (report / "summary.json").read_text() == "{}"
+
+
+def test_the_default_folder_when_taken_is_written_beside(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    for _ in range(2):
+        assert main(["simulate", str(ROOT / "configs" / "paper.yaml"), "--trials", "1", "--no-progress"]) == 0
+    assert (tmp_path / "logs/simulate/learning/summary.json").exists()
+    assert (tmp_path / "logs/simulate/learning-2/summary.json").exists()
+
+
+def test_each_subcommand_help_says_what_it_does(capsys):
+    for command in ("simulate", "run", "replay", "doctor", "dbc", "bench", "experiment"):
+        with pytest.raises(SystemExit):
+            main([command, "-h"])
+        page = capsys.readouterr().out
+        description = page.split("\n\n")[1]
+        assert not description.startswith(("positional", "options")), command
+        assert "  config " not in page or "a configuration file" in page
+
+
+def test_replay_says_how_much_the_error_fell_in_two_digits():
+    from scara_hil.analysis.replay import _change
+
+    assert _change(0.048, 0.035) == "fell 1.4×" and _change(0.186, 6.87e-5) == "fell 2707×"
+    assert _change(0.035, 0.048) == "rose 1.4×"
+
+
+def test_simulate_wall_time_leaves_out_the_kernels_compilation(monkeypatch, tmp_path):
+    """The timed call is not the first: the first one (one trial) compiles or loads the kernels."""
+    from scara_hil.app import simulate as app
+
+    calls = []
+    real = app.simulate
+    monkeypatch.setattr(app, "simulate", lambda exp, trials=None, **kw: calls.append(trials) or real(exp, trials, **kw))
+    monkeypatch.setattr(app.time, "perf_counter", lambda: calls.append("clock") or 0.0)
+    app.run_one(load_experiment(PAPER), tmp_path, progress=False)
+    assert calls[:3] == [1, "clock", None]

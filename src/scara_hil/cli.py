@@ -9,17 +9,27 @@ from pathlib import Path
 import can
 
 from .device import DeviceFault
+from .app.output import output_folder
 from .config import ConfigError
 from .config import CONTROLLERS
 from .log import LogError
+
+
+CONFIG_HELP = "a configuration file (YAML), e.g. configs/paper.yaml"
+NO_PROGRESS_HELP = "no progress bar (for logs and CI)"
+
+
+def _command(commands, name: str, help: str) -> argparse.ArgumentParser:
+    """A subcommand whose help page opens with what it does (its line in `scara-hil -h`)."""
+    return commands.add_parser(name, help=help, description=help)
 
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="scara-hil", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True)
 
-    sim = commands.add_parser("simulate", help="one controller in direct simulation (no bus)")
-    sim.add_argument("config", type=Path)
+    sim = _command(commands, "simulate", "one controller in direct simulation (no bus)")
+    sim.add_argument("config", type=Path, help=CONFIG_HELP)
     sim.add_argument("--controller", choices=CONTROLLERS, help="default: the configuration's")
     sim.add_argument("--trials", type=int, help="default: the configuration's")
     sim.add_argument("--lambda", dest="lam", type=float, help="λ ≥ 0 (α = e^(−λδ) ≥ 0.95)")
@@ -27,17 +37,18 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--rig-model", choices=("can", "direct"),
                      help="the rig between controller and plant: can (the drives' command delay and wire "
                           "quantization) or direct; default: the configuration's (its bus: can)")
-    sim.add_argument("--out", type=Path, help="default: logs/simulate/CONTROLLER")
+    sim.add_argument("--out", type=Path, help="default: logs/simulate/CONTROLLER (or -2, -3, … when taken)")
+    sim.add_argument("--overwrite", action="store_true", help="replace a run already in --out")
     sim.add_argument("--plot-trial", type=int, action="append", default=[], metavar="K",
                      help="also plot the error over trial K (repeatable); first and last always")
-    sim.add_argument("--no-progress", action="store_true")
+    sim.add_argument("--no-progress", action="store_true", help=NO_PROGRESS_HELP)
 
-    run = commands.add_parser("run", help="the learning experiment through the device (CAN drives), "
+    run = _command(commands, "run", "the learning experiment through the device (CAN drives), "
                                           "paced by the wall clock")
-    run.add_argument("config", type=Path)
+    run.add_argument("config", type=Path, help=CONFIG_HELP)
     run.add_argument("--controller", choices=CONTROLLERS, help="default: the configuration's")
     run.add_argument("--trials", type=int, help="default: the configuration's")
-    run.add_argument("--lambda", dest="lam", type=float)
+    run.add_argument("--lambda", dest="lam", type=float, help="λ ≥ 0 (α = e^(−λδ) ≥ 0.95)")
     run.add_argument("--rig", choices=("can", "direct"), default="can",
                      help="can: the drives on the configuration's bus (virtual: emulated in-process); "
                           "direct: the plant stepped in this process")
@@ -45,6 +56,7 @@ def _parser() -> argparse.ArgumentParser:
                      "(with the emulator's sync clock: as fast as the bus allows)")
     run.add_argument("--out", type=Path, help="the run's folder (trial_NNNN.mcap, summary.json); "
                                                "default: logs/RUN_ID, RUN_ID = UTC time and controller")
+    run.add_argument("--overwrite", action="store_true", help="replace a run already in --out (refused otherwise)")
     run.add_argument("--no-log", action="store_true", help="no MCAP trial logs (summary.json only)")
     run.add_argument("--park", action="store_true", help="after the last trial, move the arm to rest at "
                                                          "approach.park (logged as park.mcap)")
@@ -52,13 +64,14 @@ def _parser() -> argparse.ArgumentParser:
                                                            "torque, and back to disabled; no trials")
     run.add_argument("--override-doctor", action="store_true", help="arm a rig even when `scara-hil doctor` "
                                                                     "fails (said in the output and summary.json)")
-    run.add_argument("--no-progress", action="store_true")
+    run.add_argument("--no-progress", action="store_true", help=NO_PROGRESS_HELP)
 
-    rep = commands.add_parser("replay", help="a run's figures from its trial logs; export them; "
+    rep = _command(commands, "replay", "a run's figures from its trial logs; export them; "
                                              "send its CAN frames again")
     rep.add_argument("path", type=Path, nargs="?", help="a trial file (.mcap, or the .part a crash left) "
                                                         "or a run folder")
     rep.add_argument("--report", type=Path, metavar="DIR", help="write summary.json and the plots to DIR")
+    rep.add_argument("--overwrite", action="store_true", help="replace a report already in --report DIR")
     rep.add_argument("--compare", type=Path, nargs=2, metavar=("RUN_A", "RUN_B"), help="two runs side by side")
     rep.add_argument("--csv", type=Path, metavar="DIR", help="one CSV per channel in DIR")
     rep.add_argument("--candump", type=Path, metavar="FILE", help="the CAN frames in candump -L format")
@@ -68,31 +81,33 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--speed", type=float, default=1.0, help="--can-out time scale (2 = twice as fast)")
     rep.add_argument("--direction", choices=("all", "rx", "tx"), default="all",
                      help="--can-out: all frames, those the host received (rx) or sent (tx)")
-    rep.add_argument("--no-progress", action="store_true")
+    rep.add_argument("--no-progress", action="store_true", help=NO_PROGRESS_HELP)
 
-    doc = commands.add_parser("doctor", help="is the rig ready to arm? interface, drives, heartbeats, limits, "
+    doc = _command(commands, "doctor", "is the rig ready to arm? interface, drives, heartbeats, limits, "
                                              "real-time set-up, each explained")
-    doc.add_argument("config", type=Path)
+    doc.add_argument("config", type=Path, help=CONFIG_HELP)
 
-    dbc = commands.add_parser("dbc", help="the rig's cyclic frames (SYNC, RPDOs, TPDOs) as a DBC file for "
+    dbc = _command(commands, "dbc", "the rig's cyclic frames (SYNC, RPDOs, TPDOs) as a DBC file for "
                                           "CAN tools")
-    dbc.add_argument("config", type=Path)
+    dbc.add_argument("config", type=Path, help=CONFIG_HELP)
     dbc.add_argument("--out", type=Path, help="default: print it")
     dbc.add_argument("--units-from-drives", action="store_true", help="start the drives (as doctor does) and "
                      "scale the signals to joint units from what they report; default: wire units")
 
-    bench = commands.add_parser("bench", help="the loop's timing, the highest sustained rate, and the "
+    bench = _command(commands, "bench", "the loop's timing, the highest sustained rate, and the "
                                               "controller and CAN path costs")
-    bench.add_argument("config", type=Path, nargs="?", default=Path("configs/paper.yaml"))
+    bench.add_argument("config", type=Path, nargs="?", default=Path("configs/paper.yaml"),
+                       help=CONFIG_HELP + "; default: configs/paper.yaml")
     bench.add_argument("--seconds", type=int, default=5, help="length of the paced 400 Hz run")
     bench.add_argument("--json", action="store_true", help="one JSON object instead of the table")
 
-    exp = commands.add_parser("experiment", help="every run of the configuration's `runs`, "
+    exp = _command(commands, "experiment", "every run of the configuration's `runs`, "
                                                  "the paper's figures 4–7 and a report")
-    exp.add_argument("config", type=Path)
+    exp.add_argument("config", type=Path, help=CONFIG_HELP)
     exp.add_argument("--trials", type=int, help="default: the configuration's")
-    exp.add_argument("--out", type=Path, default=Path("logs/paper"))
-    exp.add_argument("--no-progress", action="store_true")
+    exp.add_argument("--out", type=Path, help="default: logs/paper (or -2, -3, … when taken)")
+    exp.add_argument("--overwrite", action="store_true", help="replace an experiment already in --out")
+    exp.add_argument("--no-progress", action="store_true", help=NO_PROGRESS_HELP)
     return parser
 
 
@@ -114,10 +129,10 @@ def cmd_simulate(args) -> int:
 
     experiment = _load(args).with_controller(args.controller, args.lam, args.boundary_layer)
     spec = experiment.controller
-    out = args.out or Path("logs/simulate") / spec.kind
     bad = [k for k in args.plot_trial if not 1 <= k <= experiment.trials]
     if bad:
         raise ConfigError(str(args.config), "trials", f"--plot-trial {bad[0]} is outside 1..{experiment.trials}")
+    out = output_folder(args.out, Path("logs/simulate") / spec.kind, args.overwrite)
     summary, _ = run_one(experiment, out, progress=not args.no_progress, plot_trials=tuple(args.plot_trial),
                          rig=args.rig_model)
     last = summary["trials"][-1]
@@ -133,9 +148,10 @@ def cmd_experiment(args) -> int:
     from .app.simulate import run_experiment
 
     experiment = _load(args)
-    run_experiment(experiment, args.out, progress=not args.no_progress)
-    print((args.out / "report.md").read_text())
-    print(f"wrote {args.out}/")
+    out = output_folder(args.out, Path("logs/paper"), args.overwrite)
+    run_experiment(experiment, out, progress=not args.no_progress)
+    print((out / "report.md").read_text())
+    print(f"wrote {out}/")
     return 0
 
 
@@ -143,6 +159,9 @@ def cmd_run(args) -> int:
     from .app.run import run_and_report
 
     experiment = _load(args).with_controller(args.controller, args.lam)
+    out = None if args.dry_run else output_folder(
+        args.out, Path("logs") / f"{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}-{experiment.controller.kind}",
+        args.overwrite)
     doctor = None
     if args.rig == "can" and experiment.bus.interface != "virtual":
         from .app.doctor import diagnose
@@ -163,7 +182,6 @@ def cmd_run(args) -> int:
         print("dry run: start-up, units, the approach (planned, not made), Operation Enabled at zero torque "
               "for 1 s, disabled:\n  " + "\n  ".join(changes))
         return 0
-    out = args.out or Path("logs") / f"{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}-{experiment.controller.kind}"
     summary = run_and_report(experiment, out, rig=args.rig, pace=not args.no_pacing,
                              progress=not args.no_progress, log=not args.no_log, doctor=doctor, park=args.park)
     trials = summary["trials"]
@@ -190,11 +208,14 @@ def cmd_replay(args) -> int:
         a, b = (R.replay(p, progress=progress) for p in args.compare)
         for note in a.notes + b.notes:
             print(f"note: {note}", file=sys.stderr)
-        print("\n".join(R.compare(a, b, tuple(p.name for p in args.compare), args.report)))
+        report = output_folder(args.report, args.report, args.overwrite) if args.report else None
+        print("\n".join(R.compare(a, b, tuple(p.name for p in args.compare), report)))
         return 0
     if args.path is None:
         print("scara-hil replay: give a trial file or run folder, or --compare RUN_A RUN_B", file=sys.stderr)
         return 2
+    if args.report:
+        output_folder(args.report, args.report, args.overwrite)
     result = R.replay(args.path, progress=progress)
     for note in result.notes:
         print(f"note: {note}", file=sys.stderr)
@@ -298,7 +319,13 @@ def main(argv: list[str] | None = None) -> int:
     except DeviceFault as exc:
         print(f"scara-hil: drives not ready: {exc}", file=sys.stderr)
         return 3
-    except (OSError, can.CanError) as exc:
+    except OSError as exc:
+        if exc.filename is not None:         # a file or folder, not the bus
+            print(f"scara-hil: cannot write {exc.filename}: {exc.strerror}", file=sys.stderr)
+            return 2
+        print(f"scara-hil: bus error: {exc}", file=sys.stderr)
+        return 3
+    except can.CanError as exc:
         print(f"scara-hil: bus error: {exc}", file=sys.stderr)
         return 3
     except KeyboardInterrupt:

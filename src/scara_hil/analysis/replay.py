@@ -177,9 +177,16 @@ def table(summary: dict, limit: int = 12) -> list[str]:
     complete = summary["trials"]
     if len(complete) >= 2:
         r0, r1 = np.array(complete[0]["rms_error_rad"]), np.array(complete[-1]["rms_error_rad"])
-        lines.append(f"convergence: RMS error fell {r0[0] / r1[0]:.0f}× (joint 1) and {r0[1] / r1[1]:.0f}× "
+        lines.append(f"convergence: RMS error {_change(r0[0], r1[0])} (joint 1) and {_change(r0[1], r1[1])} "
                      f"(joint 2) from trial {complete[0]['index']} to trial {complete[-1]['index']}")
     return lines
+
+
+def _change(before: float, after: float) -> str:
+    """'fell 1.4×', 'fell 2709×', 'rose 2.0×': two significant digits below 10, whole numbers above."""
+    ratio = before / after if after else float("inf")
+    word, factor = ("fell", ratio) if ratio >= 1 else ("rose", 1 / ratio)
+    return f"{word} {factor:.2g}×" if factor < 10 else f"{word} {factor:.0f}×"
 
 
 def _arrays(log: TrialLog) -> TrialArrays:

@@ -21,6 +21,7 @@ def run_one(experiment: Experiment, out: Path, *, progress: bool, label: str | N
     rig: the rig modelled between controller and plant (default: the configuration's).
     """
     spec = experiment.controller
+    simulate(experiment, 1, rig=rig)         # compiles (or loads) the kernels: not the run's wall time
     started = time.perf_counter()
     result = simulate(experiment, progress=progress, rig=rig)
     elapsed = time.perf_counter() - started

@@ -149,8 +149,7 @@ def _read_trajectory(section: Section, base: Path) -> Trajectory:
                 section.array("phase", (2,), (0.0, 0.0)),
                 section.number("frequency", None, positive=True) if section.has("frequency") else None)
         elif kind == "fourier":
-            cos = np.array(section.raw("cos"), dtype=float, ndmin=2)
-            harmonics = cos.shape[1] if cos.ndim == 2 else 0
+            harmonics = _harmonics(section, "cos", ...)
             traj = Trajectory.fourier(
                 period, section.array("offset", (2,), (0.0, 0.0)), section.array("cos", (2, harmonics)),
                 section.array("sin", (2, harmonics)),
@@ -180,10 +179,20 @@ def _read_samples(section: Section, base: Path, period: float) -> Trajectory:
     return Trajectory.from_samples(period, t, q, qd)
 
 
+def _harmonics(section: Section, name: str, default) -> int:
+    """H of a (2, H) Fourier coefficient table; a ragged or non-numeric one is refused by name."""
+    value = section.raw(name, default)
+    try:
+        table = np.array(value, dtype=float, ndmin=2)
+    except (TypeError, ValueError):
+        raise section.error(name, f"must be two rows of numbers of the same length (joint 1, joint 2: one per "
+                                  f"harmonic), got {value!r}") from None
+    return table.shape[1] if table.ndim == 2 else 0
+
+
 def _read_disturbance(section: Section) -> Disturbance:
     periodic = section.section("periodic", default={})
-    cos = np.array(periodic.raw("cos", [[0.0], [0.0]]), dtype=float, ndmin=2)
-    harmonics = cos.shape[1] if cos.ndim == 2 else 0
+    harmonics = _harmonics(periodic, "cos", [[0.0], [0.0]])
     disturbance = Disturbance(periodic.array("cos", (2, harmonics)),
                               periodic.array("sin", (2, harmonics), np.zeros((2, harmonics))),
                               section.number("bound", 0.0, nonnegative=True),

@@ -6,6 +6,7 @@ key path, so a user sees `configs/paper.yaml: controller.L: not positive definit
 """
 from __future__ import annotations
 
+import difflib
 import math
 from pathlib import Path
 
@@ -98,6 +99,7 @@ class Section:
     def __init__(self, data: dict, source: str, prefix: str):
         self._data, self.source, self.prefix = data, source, prefix
         self._used: set[str] = set()
+        self._asked: set[str] = set()          # every key a reader asked for: the known ones
 
     def key(self, name: str) -> str:
         return f"{self.prefix}.{name}" if self.prefix else name
@@ -109,8 +111,12 @@ class Section:
         return name in self._data
 
     def raw(self, name: str, default=...):
+        self._asked.add(name)
         if name not in self._data:
             if default is ...:
+                misspelt = self._closest(name)
+                if misspelt:        # `betta:` is the problem the user must see, not `beta: missing`
+                    raise self.error(misspelt, f"unknown key (did you mean {name}?)")
                 raise self.error(name, "missing (required)")
             return default
         self._used.add(name)
@@ -201,8 +207,17 @@ class Section:
             raise self.error(name, f"must be positive definite (smallest eigenvalue {smallest:g})")
         return arr
 
+    def _closest(self, name: str) -> str | None:
+        """The unread key of this mapping that looks most like `name`, if any does."""
+        unread = [k for k in self._data if k not in self._used and isinstance(k, str)]
+        match = difflib.get_close_matches(name, unread, n=1, cutoff=0.75)
+        return match[0] if match else None
+
     def finish(self) -> None:
         """Refuse keys nobody read: a misspelt key must not be silently ignored."""
-        unknown = sorted(set(self._data) - self._used)
+        unknown = sorted(set(self._data) - self._used, key=str)
         if unknown:
-            raise self.error(unknown[0], "unknown key (misspelt?)")
+            known = sorted(self._asked)
+            match = difflib.get_close_matches(str(unknown[0]), known, n=1, cutoff=0.6)
+            hint = f"did you mean {match[0]}?" if match else (f"known here: {', '.join(known)}" if known else "misspelt?")
+            raise self.error(unknown[0], f"unknown key ({hint})")
