@@ -26,7 +26,13 @@ def _command(commands, name: str, help: str) -> argparse.ArgumentParser:
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="scara-hil", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"scara-hil {_version()}")
     commands = parser.add_subparsers(dest="command", required=True)
+
+    init = _command(commands, "init", "editable copies of the bundled configurations and drive files in DIR "
+                                      "(DIR/configs, DIR/drivers)")
+    init.add_argument("dir", type=Path, help="where to write them (created)")
+    init.add_argument("--overwrite", action="store_true", help="replace files of the same name")
 
     sim = _command(commands, "simulate", "one controller in direct simulation (no bus)")
     sim.add_argument("config", type=Path, help=CONFIG_HELP)
@@ -96,8 +102,8 @@ def _parser() -> argparse.ArgumentParser:
 
     bench = _command(commands, "bench", "the loop's timing, the highest sustained rate, and the "
                                               "controller and CAN path costs")
-    bench.add_argument("config", type=Path, nargs="?", default=Path("configs/paper.yaml"),
-                       help=CONFIG_HELP + "; default: configs/paper.yaml")
+    bench.add_argument("config", type=Path, nargs="?", default=Path("paper"),
+                       help=CONFIG_HELP + "; default: the bundled paper")
     bench.add_argument("--seconds", type=int, default=5, help="length of the paced 400 Hz run")
     bench.add_argument("--json", action="store_true", help="one JSON object instead of the table")
 
@@ -264,6 +270,30 @@ def cmd_doctor(args) -> int:
     return 4 if failed else 0
 
 
+def _version() -> str:
+    from importlib import metadata
+
+    try:
+        return metadata.version("scara-hil")
+    except metadata.PackageNotFoundError:
+        return "unknown (not installed)"
+
+
+def cmd_init(args) -> int:
+    from .config.bundled import CONFIGS, DRIVERS, copy_bundled
+
+    clashes = [args.dir / source.name / p.name for source in (CONFIGS, DRIVERS) for p in source.iterdir()
+               if (args.dir / source.name / p.name).exists()]
+    if clashes and not args.overwrite:
+        print(f"scara-hil init: {clashes[0]} exists (and {len(clashes) - 1} more); --overwrite to replace them",
+              file=sys.stderr)
+        return 2
+    written = copy_bundled(args.dir)
+    print(f"wrote {len(written)} files into {args.dir}/configs and {args.dir}/drivers; try:\n"
+          f"  scara-hil simulate {args.dir / 'configs' / 'paper.yaml'}")
+    return 0
+
+
 def cmd_dbc(args) -> int:
     from .app.doctor import drive_scalings
     from .can.dbc import cyclic_database
@@ -308,7 +338,7 @@ def cmd_bench(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        return {"simulate": cmd_simulate, "experiment": cmd_experiment, "run": cmd_run, "replay": cmd_replay,
+        return {"init": cmd_init, "simulate": cmd_simulate, "experiment": cmd_experiment, "run": cmd_run, "replay": cmd_replay,
                 "doctor": cmd_doctor, "dbc": cmd_dbc, "bench": cmd_bench}[args.command](args)
     except ConfigError as exc:
         print(f"scara-hil: configuration refused: {exc}", file=sys.stderr)

@@ -204,5 +204,5 @@ def test_replay_report_writes_the_summary_and_plots(paced_run, tmp_path):
 def test_an_unwritable_run_folder_is_refused_before_the_drives_move(tmp_path):
     (tmp_path / "taken").write_text("a file where the run folder should go")
     result = cli("run", PAPER, "--trials", "1", "--no-progress", "--out", tmp_path / "taken")
-    assert result.returncode == 2 and "cannot write the run's logs" in result.stderr, result.stderr
+    assert result.returncode == 2 and "cannot write in" in result.stderr, result.stderr
     assert "Traceback" not in result.stderr

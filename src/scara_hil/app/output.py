@@ -2,6 +2,7 @@
 to a second command pointed at the same folder."""
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 from ..log import LogError
@@ -28,6 +29,7 @@ def output_folder(chosen: Path | None, default: Path, overwrite: bool) -> Path:
     if held and not overwrite:
         shown = ", ".join(held[:3]) + (f" and {len(held) - 3} more" if len(held) > 3 else "")
         raise LogError(f"{folder} already holds a run ({shown}); give another --out, or --overwrite to replace it")
+    missing = next((p for p in reversed([folder, *folder.parents]) if not p.exists()), None)
     try:
         folder.mkdir(parents=True, exist_ok=True)
         probe = folder / ".write-probe"
@@ -35,4 +37,7 @@ def output_folder(chosen: Path | None, default: Path, overwrite: bool) -> Path:
         probe.unlink()
     except OSError as exc:
         raise LogError(f"cannot write in {folder}: {exc.strerror or exc}") from None
+    finally:
+        if missing is not None and missing.is_dir():     # made only to probe: a refused run leaves nothing
+            shutil.rmtree(missing)
     return folder

@@ -16,6 +16,7 @@ import numpy as np
 from ..drive.description import DescriptionError, DriveDescription
 from ..drive.pdo import lookup
 from ..drive.profile import DriveProfile, SdoWrite, UnitOverrides
+from .bundled import bundled_drive
 from .faults import FaultSpec, parse_faults
 from .reader import ConfigError, Section, _merged
 
@@ -115,6 +116,8 @@ def _path(s: Section, name: str, base: Path, default: str | None) -> Path | None
     if value is None:
         return None
     path = (base / value).resolve()
+    if not path.exists():           # a configuration copied out of configs/: the package's file of that name
+        path = bundled_drive(path) or path
     if not path.exists():
         raise s.error(name, f"no such file: {path}")
     return path

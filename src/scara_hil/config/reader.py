@@ -23,9 +23,15 @@ class ConfigError(ValueError):
 
 
 def load_yaml(path: str | Path, _depth: int = 0) -> "Section":
-    """A configuration file; `extends: OTHER.yaml` takes OTHER (relative to this file) as the
-    base and overrides it key by key."""
+    """A configuration file, or a bundled one by name ("paper"); `extends: OTHER.yaml` takes
+    OTHER (relative to this file) as the base and overrides it key by key."""
     path = Path(path)
+    if not path.exists() and _depth == 0:
+        from .bundled import bundled_config, bundled_names
+        path = bundled_config(str(path)) or path
+        if not path.exists():
+            raise ConfigError(str(path), "", f"cannot read: no such file (bundled configurations, by name: "
+                                             f"{', '.join(bundled_names())})")
     try:
         text = path.read_text()
     except OSError as exc:

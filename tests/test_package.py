@@ -1,0 +1,60 @@
+"""What `pip install` gives a user outside the clone: the wheel's own files, run from an empty
+folder (its contents on sys.path, not the source tree)."""
+import json
+import subprocess
+import sys
+import zipfile
+
+import pytest
+
+from tests.conftest import ROOT
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory):
+    out = tmp_path_factory.mktemp("wheel")
+    subprocess.run([sys.executable, "-m", "pip", "wheel", str(ROOT), "--no-deps", "-q", "-w", str(out)],
+                   check=True, capture_output=True)
+    (path,) = out.glob("scara_hil-*.whl")
+    return path
+
+
+def test_the_wheel_carries_the_configurations_drive_files_license_and_type_marker(wheel):
+    names = set(zipfile.ZipFile(wheel).namelist())
+    for name in ("paper.yaml", "rig-geared.yaml", "rig-socketcan.yaml", "ci-vcan.yaml"):
+        assert f"scara_hil/configs/{name}" in names
+    for name in ("scara_joint_drive.yaml", "scara_joint_drive.eds", "geared_servo_drive.yaml", "geared_servo_drive.eds"):
+        assert f"scara_hil/drivers/{name}" in names
+    assert "scara_hil/py.typed" in names and any(n.endswith("licenses/LICENSE") for n in names)
+    assert any(n.startswith("firmware_sim/") for n in names)
+
+
+def test_from_an_empty_folder_a_bundled_configuration_runs_by_name_and_init_copies_it(wheel, tmp_path):
+    site = tmp_path / "site"
+    zipfile.ZipFile(wheel).extractall(site)
+    work = tmp_path / "empty"
+    work.mkdir()
+
+    def cli(*args):
+        return subprocess.run([sys.executable, "-c", "import sys; from scara_hil.cli import main; sys.exit(main())",
+                               *args], cwd=work, env={"PYTHONPATH": str(site), "PATH": "/usr/bin:/bin"},
+                              capture_output=True, text=True, timeout=600)
+    version = cli("--version")
+    assert version.returncode == 0 and version.stdout.startswith("scara-hil ")
+    sim = cli("simulate", "paper", "--trials", "2", "--out", "sim", "--no-progress")
+    assert sim.returncode == 0, sim.stderr
+    assert json.loads((work / "sim" / "summary.json").read_text())["config"].startswith(str(site))
+    assert cli("init", "mine").returncode == 0
+    copied = cli("simulate", "mine/configs/rig-geared.yaml", "--trials", "1", "--out", "sim2", "--no-progress")
+    assert copied.returncode == 0, copied.stderr
+    assert (work / "mine" / "drivers" / "geared_servo_drive.eds").exists()
+    again = cli("init", "mine")
+    assert again.returncode == 2 and "--overwrite" in again.stderr
+
+
+def test_a_configuration_copied_anywhere_finds_its_drive_files(tmp_path):
+    from scara_hil.config import load_experiment
+
+    copy = tmp_path / "paper.yaml"
+    copy.write_text((ROOT / "configs" / "paper.yaml").read_text())
+    assert load_experiment(copy).bus.drives[0].description.path.name == "scara_joint_drive.yaml"
