@@ -138,11 +138,15 @@ def cmd_simulate(args) -> int:
     bad = [k for k in args.plot_trial if not 1 <= k <= experiment.trials]
     if bad:
         raise ConfigError(str(args.config), "trials", f"--plot-trial {bad[0]} is outside 1..{experiment.trials}")
-    out = output_folder(args.out, Path("logs/simulate") / spec.kind, args.overwrite)
-    summary, _ = run_one(experiment, out, progress=not args.no_progress, plot_trials=tuple(args.plot_trial),
-                         rig=args.rig_model)
+    out = output_folder(args.out, Path("logs/simulate") / spec.name.rpartition(":")[2], args.overwrite)
+    if spec.custom is not None:
+        from .app.simulate import run_custom
+        summary = run_custom(experiment, out, progress=not args.no_progress)
+    else:
+        summary, _ = run_one(experiment, out, progress=not args.no_progress, plot_trials=tuple(args.plot_trial),
+                             rig=args.rig_model)
     last = summary["trials"][-1]
-    print(f"{spec.kind}, λ = {spec.lam:g}, {summary['rig_model']} rig model: {len(summary['trials'])} trials in "
+    print(f"{spec.name}, λ = {spec.lam:g}, {summary['rig_model']} rig model: {len(summary['trials'])} trials in "
           f"{summary['wall_time_s']:.3f} s ({summary['robot_time_s'] / summary['wall_time_s']:.0f}× real time); "
           f"last trial RMS error {last['rms_error_rad'][0]:.3g}, {last['rms_error_rad'][1]:.3g} rad, torque above "
           f"{experiment.hf_cutoff_hz:g} Hz {last['torque_hf_rms_nm'][0]:.3g}, {last['torque_hf_rms_nm'][1]:.3g} N·m "
@@ -193,9 +197,9 @@ def cmd_run(args) -> int:
     trials = summary["trials"]
     if trials:
         last, ref = trials[-1], summary["simulation_reference"]
+        predicted = f"{ref['rms_error_rad'][0]:.3g}, {ref['rms_error_rad'][1]:.3g}" if ref else "none for this controller"
         print(f"{summary['controller']} over {summary['rig']}: {len(trials)} trials; last trial RMS error "
-              f"{last['rms_error_rad'][0]:.3g}, {last['rms_error_rad'][1]:.3g} rad (simulation: "
-              f"{ref['rms_error_rad'][0]:.3g}, {ref['rms_error_rad'][1]:.3g}); frames sent "
+              f"{last['rms_error_rad'][0]:.3g}, {last['rms_error_rad'][1]:.3g} rad (simulation: {predicted}); frames sent "
               f"{sum(t['frames_sent'] for t in trials)}, received {sum(t['frames_received'] for t in trials)}, "
               f"stale cycles {sum(t['stale_cycles'] for t in trials)} -> {out}/summary.json")
     if summary["stopped_by"]:

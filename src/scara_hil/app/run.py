@@ -58,7 +58,7 @@ def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace:
     elapsed = time.perf_counter() - started
     lines = [json.loads(line) for line in (out / TRIAL_ROWS).read_text().splitlines()]
     metrics = metrics_array([line["metrics"] for line in lines])
-    summary = make_summary(spec.kind, spec.lam, experiment.trajectory.period, metrics,
+    summary = make_summary(spec.name, spec.lam, experiment.trajectory.period, metrics,
                            config=experiment.source, rig=rig_name, boundary_layer=gains.epsilon,
                            learning_filter_hz=spec.learning_filter_hz,
                            hf_cutoff_hz=experiment.hf_cutoff_hz,
@@ -70,13 +70,17 @@ def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace:
                                  "dropped_records": run_log.dropped, "error": run_log.error} if run_log else None)
     for row, line in zip(summary["trials"], lines):
         row.update(line["figures"])
-    # what simulate predicts for this run: the same rig modelled between controller and plant
-    reference = simulate(experiment, trials=max(1, len(metrics)), record=False, rig=_modelled(rig)).metrics
-    summary["simulation_reference"] = trial_rows(reference)[-1]
+    # what simulate predicts for this run: the same rig modelled between controller and plant (the
+    # compiled engine runs the paper's controllers only: none for a user's)
+    reference = None if spec.custom else trial_rows(
+        simulate(experiment, trials=max(1, len(metrics)), record=False, rig=_modelled(rig)).metrics)
+    summary["simulation_reference"] = reference[-1] if reference else None
     summary["exit_code"] = result.fault.exit_code if result.fault else 0
     write_summary(out / "summary.json", summary)
     if len(metrics):
-        runs = {f"{spec.kind} ({rig})": summary, f"simulate ({_modelled(rig)} model)": {"trials": trial_rows(reference)}}
+        runs = {f"{spec.name} ({rig})": summary}
+        if reference:
+            runs[f"simulate ({_modelled(rig)} model)"] = {"trials": reference}
         plots.plot_rms(out / "rms_by_trial.png", runs)
         plots.plot_hf_torque(out / "hf_torque_by_trial.png", runs, experiment.hf_cutoff_hz)
     return summary

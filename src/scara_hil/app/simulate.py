@@ -10,7 +10,29 @@ from tqdm import tqdm
 from ..config import Experiment
 from ..sim import simulate
 from ..analysis import claims, plots
-from ..analysis.summary import make_summary, write_summary
+from ..analysis.summary import make_summary, metrics_array, write_summary
+from ..device.direct import DirectDevice
+from ..loop.run import run_trials
+
+
+def run_custom(experiment: Experiment, out: Path, *, progress: bool) -> dict:
+    """A user's controller (controller.class) has no compiled form: it runs through the loop on
+    the direct rig, unpaced, and gets the same summary.json and by-trial plots as simulate."""
+    spec = experiment.controller
+    records = []
+    started = time.perf_counter()
+    result = run_trials(experiment, DirectDevice(experiment), experiment.trials, pace=False, progress=progress,
+                        on_trial=records.append)
+    elapsed = time.perf_counter() - started
+    metrics = metrics_array([r.metrics.tolist() for r in records])
+    summary = make_summary(spec.name, spec.lam, experiment.trajectory.period, metrics, config=experiment.source,
+                           rig="simulation (direct, through the loop)", rig_model="direct",
+                           hf_cutoff_hz=experiment.hf_cutoff_hz, wall_time_s=elapsed,
+                           robot_time_s=len(metrics) * experiment.trajectory.period, stopped_by=result.stopped_by)
+    write_summary(out / "summary.json", summary)
+    plots.plot_rms(out / "rms_by_trial.png", {spec.name: summary})
+    plots.plot_hf_torque(out / "hf_torque_by_trial.png", {spec.name: summary}, experiment.hf_cutoff_hz)
+    return summary
 
 
 def run_one(experiment: Experiment, out: Path, *, progress: bool, label: str | None = None,

@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from ..control.conditions import condition_failure
-from ..control.spec import ControllerSpec
+from ..control.plugin import load_class
+from ..control.spec import ControllerSpec, CustomController
 from ..drive.cia402 import CYCLIC_SYNC_INPUT_DELAY
 from ..model.parameters import Arm
 from ..model.trajectory import Trajectory
@@ -177,6 +178,7 @@ def _read_controller(section: Section, period: float, torque_limit: np.ndarray, 
         theta_range=(float(theta_range[0]), float(theta_range[1])),
         check_error=check.number("error", 0.2, positive=True),
         check_error_rate=check.number("error_rate", 2.0, positive=True),
+        custom=_read_custom(section),
     )
     if spec.learning_filter_hz * 2 * sample_period > 1:
         raise section.error("learning_filter_hz", f"must be below the Nyquist frequency {0.5 / sample_period:g} Hz "
@@ -187,6 +189,23 @@ def _read_controller(section: Section, period: float, torque_limit: np.ndarray, 
     check.finish()
     section.finish()
     return spec
+
+
+def _read_custom(section: Section) -> CustomController | None:
+    """controller.class (+ params): imported now, so a wrong name is refused before anything runs."""
+    if not section.has("class"):
+        if section.has("params"):
+            raise section.error("params", "only goes with controller.class")
+        return None
+    target = section.string("class")
+    params = section.raw("params", {})
+    if not isinstance(params, dict) or not all(isinstance(k, str) for k in params):
+        raise section.error("params", "must be a mapping of the class's keyword arguments")
+    try:
+        load_class(target)
+    except ValueError as exc:
+        raise section.error("class", str(exc)) from None
+    return CustomController(target, dict(params))
 
 
 def _read_boundary_layer(section: Section, default: float | None) -> float | None:

@@ -13,6 +13,13 @@ from ..model.trajectory import Trajectory
 
 
 @dataclass(frozen=True)
+class CustomController:
+    """controller.class and controller.params: a user's controller (control/plugin.py)."""
+    target: str                  # "package.module:Class"
+    params: dict
+
+
+@dataclass(frozen=True)
 class ControllerSpec:
     kind: str                    # pd | learning | adaptive
     a: float                     # z = ė + a e
@@ -33,6 +40,12 @@ class ControllerSpec:
     theta_range: tuple[float, float]  # θ̂ within these multiples of the nominal θ
     check_error: float           # |e| region (rad) where Proposition 2's L̄ is checked
     check_error_rate: float      # |ė| region (rad/s)
+    custom: CustomController | None = None   # a user's controller instead of the paper's
+
+    @property
+    def name(self) -> str:
+        """What summaries call it: the paper's kind, or the user's class."""
+        return self.custom.target if self.custom else self.kind
 
     def alpha(self, period: float) -> float:
         return math.exp(-self.lam * period)

@@ -250,7 +250,7 @@ def run_metadata(experiment, run_id: str, rig: str, gains) -> dict[str, str]:
     gain_values = {name: (value.tolist() if hasattr(value, "tolist") else value)
                    for name, value in gains._asdict().items() if name != "q_filter"}   # learning_filter_hz says it
     return {
-        "run_id": run_id, "rig": rig, "controller": spec.kind, "lambda": repr(float(spec.lam)),
+        "run_id": run_id, "rig": rig, "controller": spec.name, "lambda": repr(float(spec.lam)),
         "alpha": repr(gains.alpha), "samples_per_trial": str(experiment.samples_per_trial),
         "sample_period": repr(experiment.sample_period), "trajectory_period": repr(experiment.trajectory.period),
         "torque_limit": json.dumps([float(x) for x in experiment.torque_limit]),

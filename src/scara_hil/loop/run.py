@@ -21,6 +21,7 @@ from ..analysis.metrics import trial_metrics
 from ..analysis.timing import TrialTiming
 from ..config import Experiment
 from ..control import Controller
+from ..control.plugin import make_controller
 from ..device import Device, DeviceFault
 from ..log import RunLog
 from ..log.writer import APPROACH_CYCLES
@@ -62,7 +63,7 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
     Before trial 1 an approach brings the arm from where it is to the trajectory's start
     (loop/approach.py), unless it is there already or approach.enabled is false."""
     m = experiment.samples_per_trial
-    controller = controller or Controller(experiment, input_delay=device.input_delay)
+    controller = controller or make_controller(experiment, device.input_delay)
     _warm_up(experiment, device, m)
     result = RunResult()
     events = _EventLog(device, log)
