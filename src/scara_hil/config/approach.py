@@ -11,8 +11,8 @@ from .reader import Section
 @dataclass(frozen=True)
 class ApproachSpec:
     enabled: bool                      # False: trial 1 starts wherever the arm is (the paper's assumption)
-    max_velocity: np.ndarray | None    # rad/s per joint; None: the trajectory's own peak
-    max_acceleration: np.ndarray | None  # rad/s² per joint; None: half the trajectory's peak
+    max_velocity: np.ndarray | None    # rad/s per joint; None: 1.1 × the trajectory's own peak
+    max_acceleration: np.ndarray | None  # rad/s² per joint; None: 1.1 × the trajectory's peak
     torque_share: float                # the move's predicted torque stays below this share of the limit
     min_duration: float                # s
     whole_periods: bool                # the approach lasts whole trajectory periods (see loop/approach.py)

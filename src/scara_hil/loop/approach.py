@@ -1,19 +1,21 @@
-"""Approach and park: a smooth, bounded move in joint space under PD with the nominal model's
+"""Approach and park: smooth, bounded moves in joint space under PD with the nominal model's
 feedforward, from where the arm is to where the trials start (or to a park pose).
 
-The move is a quintic per joint from the measured state (q, q̇, q̈ = 0) to the goal's (q, q̇, q̈):
-into the trajectory's start it ends at the trajectory's own velocity and acceleration, so the
-hand-over to trial 1 needs no torque step. Its duration is the shortest (from min_duration, in
-steps of 50 ms) whose velocity, acceleration and predicted torque stay within the limits; for
-the approach, a whole number of trajectory periods (approach.whole_periods), so that whatever
-repeats with the period on the arm's own clock (the disturbance d1) meets trial 1 in the phase
-it has in `simulate`: 1.45 s instead of 2 s left the emulated d1 0.45 periods out of phase and
-joint 2's PD error at 0.0137 rad instead of 0.0090 (configs/rig-geared.yaml).
+The approach has two parts. First a rest-to-rest quintic per joint from the measured state to
+the trajectory's centre (its mean over a period): monotone, no overshoot. Then the trajectory
+faded in around that centre, r(t) = c + s(τ) (q_d(t) − c) with s the quintic smoothstep (0 → 1,
+its first two derivatives 0 at both ends) over whole periods: the arm never leaves the range the
+trajectory itself covers, and it reaches trial 1's start with the trajectory's own velocity and
+acceleration, so the hand-over needs no torque step. (One quintic straight into the moving start
+swung the arm to ±1.2 rad for a trajectory of ±0.52.) Each part is the shortest whose velocity,
+acceleration and predicted torque stay within the limits; with approach.whole_periods both last
+whole trajectory periods, so that what repeats with the period on the arm's own clock (the
+emulated d1) meets trial 1 in the phase `simulate` gives it.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -25,6 +27,7 @@ from ..safety.faults import Fault
 
 DURATION_STEP = 0.05          # s
 MAX_DURATION = 60.0           # s: a move that needs longer is refused
+PEAK_MARGIN = 1.1            # default limits: this much above the trajectory's own peak velocity, acceleration
 GAIN_SHARE = 0.5              # of the delayed loop's stability limit, for the automatic damping
 
 
@@ -86,10 +89,39 @@ def plan_approach(experiment: Experiment, state) -> Move | None:
     goal = trajectory_start(experiment)
     if not experiment.approach.enabled or on_goal(experiment, state.q, state.qd, goal):
         return None
+    center = experiment.trajectory.sampled(experiment.sample_period)[:, 0].mean(axis=0)
+    rest = np.array([center, np.zeros(2), np.zeros(2)])
     try:
-        return plan_move(experiment, "approach", np.array([state.q, state.qd, np.zeros(2)]), goal)
+        fade = fade_in(experiment, center)
+        if on_goal(experiment, state.q, state.qd, rest):
+            return replace(fade, start=np.array([state.q, state.qd]))
+        move = plan_move(experiment, "approach", np.array([state.q, state.qd, np.zeros(2)]), rest, _step(experiment))
     except ApproachError as exc:
         raise Fault("approach", str(exc)) from None
+    return replace(move, goal=fade.goal, table=np.concatenate([move.table, fade.table]),
+                   feedforward=np.concatenate([move.feedforward, fade.feedforward]))
+
+
+def fade_in(experiment: Experiment, center: np.ndarray) -> Move:
+    """From rest at `center` into trial 1's start: the trajectory faded in over the shortest whole
+    number of periods within the limits (module docstring)."""
+    period, limits = experiment.sample_period, _Limits(experiment)
+    trajectory, goal = experiment.trajectory, trajectory_start(experiment)
+    for periods in range(1, int(MAX_DURATION / trajectory.period) + 1):
+        duration = periods * trajectory.period
+        cycles = int(round(duration / period))
+        t = np.arange(cycles) * period - cycles * period          # ends one cycle before trial 1's t = 0
+        q, qd, qdd = trajectory.evaluate(np.mod(t, trajectory.period))
+        tau = (t - t[0]) / (cycles * period)
+        s = (10 * tau**3 - 15 * tau**4 + 6 * tau**5)[:, None]
+        ds = (30 * tau**2 - 60 * tau**3 + 30 * tau**4)[:, None] / duration
+        dds = (60 * tau - 180 * tau**2 + 120 * tau**3)[:, None] / duration**2
+        path = np.stack([center + s * (q - center), ds * (q - center) + s * qd,
+                         dds * (q - center) + 2 * ds * qd + s * qdd], axis=1)
+        feedforward = limits.admit(path)
+        if feedforward is not None:
+            return Move("approach", np.array([center, np.zeros(2)]), goal, path, feedforward, period)
+    raise ApproachError(f"no fade-in of the trajectory within {MAX_DURATION:g} s keeps {limits}")
 
 
 def plan_park(experiment: Experiment) -> Move:
@@ -105,31 +137,50 @@ def plan_park(experiment: Experiment) -> Move:
         raise Fault("approach", str(exc)) from None
 
 
-def plan_move(experiment: Experiment, name: str, start: np.ndarray, goal: np.ndarray) -> Move:
-    """The shortest quintic from `start` to `goal` (each (3, 2): q, q̇, q̈) within the velocity,
-    acceleration and torque limits."""
-    spec, period = experiment.approach, experiment.sample_period
-    table = experiment.trajectory.sampled(period)
-    v_max = spec.max_velocity if spec.max_velocity is not None else np.abs(table[:, 1]).max(axis=0)
-    a_max = spec.max_acceleration if spec.max_acceleration is not None else 0.5 * np.abs(table[:, 2]).max(axis=0)
-    v_max = np.maximum(v_max, np.abs(goal[1]))          # the goal's own velocity is always allowed
-    torque_max = spec.torque_share * experiment.torque_limit
-    model = ScaraModel(experiment.nominal.theta())
-    q = start[0]
-    step = experiment.trajectory.period if name == "approach" and spec.whole_periods else DURATION_STEP
+def plan_move(experiment: Experiment, name: str, start: np.ndarray, goal: np.ndarray,
+              step: float = DURATION_STEP) -> Move:
+    """The shortest quintic (a multiple of `step`, from min_duration) from `start` to `goal`
+    (each (3, 2): q, q̇, q̈) within the velocity, acceleration and torque limits."""
+    spec, period, limits = experiment.approach, experiment.sample_period, _Limits(experiment)
     first = math.ceil(spec.min_duration / step - 1e-9) * step
     for duration in np.arange(first, MAX_DURATION + 1e-9, step):
         cycles = int(round(duration / period))
         path = quintic(start, goal, cycles * period, np.arange(cycles) * period)
-        if np.any(np.abs(path[:, 1]) > v_max * (1 + 1e-9)) or np.any(np.abs(path[:, 2]) > a_max * (1 + 1e-9)):
-            continue
-        feedforward = np.array([model.inverse_dynamics(*row) for row in path])
-        if np.all(np.abs(feedforward) <= torque_max):
+        feedforward = limits.admit(path)
+        if feedforward is not None:
             return Move(name, np.asarray(start[:2], float), np.asarray(goal, float), path, feedforward, period)
-    raise ApproachError(f"{name}: no move from {np.round(q, 3).tolist()} rad to {np.round(goal[0], 3).tolist()} rad "
-                        f"within {MAX_DURATION:g} s keeps |q̇| ≤ {np.round(v_max, 2).tolist()} rad/s, |q̈| ≤ "
-                        f"{np.round(a_max, 2).tolist()} rad/s² and |τ| ≤ {np.round(torque_max, 1).tolist()} N·m; "
-                        f"raise approach.max_velocity / max_acceleration / torque_share")
+    raise ApproachError(f"no {name} from {np.round(start[0], 3).tolist()} rad to "
+                        f"{np.round(goal[0], 3).tolist()} rad within {MAX_DURATION:g} s keeps {limits}")
+
+
+def _step(experiment: Experiment) -> float:
+    return experiment.trajectory.period if experiment.approach.whole_periods else DURATION_STEP
+
+
+class _Limits:
+    """approach.max_velocity, max_acceleration (default: PEAK_MARGIN × the trajectory's own peaks,
+    per joint: the fade-in reaches them, and a little more while it fades) and torque_share of
+    the limits, for the nominal model."""
+
+    def __init__(self, experiment: Experiment):
+        spec, table = experiment.approach, experiment.trajectory.sampled(experiment.sample_period)
+        peak = np.abs(table).max(axis=0)                 # (3, 2): the trajectory's own |q|, |q̇|, |q̈|
+        self.v = spec.max_velocity if spec.max_velocity is not None else PEAK_MARGIN * peak[1]
+        self.a = spec.max_acceleration if spec.max_acceleration is not None else PEAK_MARGIN * peak[2]
+        self.torque = spec.torque_share * experiment.torque_limit
+        self.model = ScaraModel(experiment.nominal.theta())
+
+    def admit(self, path: np.ndarray) -> np.ndarray | None:
+        """The path's feedforward, or None when it breaks a limit."""
+        if np.any(np.abs(path[:, 1]) > self.v * (1 + 1e-9)) or np.any(np.abs(path[:, 2]) > self.a * (1 + 1e-9)):
+            return None
+        feedforward = np.array([self.model.inverse_dynamics(*row) for row in path])
+        return feedforward if np.all(np.abs(feedforward) <= self.torque) else None
+
+    def __str__(self) -> str:
+        return (f"|q̇| ≤ {np.round(self.v, 2).tolist()} rad/s, |q̈| ≤ {np.round(self.a, 2).tolist()} rad/s² and "
+                f"|τ| ≤ {np.round(self.torque, 1).tolist()} N·m; raise approach.max_velocity / max_acceleration / "
+                f"torque_share")
 
 
 def move_gains(experiment: Experiment, input_delay: int) -> tuple[np.ndarray, np.ndarray]:
