@@ -179,7 +179,7 @@ def test_doctor_reports_each_joints_units_and_the_approach_it_would_make(capsys)
     assert "[ok] units of joint 2 (node 6): rated 0.2 N·m × gear 100 = 0.02 N·m per ‰ at the joint" in out
     assert "polarity -1; joint zero at 150000 increments" in out
     assert "[ok] torque limits: joint 1 (node 5) 400 N·m, joint 2 (node 6) 200 N·m" in out
-    assert "[ok] approach: approach from [0.3, -0.4] rad to [0.0, 0.0] rad in 2.00 s" in out
+    assert "[ok] approach: approach from [0.3, -0.4] rad to [0.0, 0.0] rad in 3.00 s" in out
 
 
 def test_a_dry_run_plans_the_approach_but_moves_nothing(capsys):
