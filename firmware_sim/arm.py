@@ -135,9 +135,10 @@ class ArmEmulator:
         for f in self.injector.active("encoder_glitch"):
             glitch[f.joint - 1] += f.counts
             self.injector.injected["encoder_glitch"] += 1
+        since_sync = max(0.0, time.time() - timestamp)    # the SYNC's bus timestamp: when it was sent
         for i, drive in enumerate(self.drives):
             scale = drive.scaling
-            drive.transmit(scale.position_to_wire(q[i]) + glitch[i], scale.velocity_to_wire(qd[i]))
+            drive.transmit(scale.position_to_wire(q[i]) + glitch[i], scale.velocity_to_wire(qd[i]), since_sync)
         if self.clock == "sync":
             self._advance()
 

@@ -53,7 +53,7 @@ class JointDrive:
         self.node.add_write_callback(self._on_write)
         self.node.add_read_callback(self._on_read)
         self._wrap_set_data()
-        self.counters = {"rpdo": 0, "rpdo_bad_length": 0, "rpdo_ignored": 0, "tpdo": 0, "emcy": 0}
+        self.counters = {"rpdo": 0, "rpdo_bad_length": 0, "rpdo_ignored": 0, "tpdo": 0, "tpdo_outside_window": 0, "emcy": 0}
         self.powered = False                         # until boot(): nothing answered before the boot-up
         self._boot_lock = threading.RLock()          # a master's NMT or SDO waits for boot() to end
         self.position = self.velocity = 0            # the encoder as last sampled (wire units)
@@ -321,11 +321,17 @@ class JointDrive:
         """The encoder (wire units) at a SYNC, or at power-on: what 0x6064 and 0x606C report."""
         self.position, self.velocity = position, velocity
 
-    def transmit(self, position: int, velocity: int) -> None:
+    def transmit(self, position: int, velocity: int, since_sync: float = 0.0) -> None:
         """TPDOs of this SYNC (transmission type 1), from the values sampled at the SYNC; any
-        other object a master mapped is sent as the object dictionary holds it."""
+        other object a master mapped is sent as the object dictionary holds it. Past the
+        synchronous window 0x1007 (`since_sync` s after the SYNC was sent) they are discarded,
+        as CiA 301 has it: a master must never take last period's state for this one's."""
         self.sample(position, velocity)
         if not self.powered or self.nmt_state != "OPERATIONAL":
+            return
+        window = self.value(0x1007) / 1e6 if 0x1007 in self.node.object_dictionary else 0.0
+        if window and since_sync > window:
+            self.counters["tpdo_outside_window"] += 1
             return
         values = self._process_values()
         for cob, layout in self._tpdos:

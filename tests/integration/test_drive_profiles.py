@@ -2,6 +2,7 @@
 (configs/rig-geared.yaml), each bad description refused before anything is enabled, and the
 PDO configuration as it reaches the drive."""
 import math
+import time
 
 import numpy as np
 import pytest
@@ -200,3 +201,20 @@ def test_the_dbc_command_writes_every_cyclic_frame(tmp_path, geared):
     assert sorted(m.frame_id for m in database.messages) == [0x80, 0x185, 0x186, 0x205, 0x206, 0x285, 0x286]
     rpdo = database.get_message_by_frame_id(0x205)
     assert rpdo.encode({"j1_target_torque": -5, "j1_controlword": 0x0F}) == b"\xfb\xff\x0f\x00"   # vendor order
+
+
+def test_a_tpdo_past_the_synchronous_window_is_discarded_not_sent_late(rig, geared):
+    """The host sets 0x1007 to its feedback wait; a SYNC the drive gets to only after that (a
+    stalled drive) sends no TPDO, so the host can never take last period's state for this one's."""
+    r = rig(geared)
+    r.device.open()
+    r.device.arm()
+    window = r.experiment.bus.feedback_timeout
+    assert [d.value(0x1007) for d in r.emulator.drives] == [round(window * 1e6)] * 2
+    sent = [d.counters["tpdo"] for d in r.emulator.drives]
+    r.emulator._on_sync(0x80, b"", time.time() - 2 * window)          # processed two windows after it was sent
+    assert [d.counters["tpdo"] for d in r.emulator.drives] == sent
+    assert [d.counters["tpdo_outside_window"] for d in r.emulator.drives] == [1, 1]
+    r.emulator._on_sync(0x80, b"", time.time())                       # in time: sent
+    assert [d.counters["tpdo"] for d in r.emulator.drives] == [n + 2 for n in sent]   # TPDO1 and TPDO2 each
+    r.device.disarm()

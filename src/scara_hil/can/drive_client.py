@@ -62,9 +62,11 @@ class DriveClient:
                              f"product 0x{product_code:X}")
         return identity
 
-    def configure(self, torque_limit_nm: float, sample_period: float, heartbeat_ms: int) -> Scaling:
-        """Units from the drive's objects, CST mode, max torque, sync period, heartbeat, the
-        configured `sdo:` writes and the cyclic PDO mapping: each written value read back."""
+    def configure(self, torque_limit_nm: float, sample_period: float, heartbeat_ms: int,
+                  sync_window: float = 0.0) -> Scaling:
+        """Units from the drive's objects, CST mode, max torque, sync period and window (0x1007:
+        the feedback timeout), heartbeat, the configured `sdo:` writes and the cyclic PDO mapping:
+        each written value read back."""
         self.scaling = self.read_scaling()
         max_torque = self.scaling.torque_limit_to_wire(torque_limit_nm)
         if not 0 < max_torque <= 0xFFFF:
@@ -74,6 +76,8 @@ class DriveClient:
         self.write(0x6060, 0, self.description.mode_of_operation)
         self.write(0x6072, 0, max_torque)
         self.write(0x1006, 0, int(round(sample_period * 1e6)))
+        if 0x1007 in self.node.object_dictionary:    # a TPDO later than the host waits is discarded, not misread
+            self.write(0x1007, 0, int(round(sync_window * 1e6)))
         self.write(0x1017, 0, heartbeat_ms)
         for entry in self.profile.sdo:
             try:

@@ -77,7 +77,7 @@ class CanDevice(Device):
             drive.reset_and_wait_for_boot(self.spec.boot_timeout)
         for drive, limit in zip(self.drives, self.plant.torque_limit):
             self._identities.append(drive.check_identity())
-            drive.configure(float(limit), self.plant.sample_period, self.spec.heartbeat_ms)
+            drive.configure(float(limit), self.plant.sample_period, self.spec.heartbeat_ms, self.spec.feedback_timeout)
         safety = self.plant.safety
         if safety.host_heartbeat_ms:
             consumer_ms = int(round(safety.host_heartbeat_timeout * 1000))
