@@ -165,3 +165,22 @@ def test_simulate_wall_time_leaves_out_the_kernels_compilation(monkeypatch, tmp_
     monkeypatch.setattr(app.time, "perf_counter", lambda: calls.append("clock") or 0.0)
     app.run_one(load_experiment(PAPER), tmp_path, progress=False)
     assert calls[:3] == [1, "clock", None]
+
+
+def test_plots_return_their_figure_and_leave_the_backend_alone(tmp_path):
+    """A notebook gets the Figure to show; nothing switches matplotlib's backend on import."""
+    import subprocess
+    import sys
+
+    code = ("import matplotlib; before = matplotlib.get_backend(); import scara_hil.analysis.plots; "
+            "import sys; sys.exit(0 if matplotlib.get_backend() == before else 1)")
+    env = {"MPLBACKEND": "svg", "PATH": "/usr/bin:/bin"}
+    assert subprocess.run([sys.executable, "-c", code], env=env).returncode == 0
+    from matplotlib.figure import Figure
+
+    from scara_hil.analysis import plots
+
+    summary = {"trials": [{"rms_error_rad": [1e-3, 2e-3]}, {"rms_error_rad": [1e-4, 3e-4]}]}
+    fig = plots.plot_rms(tmp_path / "rms.png", {"run": summary})
+    assert isinstance(fig, Figure) and len(fig.axes) == 2
+    assert (tmp_path / "rms.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

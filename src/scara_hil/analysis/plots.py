@@ -1,20 +1,23 @@
-"""PNG figures like the paper's 4–7: error over a trial, and convergence across trials."""
+"""Figures like the paper's 4–7: error over a trial, and convergence across trials.
+
+Each function draws on a matplotlib Figure of its own (not pyplot's global state), writes it to
+`path` as PNG and returns it: a notebook can show it, a script or the loop's worker thread can
+ignore it, and nobody's backend is changed.
+"""
 from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from . import summary as S  # noqa: E402
+from . import summary as S
 
 
-def plot_trial(path: Path, t, error, torque, title: str) -> None:
+def plot_trial(path: Path, t, error, torque, title: str) -> Figure:
     """Joint errors and applied torques over one trial (the paper's figures 4, 5 and 6)."""
-    fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharex=True)
+    fig = Figure(figsize=(10, 6))
+    axes = fig.subplots(2, 2, sharex=True)
     for j in range(2):
         axes[0, j].plot(t, np.degrees(error[:, j]), lw=1)
         axes[0, j].set_ylabel(f"e{j + 1} (deg)")
@@ -27,27 +30,28 @@ def plot_trial(path: Path, t, error, torque, title: str) -> None:
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return fig
 
 
-def plot_rms(path: Path, runs: dict[str, dict], title: str = "RMS error by trial") -> None:
+def plot_rms(path: Path, runs: dict[str, dict], title: str = "RMS error by trial") -> Figure:
     """RMS error against trial number, one line per run, log scale (joint 1 and joint 2)."""
-    _plot_by_trial(path, {label: np.degrees(S.rms_by_trial(s)) for label, s in runs.items()},
-                   "RMS error (deg)", title)
+    return _plot_by_trial(path, {label: np.degrees(S.rms_by_trial(s)) for label, s in runs.items()},
+                          "RMS error (deg)", title)
 
 
-def plot_hf_torque(path: Path, runs: dict[str, dict], cutoff_hz: float) -> None:
+def plot_hf_torque(path: Path, runs: dict[str, dict], cutoff_hz: float) -> Figure:
     """Commanded torque above the cutoff (vibration) against trial number; dashed: τ_o's part."""
     lines = {}
     for label, summary in runs.items():
         lines[label] = np.array([t["torque_hf_rms_nm"] for t in summary["trials"]])
         lines[f"{label}: τ_o"] = np.array([t["tau_o_hf_rms_nm"] for t in summary["trials"]])
-    _plot_by_trial(path, lines, f"RMS torque above {cutoff_hz:g} Hz (N·m)", "Torque vibration by trial")
+    return _plot_by_trial(path, lines, f"RMS torque above {cutoff_hz:g} Hz (N·m)", "Torque vibration by trial")
 
 
-def _plot_by_trial(path: Path, lines: dict[str, np.ndarray], ylabel: str, title: str) -> None:
+def _plot_by_trial(path: Path, lines: dict[str, np.ndarray], ylabel: str, title: str) -> Figure:
     """One (trials, 2) figure per label against the trial number, log scale, one panel per joint."""
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharex=True)
+    fig = Figure(figsize=(10, 4))
+    axes = fig.subplots(1, 2, sharex=True)
     for label, values in lines.items():
         trials = np.arange(1, len(values) + 1)
         style = "--" if label.endswith("τ_o") else "-"
@@ -62,12 +66,13 @@ def _plot_by_trial(path: Path, lines: dict[str, np.ndarray], ylabel: str, title:
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return fig
 
 
-def plot_envelope(path: Path, runs: dict[str, dict], period: float) -> None:
+def plot_envelope(path: Path, runs: dict[str, dict], period: float) -> Figure:
     """Max |z| per trial against the e^{−λt} envelope from trial 1 (the paper's figure 7)."""
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig = Figure(figsize=(7, 4))
+    ax = fig.subplots()
     for i, (label, summary) in enumerate(runs.items()):
         z = S.max_z_by_trial(summary)
         trials = np.arange(1, len(z) + 1)
@@ -82,12 +87,13 @@ def plot_envelope(path: Path, runs: dict[str, dict], period: float) -> None:
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return fig
 
 
-def plot_timing(path: Path, runs: dict[str, dict]) -> None:
+def plot_timing(path: Path, runs: dict[str, dict]) -> Figure:
     """The loop's wake-up latency (p99 and max) and overruns per trial, one colour per run."""
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharex=True)
+    fig = Figure(figsize=(10, 4))
+    axes = fig.subplots(1, 2, sharex=True)
     for i, (label, summary) in enumerate(runs.items()):
         rows = [t for t in summary["trials"] if t.get("timing", {}).get("latency_us")]
         trials = [t["index"] for t in rows]
@@ -105,15 +111,16 @@ def plot_timing(path: Path, runs: dict[str, dict]) -> None:
     fig.suptitle("Loop timing by trial")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return fig
 
 
-def plot_spectrum(path: Path, sample_period: float, torque, tau_o, cutoff_hz: float, title: str) -> None:
+def plot_spectrum(path: Path, sample_period: float, torque, tau_o, cutoff_hz: float, title: str) -> Figure:
     """Amplitude spectrum of one trial's commanded torque and of its learned τ_o, per joint, with
     the cutoff above which torque counts as vibration (torque_hf_rms_nm)."""
     n = len(torque)
     freq = np.fft.rfftfreq(n, sample_period)
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharex=True)
+    fig = Figure(figsize=(10, 4))
+    axes = fig.subplots(1, 2, sharex=True)
     for j in range(2):
         for signal, label, color in ((torque[:, j], "commanded τ", "C1"), (tau_o[:, j], "learned τ_o", "C2")):
             amplitude = np.abs(np.fft.rfft(signal)) * 2 / n
@@ -127,4 +134,4 @@ def plot_spectrum(path: Path, sample_period: float, torque, tau_o, cutoff_hz: fl
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return fig
