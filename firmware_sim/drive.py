@@ -127,6 +127,7 @@ class JointDrive:
         self.torque_slope = self.value(0x6087)
         self.quick_stop_option = self.value(0x605A)
         self.mode = self.value(0x6060)
+        self.sync_window = self.value(0x1007) / 1e6 if 0x1007 in od else 0.0   # s; 0: none
 
     @property
     def nmt_state(self) -> str:
@@ -202,7 +203,7 @@ class JointDrive:
             raise SdoAbortedError(ABORT_NOT_MAPPABLE)
 
     def _after_write(self, index, subindex, od, data) -> None:
-        if index in (0x6060, 0x6072, 0x6076, 0x6087, 0x605A, 0x608F, 0x6091, 0x607E, 0x607C):
+        if index in (0x6060, 0x6072, 0x6076, 0x6087, 0x605A, 0x608F, 0x6091, 0x607E, 0x607C, 0x1007):
             self._refresh_parameters()
         elif index == 0x1016:
             self._watch_host_heartbeat()
@@ -329,8 +330,7 @@ class JointDrive:
         self.sample(position, velocity)
         if not self.powered or self.nmt_state != "OPERATIONAL":
             return
-        window = self.value(0x1007) / 1e6 if 0x1007 in self.node.object_dictionary else 0.0
-        if window and since_sync > window:
+        if self.sync_window and since_sync > self.sync_window:
             self.counters["tpdo_outside_window"] += 1
             return
         values = self._process_values()
