@@ -1,8 +1,8 @@
 """Figures like the paper's 4–7: error over a trial, and convergence across trials.
 
 Each function draws on a matplotlib Figure of its own (not pyplot's global state), writes it to
-`path` as PNG and returns it: a notebook can show it, a script or the loop's worker thread can
-ignore it, and nobody's backend is changed.
+`path` as PNG (unless path is None) and returns it: a notebook shows it, a script or the loop's
+worker thread can ignore it, and nobody's backend is changed.
 """
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from matplotlib.figure import Figure
 from . import summary as S
 
 
-def plot_trial(path: Path, t, error, torque, title: str) -> Figure:
+def plot_trial(path: Path | None, t, error, torque, title: str) -> Figure:
     """Joint errors and applied torques over one trial (the paper's figures 4, 5 and 6)."""
     fig = Figure(figsize=(10, 6))
     axes = fig.subplots(2, 2, sharex=True)
@@ -29,17 +29,16 @@ def plot_trial(path: Path, t, error, torque, title: str) -> Figure:
             ax.grid(alpha=0.3)
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    return fig
+    return _saved(fig, path)
 
 
-def plot_rms(path: Path, runs: dict[str, dict], title: str = "RMS error by trial") -> Figure:
+def plot_rms(path: Path | None, runs: dict[str, dict], title: str = "RMS error by trial") -> Figure:
     """RMS error against trial number, one line per run, log scale (joint 1 and joint 2)."""
     return _plot_by_trial(path, {label: np.degrees(S.rms_by_trial(s)) for label, s in runs.items()},
                           "RMS error (deg)", title)
 
 
-def plot_hf_torque(path: Path, runs: dict[str, dict], cutoff_hz: float) -> Figure:
+def plot_hf_torque(path: Path | None, runs: dict[str, dict], cutoff_hz: float) -> Figure:
     """Commanded torque above the cutoff (vibration) against trial number; dashed: τ_o's part."""
     lines = {}
     for label, summary in runs.items():
@@ -48,7 +47,7 @@ def plot_hf_torque(path: Path, runs: dict[str, dict], cutoff_hz: float) -> Figur
     return _plot_by_trial(path, lines, f"RMS torque above {cutoff_hz:g} Hz (N·m)", "Torque vibration by trial")
 
 
-def _plot_by_trial(path: Path, lines: dict[str, np.ndarray], ylabel: str, title: str) -> Figure:
+def _plot_by_trial(path: Path | None, lines: dict[str, np.ndarray], ylabel: str, title: str) -> Figure:
     """One (trials, 2) figure per label against the trial number, log scale, one panel per joint."""
     fig = Figure(figsize=(10, 4))
     axes = fig.subplots(1, 2, sharex=True)
@@ -65,11 +64,10 @@ def _plot_by_trial(path: Path, lines: dict[str, np.ndarray], ylabel: str, title:
     axes[0].legend(fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    return fig
+    return _saved(fig, path)
 
 
-def plot_envelope(path: Path, runs: dict[str, dict], period: float) -> Figure:
+def plot_envelope(path: Path | None, runs: dict[str, dict], period: float) -> Figure:
     """Max |z| per trial against the e^{−λt} envelope from trial 1 (the paper's figure 7)."""
     fig = Figure(figsize=(7, 4))
     ax = fig.subplots()
@@ -86,11 +84,10 @@ def plot_envelope(path: Path, runs: dict[str, dict], period: float) -> Figure:
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    return fig
+    return _saved(fig, path)
 
 
-def plot_timing(path: Path, runs: dict[str, dict]) -> Figure:
+def plot_timing(path: Path | None, runs: dict[str, dict]) -> Figure:
     """The loop's wake-up latency (p99 and max) and overruns per trial, one colour per run."""
     fig = Figure(figsize=(10, 4))
     axes = fig.subplots(1, 2, sharex=True)
@@ -110,11 +107,10 @@ def plot_timing(path: Path, runs: dict[str, dict]) -> Figure:
         ax.legend(fontsize=8)
     fig.suptitle("Loop timing by trial")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    return fig
+    return _saved(fig, path)
 
 
-def plot_spectrum(path: Path, sample_period: float, torque, tau_o, cutoff_hz: float, title: str) -> Figure:
+def plot_spectrum(path: Path | None, sample_period: float, torque, tau_o, cutoff_hz: float, title: str) -> Figure:
     """Amplitude spectrum of one trial's commanded torque and of its learned τ_o, per joint, with
     the cutoff above which torque counts as vibration (torque_hf_rms_nm)."""
     n = len(torque)
@@ -133,5 +129,10 @@ def plot_spectrum(path: Path, sample_period: float, torque, tau_o, cutoff_hz: fl
     axes[0].legend()
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    return _saved(fig, path)
+
+
+def _saved(fig: Figure, path: Path | None) -> Figure:
+    if path is not None:
+        fig.savefig(path, dpi=110)
     return fig

@@ -26,6 +26,11 @@ def metrics_array(rows) -> np.ndarray:
     return np.array(rows, dtype=float).reshape(-1, N_METRICS)
 
 
+def metrics_from_rows(rows: list[dict]) -> np.ndarray:
+    """(trials, N_METRICS) back from named trial rows (trial_rows' inverse)."""
+    return metrics_array([np.hstack([row[name] for name, _ in METRIC_COLUMNS]) for row in rows])
+
+
 def make_summary(controller: str, lam: float, period: float, metrics: np.ndarray, **extra) -> dict:
     return {"controller": controller, "lambda": float(lam), "alpha": math.exp(-lam * period),
             **extra, "trials": trial_rows(metrics)}

@@ -13,7 +13,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from ..analysis import plots
-from ..analysis.summary import make_summary, metrics_array, trial_rows, write_summary
+from ..analysis.summary import make_summary, metrics_from_rows, trial_rows, write_summary
 from ..config import config_files
 from ..control.controller import gains_for
 from ..config import Experiment
@@ -48,16 +48,20 @@ def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace:
                 run_log.event("doctor_overridden", "armed although doctor failed", **doctor)
         rows_file = stack.enter_context(_rows_file(out / TRIAL_ROWS))
 
+        kept = 0
+
         def keep_row(record: TrialRecord) -> None:
-            rows_file.write(json.dumps(_trial_line(record)) + "\n")
+            nonlocal kept
+            kept += 1
+            rows_file.write(json.dumps(_trial_line(kept, record)) + "\n")
             rows_file.flush()
         result = run_trials(experiment, device, experiment.trials, pace=pace, progress=progress,
                             log=run_log, on_trial=keep_row, park=park)
         identities = device.identities()
         events = list(device.events())
     elapsed = time.perf_counter() - started
-    lines = [json.loads(line) for line in (out / TRIAL_ROWS).read_text().splitlines()]
-    metrics = metrics_array([line["metrics"] for line in lines])
+    rows = [json.loads(line) for line in (out / TRIAL_ROWS).read_text().splitlines()]
+    metrics = metrics_from_rows(rows)
     summary = make_summary(spec.name, spec.lam, experiment.trajectory.period, metrics,
                            config=experiment.source, rig=rig_name, boundary_layer=gains.epsilon,
                            learning_filter_hz=spec.learning_filter_hz,
@@ -68,8 +72,7 @@ def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace:
                            drives=[{k: hex(v) for k, v in ident.items()} for ident in identities], doctor=doctor,
                            logs={"trial_files": run_log.trials, "moves": run_log.moves, "messages": run_log.messages,
                                  "dropped_records": run_log.dropped, "error": run_log.error} if run_log else None)
-    for row, line in zip(summary["trials"], lines):
-        row.update(line["figures"])
+    summary["trials"] = rows
     # what simulate predicts for this run: the same rig modelled between controller and plant (the
     # compiled engine runs the paper's controllers only: none for a user's)
     reference = None if spec.custom else trial_rows(
@@ -86,14 +89,16 @@ def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace:
     return summary
 
 
-def _trial_line(record: TrialRecord) -> dict:
+def _trial_line(index: int, record: TrialRecord) -> dict:
+    """The trial's row of summary.json, named the same: what a crash leaves in trials.jsonl."""
     counters = record.counters
-    return {"metrics": record.metrics.tolist(), "figures": {
-        "frames_sent": counters.get("frames_sent", 0), "frames_received": counters.get("frames_received", 0),
-        "stale_cycles": record.stale_cycles, "overruns": record.overruns, "timing": record.timing,
-        "rss_kib": counters.get("rss_kib"),
-        "bus_events": {k: v for k, v in counters.items()
-                       if k not in ("frames_sent", "frames_received", "stale_cycles", "rss_kib") and v}}}
+    [row] = trial_rows(record.metrics[None])
+    return {**row, "index": index,
+            "frames_sent": counters.get("frames_sent", 0), "frames_received": counters.get("frames_received", 0),
+            "stale_cycles": record.stale_cycles, "overruns": record.overruns, "timing": record.timing,
+            "rss_kib": counters.get("rss_kib"),
+            "bus_events": {k: v for k, v in counters.items()
+                           if k not in ("frames_sent", "frames_received", "stale_cycles", "rss_kib") and v}}
 
 
 def _rows_file(path: Path):

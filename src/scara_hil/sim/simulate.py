@@ -38,6 +38,18 @@ class SimulationResult:
     rig_model: str             # what stood between controller and plant: can | direct
     boundary_layer: float      # the ε the controller ran with (auto: chosen for the rig's delay)
 
+    @property
+    def rows(self) -> list[dict]:
+        """The per-trial figures named as in summary.json's "trials" (what the plots take)."""
+        from ..analysis.summary import trial_rows
+        return trial_rows(self.metrics)
+
+    @property
+    def trials(self):
+        """The per-trial figures as a pandas DataFrame with named columns (`rms_error_rad_j2`, …)."""
+        from ..analysis.tables import trials_table
+        return trials_table(self.rows)
+
 
 class _Setup:
     """Arrays the compiled kernels need, built once from the experiment."""

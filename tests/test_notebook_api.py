@@ -1,0 +1,87 @@
+"""The notebook API: load_run's named tables, simulate's named figures, and examples/analysis.ipynb
+executed on a real (short) run over the emulated CAN drives so it cannot rot."""
+import json
+import os
+
+import nbformat
+import numpy as np
+import pytest
+from nbclient import NotebookClient
+
+import scara_hil
+from scara_hil.cli import main
+from scara_hil.config import load_experiment
+from scara_hil.log import LogError
+from scara_hil.sim import simulate
+from tests.conftest import ROOT
+
+TRIALS = 3
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """A 3-trial run over CAN (logs) and the same in simulation (summary only)."""
+    folder = tmp_path_factory.mktemp("runs")
+    assert main(["run", "paper", "--trials", str(TRIALS), "--out", str(folder / "can"), "--no-progress"]) == 0
+    assert main(["simulate", "paper", "--trials", str(TRIALS), "--out", str(folder / "sim"), "--no-progress"]) == 0
+    return folder
+
+
+def test_load_run_names_every_column_and_matches_the_logs_and_the_summary(runs):
+    run = scara_hil.load_run(runs / "can")
+    summary = json.loads((runs / "can" / "summary.json").read_text())
+    m = run.trials.shape[0]
+    assert m == TRIALS and list(run.trials.index) == [1, 2, 3]
+    assert run.trials.loc[3, "rms_error_rad_j2"] == summary["trials"][2]["rms_error_rad"][1]
+    assert run.trials.loc[2, "stale_cycles"] == summary["trials"][1]["stale_cycles"]
+    samples = int(run.metadata["samples_per_trial"])
+    torque = run.torque
+    assert {"tau_o_j2", "command_j1", "saturated", "time_s", "trial", "segment"} <= set(torque.columns)
+    assert len(torque) == TRIALS * samples and (torque["trial"].value_counts() == samples).all()
+    # time is the robot's: cycle × sample period, 0 at the first trial's first sample
+    assert np.allclose(np.diff(torque["time_s"]), float(run.metadata["sample_period"]))
+    assert list(run.learning.filter(like="theta_hat_").columns) == [f"theta_hat_{i}" for i in range(1, 11)]
+    # the error columns are q_d − q of the joint state and the reference, sample by sample
+    e = run.reference["q_d_j2"] - run.joint_state["q_j2"]
+    assert np.allclose(e, run.error["e_j2"])
+    # one trial's slice restarts at 0 and holds its RMS error
+    last = run.trial(3, "error")
+    assert last["time_s"].iloc[0] == 0 and len(last) == samples
+    assert np.isclose(np.sqrt((last["e_j1"] ** 2).mean()), run.trials.loc[3, "rms_error_rad_j1"])
+    with pytest.raises(AttributeError, match="not a channel of this run"):
+        run.torq
+
+
+def test_load_run_reads_a_simulate_folder_and_a_crash_left_trials_jsonl(runs, tmp_path):
+    sim = scara_hil.load_run(runs / "sim")
+    assert sim.channels == {} and sim.trials.shape[0] == TRIALS
+    crashed = tmp_path / "crashed"
+    crashed.mkdir()
+    lines = (runs / "can" / "trials.jsonl").read_text().splitlines()
+    (crashed / "trials.jsonl").write_text("\n".join(lines[:2]) + "\n")
+    assert list(scara_hil.load_run(crashed).trials.index) == [1, 2]
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(LogError, match="not a run folder"):
+        scara_hil.load_run(tmp_path / "empty")
+
+
+def test_simulate_names_its_figures_as_the_summary_does(paper):
+    result = simulate(paper, TRIALS, record=False)
+    table = result.trials
+    assert table.loc[TRIALS, "rms_error_rad_j2"] == result.metrics[TRIALS - 1, 1]
+    assert table.loc[1, "torque_hf_rms_nm_j1"] == result.rows[0]["torque_hf_rms_nm"][0]
+
+
+def test_the_example_notebook_runs_end_to_end_and_draws_every_figure(runs, monkeypatch):
+    monkeypatch.setenv("SCARA_HIL_RUN", str(runs / "can"))
+    monkeypatch.setenv("SCARA_HIL_OTHER", str(runs / "sim"))
+    monkeypatch.setenv("SCARA_HIL_TRIALS", str(TRIALS))
+    notebook = nbformat.read(ROOT / "examples" / "analysis.ipynb", as_version=4)
+    NotebookClient(notebook, timeout=600, kernel_name="python3",
+                   resources={"metadata": {"path": str(ROOT / "examples")}}).execute()
+    outputs = [o for cell in notebook.cells if cell.cell_type == "code" for o in cell.outputs]
+    images = [o for o in outputs if "image/png" in o.get("data", {})]
+    assert len(images) == 6          # figures 4, 5, 6, 7, RMS and HF torque of the two runs
+    assert not [o for o in outputs if o.output_type == "error"]
+    comparison = notebook.cells[-1].outputs[0]["data"]["text/plain"]
+    assert "ratio" in comparison and "over can" in comparison
