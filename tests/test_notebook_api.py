@@ -1,7 +1,6 @@
 """The notebook API: load_run's named tables, simulate's named figures, and examples/analysis.ipynb
 executed on a real (short) run over the emulated CAN drives so it cannot rot."""
 import json
-import os
 
 import nbformat
 import numpy as np
@@ -10,7 +9,6 @@ from nbclient import NotebookClient
 
 import scara_hil
 from scara_hil.cli import main
-from scara_hil.config import load_experiment
 from scara_hil.log import LogError
 from scara_hil.sim import simulate
 from tests.conftest import ROOT

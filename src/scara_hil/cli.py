@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import time
 from pathlib import Path
@@ -64,6 +65,9 @@ def _parser() -> argparse.ArgumentParser:
                                                "default: logs/RUN_ID, RUN_ID = UTC time and controller")
     run.add_argument("--overwrite", action="store_true", help="replace a run already in --out (refused otherwise)")
     run.add_argument("--no-log", action="store_true", help="no MCAP trial logs (summary.json only)")
+    run.add_argument("--live", type=int, nargs="?", const=8765, metavar="PORT",
+                     help="serve the log's channels to Foxglove while the run goes (ws://127.0.0.1:PORT, "
+                          "default 8765; layout: scara_hil/viz/foxglove_layout.json)")
     run.add_argument("--park", action="store_true", help="after the last trial, move the arm to rest at "
                                                          "approach.park (logged as park.mcap)")
     run.add_argument("--dry-run", action="store_true", help="start-up to Operation Enabled, 1 s at zero "
@@ -186,14 +190,25 @@ def cmd_run(args) -> int:
                       file=sys.stderr)
                 return 4
             print("scara-hil: WARNING: arming although doctor failed (--override-doctor)", file=sys.stderr)
+    if args.live is not None and args.no_log:
+        print("scara-hil: --live serves the log's channels: drop --no-log", file=sys.stderr)
+        return 2
     if args.dry_run:
         from .app.doctor import dry_run
         changes = dry_run(experiment)
         print("dry run: start-up, units, the approach (planned, not made), Operation Enabled at zero torque "
               "for 1 s, disabled:\n  " + "\n  ".join(changes))
         return 0
-    summary = run_and_report(experiment, out, rig=args.rig, pace=not args.no_pacing,
-                             progress=not args.no_progress, log=not args.no_log, doctor=doctor, park=args.park)
+    with contextlib.ExitStack() as stack:
+        live = None
+        if args.live is not None:
+            from .log.live import LiveServer
+            from .viz.layout import LAYOUT_FILE
+            live = stack.enter_context(LiveServer(args.live))
+            print(f"live: {live.url} (Foxglove: {live.server.app_url()}; layout {LAYOUT_FILE})", flush=True)
+        summary = run_and_report(experiment, out, rig=args.rig, pace=not args.no_pacing,
+                                 progress=not args.no_progress, log=not args.no_log, doctor=doctor, park=args.park,
+                                 live=live)
     trials = summary["trials"]
     if trials:
         last, ref = trials[-1], summary["simulation_reference"]

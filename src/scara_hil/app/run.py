@@ -11,6 +11,7 @@ import json
 import time
 from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..analysis import plots
 from ..analysis.summary import make_summary, metrics_from_rows, trial_rows, write_summary
@@ -18,16 +19,21 @@ from ..config import config_files
 from ..control.controller import gains_for
 from ..config import Experiment
 from ..log import FrameTap, LogError, RunLog, run_metadata
+from ..viz.urdf import experiment_urdf
 from ..rig import open_rig
 from ..sim import simulate
 from ..loop.run import run_trials
 from ..loop.trials import TrialRecord
 
+if TYPE_CHECKING:
+    from ..log.live import LiveServer
+
 TRIAL_ROWS = "trials.jsonl"
 
 
 def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace: bool = True,
-                   progress: bool = False, log: bool = True, doctor: dict | None = None, park: bool = False) -> dict:
+                   progress: bool = False, log: bool = True, doctor: dict | None = None, park: bool = False,
+                   live: LiveServer | None = None) -> dict:
     spec = experiment.controller
     out = Path(out)
     started = time.perf_counter()
@@ -41,8 +47,11 @@ def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace:
         if log:
             metadata = run_metadata(experiment, out.name, rig_name, gains)
             configs = {path.name: path.read_bytes() for path in config_files(experiment.source)}
+            arm = experiment.robot
             run_log = stack.enter_context(RunLog(out, experiment.samples_per_trial, metadata, configs,
-                                                 planned_trials=experiment.trials))
+                                                 planned_trials=experiment.trials,
+                                                 link_lengths=(arm.link1.length, arm.link2.length),
+                                                 robot_description=experiment_urdf(experiment), live=live))
             device.record_frames(FrameTap(run_log))
             if doctor and doctor["overridden"]:
                 run_log.event("doctor_overridden", "armed although doctor failed", **doctor)

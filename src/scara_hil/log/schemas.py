@@ -1,5 +1,11 @@
-"""The channels of a trial log: JSON messages with a JSON Schema each, so Foxglove can plot them.
+"""The channels of a trial log: JSON messages with a JSON Schema each, so Foxglove can show them.
 orjson encodes them (numpy arrays directly, floats in shortest round-trip form, ~7× json's speed).
+
+Where Foxglove has a well-known schema, a channel uses it, so its panels work without set-up:
+`/events` is a foxglove.Log (with the event's kind and fields beside), `/joint_states` a
+foxglove.JointStates (joint names as in the URDF: the 3D panel moves the arm), `/tf` the links'
+frames from forward kinematics as foxglove.FrameTransforms, `/robot_description` the URDF as
+std_msgs/String (once per file). The rest keep our own schemas; only they are read back.
 
 The loop hands the writer records (NamedTuples: as cheap to build inside a cycle as a tuple,
 and one definition for the loop and the writer); `encode` turns each into its channels'
@@ -9,6 +15,7 @@ run's start; trial = k // M + 1) and its wall-clock time in ns.
 from __future__ import annotations
 
 import json
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -17,8 +24,11 @@ import orjson
 NUMBER, INTEGER, BOOLEAN, STRING = ({"type": t} for t in ("number", "integer", "boolean", "string"))
 PAIR = {"type": "array", "items": NUMBER, "minItems": 2, "maxItems": 2}
 VECTOR = {"type": "array", "items": NUMBER}
+TIME = {"type": "object", "properties": {"sec": INTEGER, "nsec": INTEGER}}
+XYZ = {"type": "object", "properties": {"x": NUMBER, "y": NUMBER, "z": NUMBER}}
+QUATERNION = {"type": "object", "properties": {"x": NUMBER, "y": NUMBER, "z": NUMBER, "w": NUMBER}}
 
-# channel topic -> (schema name, properties besides "cycle")
+# channel topic -> (schema name, properties besides "cycle"): ours, read back by the reader
 CHANNELS = {
     "/joint_state": ("scara_hil.JointState", {"q": PAIR, "qd": PAIR, "tau_measured": PAIR, "stale": BOOLEAN}),
     "/reference": ("scara_hil.Reference", {"q_d": PAIR, "qd_d": PAIR, "qdd_d": PAIR}),
@@ -29,12 +39,27 @@ CHANNELS = {
     "/timing": ("scara_hil.Timing", {"latency_us": NUMBER, "interval_us": NUMBER, "exchange_us": NUMBER,
                                      "control_us": NUMBER, "checks_us": NUMBER, "log_us": NUMBER,
                                      "slack_us": NUMBER, "overrun": BOOLEAN}),
-    "/events": ("scara_hil.Event", {"kind": STRING, "message": STRING, "fields": {"type": "object"}}),
+    "/events": ("foxglove.Log", {"timestamp": TIME, "level": {"type": "integer", "minimum": 0, "maximum": 5},
+                                 "message": STRING, "name": STRING, "file": STRING, "line": INTEGER,
+                                 "kind": STRING, "fields": {"type": "object"}}),
     "/can": ("scara_hil.CanFrame", {"timestamp": NUMBER, "id": INTEGER, "dlc": INTEGER, "data": STRING,
                                     "direction": {"type": "string", "enum": ["rx", "tx"]},
                                     "error_frame": BOOLEAN, "extended": BOOLEAN}),
 }
+# Foxglove's views of the same cycles (derived, never read back)
+VIEWS = {
+    "/joint_states": ("foxglove.JointStates", {"timestamp": TIME, "joints": {"type": "array", "items": {
+        "type": "object", "properties": {"name": STRING, "position": NUMBER, "velocity": NUMBER, "effort": NUMBER}}}}),
+    "/tf": ("foxglove.FrameTransforms", {"transforms": {"type": "array", "items": {
+        "type": "object", "properties": {"timestamp": TIME, "parent_frame_id": STRING, "child_frame_id": STRING,
+                                         "translation": XYZ, "rotation": QUATERNION}}}}),
+    "/robot_description": ("std_msgs/String", {"data": STRING}),
+}
 CYCLE_CHANNELS = ("/joint_state", "/reference", "/error", "/torque", "/learning")
+JOINTS = ("joint1", "joint2")
+FRAMES = ("base_link", "link1", "link2", "tool")        # the URDF's links, base to tool
+# foxglove.Log levels: INFO 2, WARNING 3, ERROR 4
+LOG_LEVELS = {"fault": 4, "emcy": 4, "bus_error": 4, "log_drop": 3, "doctor_overridden": 3}
 
 
 class CycleRecord(NamedTuple):
@@ -89,38 +114,86 @@ class FrameRecord(NamedTuple):
     is_extended_id: bool
 
 
-def schema(topic: str) -> bytes:
+def schema(topic: str) -> tuple[str, bytes]:
+    """(schema name, JSON Schema) of a channel."""
+    if topic in VIEWS:
+        name, properties = VIEWS[topic]
+        return name, json.dumps({"title": name, "type": "object", "properties": properties}).encode()
     name, properties = CHANNELS[topic]
-    return json.dumps({"title": name, "type": "object", "properties": {"cycle": INTEGER, **properties},
-                       "required": ["cycle", *properties]}).encode()
+    required = [p for p in properties if p not in ("file", "line")]
+    return name, json.dumps({"title": name, "type": "object", "properties": {"cycle": INTEGER, **properties},
+                             "required": ["cycle", *required]}).encode()
 
 
-def encode(record) -> list[tuple[str, int, bytes]]:
-    """(topic, log time in ns, JSON bytes) for each message of one record."""
-    kind = type(record)
-    if kind is CycleRecord:
-        r = record
-        messages = (
-            ("/joint_state", {"q": r.q, "qd": r.qd, "tau_measured": r.tau_measured, "stale": r.stale}),
-            ("/reference", {"q_d": r.q_d, "qd_d": r.qd_d, "qdd_d": r.qdd_d}),
-            ("/error", {"e": r.q_d - r.q, "ed": r.qd_d - r.qd, "z": r.z}),
-            ("/torque", {"tau_fb": r.tau_fb, "tau_ce": r.tau_ce, "tau_o": r.tau_o, "total": r.total,
-                         "command": r.command, "saturated": r.saturated}),
-            ("/learning", {"d0_hat": r.d0_hat, "theta_hat": r.theta_hat, "tau_o_memory": r.tau_o_memory}),
-        )
-    elif kind is TimingRecord:
-        exchange, control, checks, log = record.phases
-        messages = (("/timing", {"latency_us": record.latency * 1e6, "interval_us": record.interval * 1e6,
-                                 "exchange_us": exchange * 1e6, "control_us": control * 1e6,
-                                 "checks_us": checks * 1e6, "log_us": log * 1e6,
-                                 "slack_us": record.slack * 1e6, "overrun": record.overrun}),)
-    elif kind is EventRecord:
-        messages = (("/events", {"kind": record.kind, "message": record.message, "fields": record.fields}),)
-    elif kind is FrameRecord:
-        messages = (("/can", {"timestamp": record.t_ns / 1e9, "id": record.can_id, "dlc": len(record.data),
-                              "data": record.data.hex(), "direction": "rx" if record.is_rx else "tx",
-                              "error_frame": record.is_error_frame, "extended": record.is_extended_id}),)
-    else:
-        raise ValueError(f"unknown log record {record!r}")
-    return [(topic, record.t_ns, orjson.dumps({"cycle": record.cycle, **body}, option=orjson.OPT_SERIALIZE_NUMPY))
-            for topic, body in messages]
+def robot_description(urdf: str) -> bytes:
+    return orjson.dumps({"data": urdf})
+
+
+class Encoder:
+    """Records to messages; the arm's link lengths give the frames of `/tf`."""
+
+    def __init__(self, link_lengths: tuple[float, float] | None = None):
+        self.lengths = link_lengths
+
+    def encode(self, record) -> list[tuple[str, int, bytes]]:
+        """(topic, log time in ns, JSON bytes) for each message of one record."""
+        kind = type(record)
+        if kind is CycleRecord:
+            r = record
+            messages = [
+                ("/joint_state", {"q": r.q, "qd": r.qd, "tau_measured": r.tau_measured, "stale": r.stale}),
+                ("/reference", {"q_d": r.q_d, "qd_d": r.qd_d, "qdd_d": r.qdd_d}),
+                ("/error", {"e": r.q_d - r.q, "ed": r.qd_d - r.qd, "z": r.z}),
+                ("/torque", {"tau_fb": r.tau_fb, "tau_ce": r.tau_ce, "tau_o": r.tau_o, "total": r.total,
+                             "command": r.command, "saturated": r.saturated}),
+                ("/learning", {"d0_hat": r.d0_hat, "theta_hat": r.theta_hat, "tau_o_memory": r.tau_o_memory}),
+                ("/joint_states", joint_states(r.t_ns, r.q, r.qd, r.tau_measured)),
+            ]
+            if self.lengths is not None:
+                messages.append(("/tf", frame_transforms(r.t_ns, r.q, self.lengths)))
+        elif kind is TimingRecord:
+            exchange, control, checks, log = record.phases
+            messages = [("/timing", {"latency_us": record.latency * 1e6, "interval_us": record.interval * 1e6,
+                                     "exchange_us": exchange * 1e6, "control_us": control * 1e6,
+                                     "checks_us": checks * 1e6, "log_us": log * 1e6,
+                                     "slack_us": record.slack * 1e6, "overrun": record.overrun})]
+        elif kind is EventRecord:
+            messages = [("/events", {"timestamp": _time(record.t_ns), "level": LOG_LEVELS.get(record.kind, 2),
+                                     "message": record.message, "name": "scara-hil", "kind": record.kind,
+                                     "fields": record.fields})]
+        elif kind is FrameRecord:
+            messages = [("/can", {"timestamp": record.t_ns / 1e9, "id": record.can_id, "dlc": len(record.data),
+                                  "data": record.data.hex(), "direction": "rx" if record.is_rx else "tx",
+                                  "error_frame": record.is_error_frame, "extended": record.is_extended_id})]
+        else:
+            raise ValueError(f"unknown log record {record!r}")
+        return [(topic, record.t_ns, orjson.dumps({"cycle": record.cycle, **body},
+                                                  option=orjson.OPT_SERIALIZE_NUMPY))
+                for topic, body in messages]
+
+
+encode = Encoder().encode
+
+
+def joint_states(t_ns: int, q, qd, tau) -> dict:
+    """foxglove.JointStates: what the URDF layer of Foxglove's 3D panel moves the arm by."""
+    stamp = _time(t_ns)
+    return {"timestamp": stamp, "joints": [
+        {"name": name, "position": float(q[j]), "velocity": float(qd[j]), "effort": float(tau[j])}
+        for j, name in enumerate(JOINTS)]}
+
+
+def frame_transforms(t_ns: int, q, lengths) -> dict:
+    """foxglove.FrameTransforms: each link's frame in its parent's, the URDF's joints at q (planar
+    arm, vertical joint axes: a rotation about z after the parent link's length along x)."""
+    stamp = _time(t_ns)
+    offsets, angles = (0.0, lengths[0], lengths[1]), (float(q[0]), float(q[1]), 0.0)
+    return {"transforms": [
+        {"timestamp": stamp, "parent_frame_id": parent, "child_frame_id": child,
+         "translation": {"x": offset, "y": 0.0, "z": 0.0},
+         "rotation": {"x": 0.0, "y": 0.0, "z": math.sin(angle / 2), "w": math.cos(angle / 2)}}
+        for parent, child, offset, angle in zip(FRAMES, FRAMES[1:], offsets, angles)]}
+
+
+def _time(t_ns: int) -> dict:
+    return {"sec": t_ns // 1_000_000_000, "nsec": t_ns % 1_000_000_000}

@@ -37,21 +37,25 @@ def trial_path(folder: Path, trial: int) -> Path:
 class TrialFile:
     """One trial's MCAP file: registered channels, the run's metadata and configuration."""
 
-    def __init__(self, path: Path, metadata: dict[str, str], attachments: dict[str, bytes]):
+    def __init__(self, path: Path, metadata: dict[str, str], attachments: dict[str, bytes],
+                 first: list[tuple[str, int, bytes]] = ()):
         self.path, self.part = path, path.with_name(path.name + ".part")
         self._stream = open(self.part, "wb")
         self._writer = Writer(self._stream, compression=CompressionType.ZSTD)
         self._writer.start(profile=PROFILE, library="scara-hil")
         self._channels = {}
-        for topic in schemas.CHANNELS:
-            schema_id = self._writer.register_schema(schemas.CHANNELS[topic][0], "jsonschema", schemas.schema(topic))
-            self._channels[topic] = self._writer.register_channel(topic, "json", schema_id)
+        for topic in (*schemas.CHANNELS, *schemas.VIEWS):
+            name, data = schemas.schema(topic)
+            self._channels[topic] = self._writer.register_channel(
+                topic, "json", self._writer.register_schema(name, "jsonschema", data))
         self._sequence = dict.fromkeys(self._channels, 0)
         self._writer.add_metadata("scara_hil.trial", metadata)
         now = time.time_ns()
         for name, data in attachments.items():
             self._writer.add_attachment(now, now, name, "application/yaml", data)
         self.messages = 0
+        for message in first:
+            self.write(*message)
         self.flush()
 
     def write(self, topic: str, log_time: int, data: bytes) -> None:
@@ -83,14 +87,20 @@ class RunLog:
     """The run's trial logs under `folder`, fed by `put` from the loop and by the frame tap.
 
     `cycle` is the loop's current cycle: frames that arrive meanwhile are stamped with it.
+    With `live`, the writer thread also hands each message, as written, to a LiveServer.
     Records go to the file of the trial their cycle belongs to (−1: start-up, trial 1); the
     approach's cycles to approach.mcap, and cycles past `planned_trials` to park.mcap.
     """
 
     def __init__(self, folder: Path, samples_per_trial: int, metadata: dict[str, str],
                  attachments: dict[str, bytes] | None = None, *, queue_size: int = 65536,
-                 flush_interval: float = 0.5, drain_interval: float = 0.05, planned_trials: int | None = None):
+                 flush_interval: float = 0.5, drain_interval: float = 0.05, planned_trials: int | None = None,
+                 link_lengths: tuple[float, float] | None = None, robot_description: str | None = None,
+                 live=None):
         self.folder, self.samples_per_trial = Path(folder), samples_per_trial
+        self.encode = schemas.Encoder(link_lengths).encode
+        self.robot_description = robot_description     # the URDF: written first in every file
+        self.live = live                                # a LiveServer: every message also goes out live
         self.planned_trials = planned_trials     # cycles past these trials are the park's
         self.moves: list[str] = []               # approach / park files opened
         self.metadata, self.attachments = metadata, attachments or {}
@@ -169,7 +179,7 @@ class RunLog:
         current: TrialFile | None = None
         moves: dict[str, TrialFile] = {}       # approach.mcap, park.mcap: open beside the trial's
         trial = 0
-        pending = self._pending
+        pending, live = self._pending, self.live
         next_flush = time.monotonic() + self.flush_interval
         try:
             while True:
@@ -188,9 +198,11 @@ class RunLog:
                             trial = wanted
                             current = self._open_trial(trial)
                         target = current
-                    for topic, log_time, data in schemas.encode(record):
+                    for topic, log_time, data in self.encode(record):
                         target.write(topic, log_time, data)
                         self.messages += 1
+                        if live is not None:
+                            live.publish(topic, log_time, data)
                 if stopping:
                     break
                 if time.monotonic() >= next_flush:
@@ -218,20 +230,30 @@ class RunLog:
     def _open_move(self, name: str) -> TrialFile:
         self.moves.append(name)
         return TrialFile(self.folder / f"{name}.mcap", {**self.metadata, "segment": name,
-                                                         "flush_interval_s": repr(self.flush_interval)}, self.attachments)
+                                                         "flush_interval_s": repr(self.flush_interval)},
+                         self.attachments, self._first_messages())
 
     def _open_trial(self, trial: int) -> TrialFile:
         path = trial_path(self.folder, trial)
         self.trials += 1
         return TrialFile(path, {**self.metadata, "trial": str(trial), "flush_interval_s": repr(self.flush_interval)},
-                         self.attachments)
+                         self.attachments, self._first_messages())
+
+    def _first_messages(self) -> list[tuple[str, int, bytes]]:
+        """The URDF, so that each file (and a live client joining late) can draw the arm."""
+        if self.robot_description is None:
+            return []
+        message = ("/robot_description", time.time_ns(), schemas.robot_description(self.robot_description))
+        if self.live is not None:
+            self.live.publish(*message)
+        return [message]
 
     def _note_drops(self, current: TrialFile) -> None:
         if self.dropped > self._reported_drops:
             new = self.dropped - self._reported_drops
             self._reported_drops = self.dropped
             log.warning("log queue full: %d records dropped (%d in all)", new, self.dropped)
-            for topic, t, data in schemas.encode(schemas.EventRecord(self.cycle, time.time_ns(), "log_drop",
+            for topic, t, data in self.encode(schemas.EventRecord(self.cycle, time.time_ns(), "log_drop",
                                                   f"{new} records dropped (queue full)", {"total": self.dropped})):
                 current.write(topic, t, data)
 

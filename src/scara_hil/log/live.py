@@ -1,0 +1,47 @@
+"""`scara-hil run --live`: the log's channels served while the run goes, through foxglove-sdk's
+WebSocket server (Foxglove's own implementation of its protocol).
+
+The log's writer thread publishes each message as it writes it, already JSON-encoded, so the
+live view costs the control loop nothing: the cycle only puts its record in the writer's queue,
+as without --live. The server sends from its own (Rust) threads outside the GIL and drops the
+oldest messages of a client that cannot keep up, never blocking the writer.
+"""
+from __future__ import annotations
+
+import foxglove
+
+from . import schemas
+
+
+class LiveServer:
+    """Foxglove's WebSocket server on host:port with one channel per log topic."""
+
+    def __init__(self, port: int = 8765, host: str = "127.0.0.1"):
+        self.context = foxglove.Context()
+        self.channels = {}
+        for topic in (*schemas.CHANNELS, *schemas.VIEWS):
+            name, data = schemas.schema(topic)
+            self.channels[topic] = foxglove.Channel(topic, schema=foxglove.Schema(name=name, encoding="jsonschema",
+                                                                                  data=data),
+                                                    message_encoding="json", context=self.context)
+        try:
+            self.server = foxglove.start_server(name="scara-hil", host=host, port=port, context=self.context)
+        except RuntimeError as exc:
+            raise OSError(f"cannot serve the live view on {host}:{port}: {exc}") from None
+        self.host, self.port = host, self.server.port
+
+    @property
+    def url(self) -> str:
+        return f"ws://{self.host}:{self.port}"
+
+    def publish(self, topic: str, log_time: int | None, data: bytes) -> None:
+        self.channels[topic].log(data, log_time=log_time)
+
+    def close(self) -> None:
+        self.server.stop()
+
+    def __enter__(self) -> LiveServer:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
