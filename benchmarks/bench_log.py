@@ -5,9 +5,13 @@
 1. Throughput: one run's worth of records (per cycle: the cycle, its timing and 7 CAN frames,
    as the loop and the frame tap hand them over) written as fast as the writer thread can:
    messages per second, bytes per message with zstd, the compression ratio. Median of R.
-2. Disturbance: paced runs over the virtual bus with the emulator, alternately with and
-   without logging, R each: median over the runs of the per-trial medians of latency p99,
-   the phases, overruns and stale cycles, and the ratios logged / unlogged.
+2. Disturbance: paced runs over the virtual bus with the emulator, in turn without logging,
+   logged, and logged with the live view (`run --live`: foxglove-sdk's server, a Foxglove
+   client on loopback subscribed to every channel), R each: median over the runs of the
+   per-trial medians of latency p99, the phases, overruns and stale cycles, and the ratios to
+   the run without a log, and of live to logged.
+
+Run from the repository's root (the live arm's client is tests/foxglove_client.py).
 """
 from __future__ import annotations
 
@@ -23,10 +27,12 @@ import numpy as np
 from scara_hil.control.controller import gains_for
 from scara_hil.config import load_experiment
 from scara_hil.log import FrameTap, RunLog, run_metadata, schemas
+from scara_hil.log.live import LiveServer
 from scara_hil.loop.run import run_trials
 from scara_hil.rig import open_rig
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "paper.yaml"
+LENGTHS = (0.45, 0.45)          # the paper's links: the /tf frames as a run writes them
 FRAMES = [(0x201, 4, False), (0x202, 4, False), (0x80, 0, False), (0x181, 6, True), (0x281, 8, True),
           (0x182, 6, True), (0x282, 8, True)]
 
@@ -45,9 +51,10 @@ def records(cycles: int):
 
 def throughput(experiment, cycles: int) -> dict:
     items = list(records(cycles))
-    raw = sum(len(data) for item in items for _, _, data in schemas.encode(item))
+    raw = sum(len(data) for item in items for _, _, data in schemas.Encoder(LENGTHS).encode(item))
     with tempfile.TemporaryDirectory() as folder:
-        log = RunLog(Path(folder), experiment.samples_per_trial, _metadata(experiment), queue_size=len(items) + 1)
+        log = RunLog(Path(folder), experiment.samples_per_trial, _metadata(experiment), queue_size=len(items) + 1,
+                     link_lengths=LENGTHS)
         for item in items:          # queued before the writer starts: its own pace is measured
             log.put(item)
         started = time.perf_counter()
@@ -60,18 +67,31 @@ def throughput(experiment, cycles: int) -> dict:
             "messages_per_cycle": log.messages / cycles}
 
 
-def paced(experiment, seconds: int, logged: bool) -> dict:
+def paced(experiment, seconds: int, mode: str) -> dict:
+    """mode: "no log", "logged" or "live" (logged, and served to a subscribed Foxglove client)."""
+    from tests.foxglove_client import FoxgloveClient
+
     exp = replace(experiment, trials=seconds)
-    with tempfile.TemporaryDirectory() as folder, open_rig(exp, "can", seconds, echo_own_frames=logged) as (device, _):
-        log = None
+    logged = mode != "no log"
+    with (tempfile.TemporaryDirectory() as folder, open_rig(exp, "can", seconds, echo_own_frames=logged) as (device, _),
+          LiveServer(0) if mode == "live" else _Nothing() as live):
+        log, client = None, None
+        if live is not None:
+            client = FoxgloveClient(live.url, tuple(schemas.CHANNELS) + tuple(schemas.VIEWS))
+            client.start()
+            client.subscribed.wait(10)
         if logged:
-            log = RunLog(Path(folder), exp.samples_per_trial, _metadata(exp, device.input_delay)).open()
+            log = RunLog(Path(folder), exp.samples_per_trial, _metadata(exp, device.input_delay),
+                         link_lengths=LENGTHS, live=live).open()
             device.record_frames(FrameTap(log))
         try:
             result = run_trials(exp, device, seconds, log=log)
         finally:
             if log:
                 log.close()
+            if client:
+                client.stop.set()
+                client.join(5)
     trials = result.trials[1:] or result.trials          # the first trial includes warm-up
     med = lambda f: statistics.median(f(t) for t in trials)    # noqa: E731
     return {"latency_p99_us": med(lambda t: t.timing["latency_us"]["p99"]),
@@ -79,7 +99,17 @@ def paced(experiment, seconds: int, logged: bool) -> dict:
             "control_us": med(lambda t: t.timing["phases_us"]["control"]["p50"]),
             "log_us": med(lambda t: t.timing["phases_us"]["log"]["p50"]),
             "overruns": sum(t.overruns for t in result.trials), "stale": sum(t.stale_cycles for t in result.trials),
-            "cycles": result.cycles, "fault": result.stopped_by, "dropped": log.dropped if log else 0}
+            "cycles": result.cycles, "fault": result.stopped_by, "dropped": log.dropped if log else 0,
+            "received": sum(len(v) for v in client.received.values()) if client else 0,
+            "written": log.messages if log else 0}
+
+
+class _Nothing:
+    def __enter__(self):
+        return None
+
+    def __exit__(self, *exc):
+        return None
 
 
 def _metadata(experiment, input_delay: int = 1) -> dict:
@@ -99,19 +129,25 @@ def main():
           f"{best['cycles_per_s']:,.0f} cycles/s = {cycle_rate:.1f}× the 400 Hz loop), "
           f"{best['bytes_per_message']:.1f} bytes/message with zstd (compression {best['compression_ratio']:.1f}×); "
           f"median of {args.repeats}")
-    runs = {True: [], False: []}
+    modes = ("no log", "logged", "live")
+    runs = {mode: [] for mode in modes}
     for _ in range(args.repeats):
-        for logged in (False, True):
-            runs[logged].append(paced(paper, args.seconds, logged))
+        for mode in modes:
+            runs[mode].append(paced(paper, args.seconds, mode))
     print(f"paced {args.seconds} s at 400 Hz over the virtual bus with the emulator, {args.repeats} runs each "
           f"(medians over runs of per-trial medians):")
-    print(f"  {'':16s}{'no log':>10s}{'logged':>10s}{'ratio':>8s}")
+    print(f"  {'':16s}{'no log':>10s}{'logged':>10s}{'live':>10s}{'logged/no':>11s}{'live/logged':>12s}")
     for key in ("latency_p99_us", "exchange_us", "control_us", "log_us", "overruns", "stale"):
-        a = statistics.median(r[key] for r in runs[False])
-        b = statistics.median(r[key] for r in runs[True])
-        print(f"  {key:16s}{a:10.1f}{b:10.1f}{(b / a if a else float('nan')):8.2f}")
+        a, b, c = (statistics.median(r[key] for r in runs[mode]) for mode in modes)
+        print(f"  {key:16s}{a:10.1f}{b:10.1f}{c:10.1f}{_ratio(b, a):11.2f}{_ratio(c, b):12.2f}")
     faults = [r["fault"] for rs in runs.values() for r in rs if r["fault"]]
-    print(f"  faults: {faults or 'none'}; records dropped: {sum(r['dropped'] for r in runs[True])}")
+    received = sum(r["received"] for r in runs["live"]) / max(1, sum(r["written"] for r in runs["live"]))
+    print(f"  faults: {faults or 'none'}; records dropped: {sum(r['dropped'] for rs in runs.values() for r in rs)}; "
+          f"live client received {received:.1%} of the messages written")
+
+
+def _ratio(a: float, b: float) -> float:
+    return a / b if b else float("nan")
 
 
 if __name__ == "__main__":

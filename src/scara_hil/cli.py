@@ -202,7 +202,11 @@ def cmd_run(args) -> int:
     with contextlib.ExitStack() as stack:
         live = None
         if args.live is not None:
-            from .log.live import LiveServer
+            try:
+                from .log.live import LiveServer
+            except ModuleNotFoundError as exc:
+                print(f"scara-hil: --live needs {exc.name}: pip install 'scara-hil[live]'", file=sys.stderr)
+                return 2
             from .viz.layout import LAYOUT_FILE
             live = stack.enter_context(LiveServer(args.live))
             print(f"live: {live.url} (Foxglove: {live.server.app_url()}; layout {LAYOUT_FILE})", flush=True)

@@ -1,51 +1,16 @@
 """`run --live`: a real WebSocket client speaking Foxglove's protocol subscribes to the live
 server and receives the running trials' messages, the same bytes the MCAP log keeps."""
-import json
-import struct
-import threading
 from dataclasses import replace
 
 import orjson
 import pytest
-from websockets.sync.client import connect
 
 from scara_hil.app.run import run_and_report
-from scara_hil.log import read_trial, trial_files
+from scara_hil.log import LogError, read_trial, trial_files
 from scara_hil.log.live import LiveServer
+from tests.foxglove_client import FoxgloveClient
 
 TOPICS = ("/joint_state", "/joint_states", "/tf", "/events", "/robot_description")
-
-
-class FoxgloveClient(threading.Thread):
-    """Subscribes to TOPICS once they are advertised; keeps every message received, by topic."""
-
-    def __init__(self, url: str):
-        super().__init__(daemon=True)
-        self.url, self.subscribed, self.stop = url, threading.Event(), threading.Event()
-        self.received: dict[str, list[tuple[int, bytes]]] = {t: [] for t in TOPICS}
-        self.advertised: dict[int, dict] = {}
-
-    def run(self):
-        with connect(self.url, subprotocols=["foxglove.sdk.v1"]) as ws:
-            topics = {}
-            while not self.stop.is_set():
-                try:
-                    frame = ws.recv(timeout=0.2)
-                except TimeoutError:
-                    continue
-                if isinstance(frame, str):
-                    message = json.loads(frame)
-                    if message["op"] == "advertise":
-                        for channel in message["channels"]:
-                            self.advertised[channel["id"]] = channel
-                            topics[channel["topic"]] = channel["id"]
-                        if all(t in topics for t in TOPICS) and not self.subscribed.is_set():
-                            ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-                                {"id": i, "channelId": topics[t]} for i, t in enumerate(TOPICS)]}))
-                            self.subscribed.set()
-                elif frame[0] == 0x01:          # message data: opcode, subscription id, log time, payload
-                    subscription, log_time = struct.unpack_from("<IQ", frame, 1)
-                    self.received[TOPICS[subscription]].append((log_time, bytes(frame[13:])))
 
 
 @pytest.fixture
@@ -55,7 +20,7 @@ def live():
 
 
 def test_a_foxglove_client_receives_the_running_trials_as_logged(paper, live, tmp_path):
-    client = FoxgloveClient(live.url)
+    client = FoxgloveClient(live.url, TOPICS)
     client.start()
     assert client.subscribed.wait(10), "the server never advertised the log's channels"
     schemas = {c["topic"]: c["schemaName"] for c in client.advertised.values()}
@@ -87,5 +52,11 @@ def test_a_foxglove_client_receives_the_running_trials_as_logged(paper, live, tm
 
 
 def test_a_port_in_use_is_refused_in_plain_words(live):
-    with pytest.raises(OSError, match=f"cannot serve the live view on 127.0.0.1:{live.port}"):
+    with pytest.raises(LogError, match=f"cannot serve the live view on 127.0.0.1:{live.port}"):
         LiveServer(live.port)
+
+
+def test_live_without_the_log_is_refused(capsys):
+    from scara_hil.cli import main
+    assert main(["run", "paper", "--trials", "1", "--no-log", "--live", "0", "--no-progress"]) == 2
+    assert "--live serves the log's channels: drop --no-log" in capsys.readouterr().err

@@ -11,6 +11,7 @@ from __future__ import annotations
 import foxglove
 
 from . import schemas
+from .writer import LogError
 
 
 class LiveServer:
@@ -27,7 +28,7 @@ class LiveServer:
         try:
             self.server = foxglove.start_server(name="scara-hil", host=host, port=port, context=self.context)
         except RuntimeError as exc:
-            raise OSError(f"cannot serve the live view on {host}:{port}: {exc}") from None
+            raise LogError(f"cannot serve the live view on {host}:{port}: {exc}") from None
         self.host, self.port = host, self.server.port
 
     @property

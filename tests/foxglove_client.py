@@ -1,0 +1,40 @@
+"""A Foxglove WebSocket client (the protocol's own messages, over the websockets library): what the
+live-view test and benchmark subscribe with."""
+import json
+import struct
+import threading
+
+from websockets.sync.client import connect
+
+
+class FoxgloveClient(threading.Thread):
+    """Subscribes to `topics` once they are advertised; keeps every message received, by topic."""
+
+    def __init__(self, url: str, topics: tuple[str, ...]):
+        super().__init__(daemon=True)
+        self.url, self.topics = url, topics
+        self.subscribed, self.stop = threading.Event(), threading.Event()
+        self.received: dict[str, list[tuple[int, bytes]]] = {t: [] for t in self.topics}
+        self.advertised: dict[int, dict] = {}
+
+    def run(self):
+        with connect(self.url, subprotocols=["foxglove.sdk.v1"]) as ws:
+            topics = {}
+            while not self.stop.is_set():
+                try:
+                    frame = ws.recv(timeout=0.2)
+                except TimeoutError:
+                    continue
+                if isinstance(frame, str):
+                    message = json.loads(frame)
+                    if message["op"] == "advertise":
+                        for channel in message["channels"]:
+                            self.advertised[channel["id"]] = channel
+                            topics[channel["topic"]] = channel["id"]
+                        if all(t in topics for t in self.topics) and not self.subscribed.is_set():
+                            ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                                {"id": i, "channelId": topics[t]} for i, t in enumerate(self.topics)]}))
+                            self.subscribed.set()
+                elif frame[0] == 0x01:          # message data: opcode, subscription id, log time, payload
+                    subscription, log_time = struct.unpack_from("<IQ", frame, 1)
+                    self.received[self.topics[subscription]].append((log_time, bytes(frame[13:])))
