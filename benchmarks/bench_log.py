@@ -7,16 +7,17 @@
    messages per second, bytes per message with zstd, the compression ratio. Median of R.
 2. Disturbance: paced runs over the virtual bus with the emulator, in turn without logging,
    logged, and logged with the live view (`run --live`: foxglove-sdk's server, a Foxglove
-   client on loopback subscribed to every channel), R each: median over the runs of the
+   client in its own process on loopback subscribed to the layout's topics), R each: median over the runs of the
    per-trial medians of latency p99, the phases, overruns and stale cycles, and the ratios to
    the run without a log, and of live to logged.
-
-Run from the repository's root (the live arm's client is tests/foxglove_client.py).
 """
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from dataclasses import replace
@@ -28,10 +29,12 @@ from scara_hil.control.controller import gains_for
 from scara_hil.config import load_experiment
 from scara_hil.log import FrameTap, RunLog, run_metadata, schemas
 from scara_hil.log.live import LiveServer
+from scara_hil.viz.layout import TOPICS
 from scara_hil.loop.run import run_trials
 from scara_hil.rig import open_rig
 
-CONFIG = Path(__file__).resolve().parents[1] / "configs" / "paper.yaml"
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / "configs" / "paper.yaml"
 LENGTHS = (0.45, 0.45)          # the paper's links: the /tf frames as a run writes them
 FRAMES = [(0x201, 4, False), (0x202, 4, False), (0x80, 0, False), (0x181, 6, True), (0x281, 8, True),
           (0x182, 6, True), (0x282, 8, True)]
@@ -67,31 +70,29 @@ def throughput(experiment, cycles: int) -> dict:
             "messages_per_cycle": log.messages / cycles}
 
 
-def paced(experiment, seconds: int, mode: str) -> dict:
-    """mode: "no log", "logged" or "live" (logged, and served to a subscribed Foxglove client)."""
-    from tests.foxglove_client import FoxgloveClient
-
+def paced(experiment, seconds: int, mode: str, rig: str = "can") -> dict:
+    """mode: "no log", "logged" or "live" (logged, and served to a Foxglove client in its own
+    process subscribed to what the shipped layout's panels show, as the app would be)."""
     exp = replace(experiment, trials=seconds)
     logged = mode != "no log"
-    with (tempfile.TemporaryDirectory() as folder, open_rig(exp, "can", seconds, echo_own_frames=logged) as (device, _),
+    with (tempfile.TemporaryDirectory() as folder, open_rig(exp, rig, seconds, echo_own_frames=logged) as (device, _),
           LiveServer(0) if mode == "live" else _Nothing() as live):
         log, client = None, None
         if live is not None:
-            client = FoxgloveClient(live.url, tuple(schemas.CHANNELS) + tuple(schemas.VIEWS))
-            client.start()
-            client.subscribed.wait(10)
+            client = subprocess.Popen([sys.executable, "-m", "tests.foxglove_client", live.url, *TOPICS], cwd=ROOT, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                      text=True)
+            assert client.stdout.readline().strip() == "subscribed"
         if logged:
             log = RunLog(Path(folder), exp.samples_per_trial, _metadata(exp, device.input_delay),
                          link_lengths=LENGTHS, live=live).open()
-            device.record_frames(FrameTap(log))
+            if rig == "can":
+                device.record_frames(FrameTap(log))
         try:
             result = run_trials(exp, device, seconds, log=log)
         finally:
             if log:
                 log.close()
-            if client:
-                client.stop.set()
-                client.join(5)
+            received = json.loads(client.communicate("", timeout=30)[0]) if client else {}
     trials = result.trials[1:] or result.trials          # the first trial includes warm-up
     med = lambda f: statistics.median(f(t) for t in trials)    # noqa: E731
     return {"latency_p99_us": med(lambda t: t.timing["latency_us"]["p99"]),
@@ -100,8 +101,7 @@ def paced(experiment, seconds: int, mode: str) -> dict:
             "log_us": med(lambda t: t.timing["phases_us"]["log"]["p50"]),
             "overruns": sum(t.overruns for t in result.trials), "stale": sum(t.stale_cycles for t in result.trials),
             "cycles": result.cycles, "fault": result.stopped_by, "dropped": log.dropped if log else 0,
-            "received": sum(len(v) for v in client.received.values()) if client else 0,
-            "written": log.messages if log else 0}
+            "received": sum(received.values()), "written": log.messages if log else 0}
 
 
 class _Nothing:
@@ -120,8 +120,15 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=int, default=20, help="length of each paced run")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--rig", choices=("can", "direct"), default="can",
+                        help="can: the emulated drives in-process on the virtual bus; direct: the plant stepped "
+                             "in the loop (no emulator threads sharing the interpreter)")
+    parser.add_argument("--realtime", type=int, default=0, metavar="PRIORITY",
+                        help="the loop under SCHED_FIFO at this priority (safety.realtime; needs root or rtprio)")
     args = parser.parse_args()
     paper = load_experiment(CONFIG)
+    if args.realtime:
+        paper = replace(paper, safety=replace(paper.safety, rt_priority=args.realtime))
     rates = [throughput(paper, 4000) for _ in range(args.repeats)]
     best = {k: statistics.median(r[k] for r in rates) for k in rates[0]}
     cycle_rate = best["cycles_per_s"] * paper.sample_period
@@ -133,17 +140,20 @@ def main():
     runs = {mode: [] for mode in modes}
     for _ in range(args.repeats):
         for mode in modes:
-            runs[mode].append(paced(paper, args.seconds, mode))
-    print(f"paced {args.seconds} s at 400 Hz over the virtual bus with the emulator, {args.repeats} runs each "
+            runs[mode].append(paced(paper, args.seconds, mode, args.rig))
+    where = "over the virtual bus with the emulator" if args.rig == "can" else "on the direct rig"
+    print(f"paced {args.seconds} s at 400 Hz {where}, {args.repeats} runs each, "
+          f"{f'SCHED_FIFO {args.realtime}' if args.realtime else 'no real-time priority'} "
           f"(medians over runs of per-trial medians):")
     print(f"  {'':16s}{'no log':>10s}{'logged':>10s}{'live':>10s}{'logged/no':>11s}{'live/logged':>12s}")
     for key in ("latency_p99_us", "exchange_us", "control_us", "log_us", "overruns", "stale"):
         a, b, c = (statistics.median(r[key] for r in runs[mode]) for mode in modes)
         print(f"  {key:16s}{a:10.1f}{b:10.1f}{c:10.1f}{_ratio(b, a):11.2f}{_ratio(c, b):12.2f}")
     faults = [r["fault"] for rs in runs.values() for r in rs if r["fault"]]
-    received = sum(r["received"] for r in runs["live"]) / max(1, sum(r["written"] for r in runs["live"]))
+    received = sum(r["received"] for r in runs["live"]) / max(1, sum(r["cycles"] for r in runs["live"]))
     print(f"  faults: {faults or 'none'}; records dropped: {sum(r['dropped'] for rs in runs.values() for r in rs)}; "
-          f"live client received {received:.1%} of the messages written")
+          f"live client received {received:.2f} messages per cycle of {', '.join(TOPICS)} "
+          f"(4 per cycle, plus events and a URDF per trial)")
 
 
 def _ratio(a: float, b: float) -> float:

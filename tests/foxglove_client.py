@@ -16,6 +16,22 @@ class FoxgloveClient(threading.Thread):
         self.subscribed, self.stop = threading.Event(), threading.Event()
         self.received: dict[str, list[tuple[int, bytes]]] = {t: [] for t in self.topics}
         self.advertised: dict[int, dict] = {}
+        self._arrived = threading.Condition()
+
+    def wait_for(self, topic: str, predicate, timeout: float) -> bool:
+        """Until a message on topic satisfies predicate(decoded JSON), or the timeout (False)."""
+        checked = 0
+
+        def seen():
+            nonlocal checked
+            messages = self.received[topic]
+            while checked < len(messages):
+                checked += 1
+                if predicate(json.loads(messages[checked - 1][1])):
+                    return True
+            return False
+        with self._arrived:
+            return self._arrived.wait_for(seen, timeout)
 
     def run(self):
         with connect(self.url, subprotocols=["foxglove.sdk.v1"]) as ws:
@@ -37,4 +53,26 @@ class FoxgloveClient(threading.Thread):
                             self.subscribed.set()
                 elif frame[0] == 0x01:          # message data: opcode, subscription id, log time, payload
                     subscription, log_time = struct.unpack_from("<IQ", frame, 1)
-                    self.received[self.topics[subscription]].append((log_time, bytes(frame[13:])))
+                    with self._arrived:
+                        self.received[self.topics[subscription]].append((log_time, bytes(frame[13:])))
+                        self._arrived.notify_all()
+
+
+def main(url: str) -> None:
+    """A client in its own process, as Foxglove is: every channel subscribed, "subscribed" on
+    stdout once it is, and at the end of stdin the count of messages received, as JSON."""
+    import sys
+
+    client = FoxgloveClient(url, tuple(sys.argv[2:]))
+    client.start()
+    client.subscribed.wait(10)
+    print("subscribed", flush=True)
+    sys.stdin.read()
+    client.stop.set()
+    client.join(5)
+    print(json.dumps({topic: len(messages) for topic, messages in client.received.items()}), flush=True)
+
+
+if __name__ == "__main__":
+    import sys
+    main(sys.argv[1])

@@ -26,6 +26,7 @@ def test_the_wheel_carries_the_configurations_drive_files_license_and_type_marke
     for name in ("scara_joint_drive.yaml", "scara_joint_drive.eds", "geared_servo_drive.yaml", "geared_servo_drive.eds"):
         assert f"scara_hil/drivers/{name}" in names
     assert "scara_hil/py.typed" in names and any(n.endswith("licenses/LICENSE") for n in names)
+    assert {"scara_hil/viz/scara.urdf", "scara_hil/viz/foxglove_layout.json"} <= names
     assert any(n.startswith("firmware_sim/") for n in names)
 
 

@@ -15,7 +15,7 @@ TOPICS = ("/joint_state", "/joint_states", "/tf", "/events", "/robot_description
 
 @pytest.fixture
 def live():
-    with LiveServer(0) as server:
+    with LiveServer(0, backlog=100_000) as server:     # room for the whole run: nothing is dropped
         yield server
 
 
@@ -26,26 +26,24 @@ def test_a_foxglove_client_receives_the_running_trials_as_logged(paper, live, tm
     schemas = {c["topic"]: c["schemaName"] for c in client.advertised.values()}
     assert schemas["/joint_states"] == "foxglove.JointStates" and schemas["/tf"] == "foxglove.FrameTransforms"
     assert schemas["/events"] == "foxglove.Log"
-    run_and_report(replace(paper, trials=3), tmp_path, live=live)
-    client.stop.set()
-    client.join(5)
-
+    # unpaced: no deadline, so a busy machine cannot turn the run into a stale-cycle fault
+    run_and_report(replace(paper, trials=3), tmp_path, pace=False, live=live)
     logged = {}
     for path in trial_files(tmp_path):
         log = read_trial(path)
         logged.update({m["cycle"]: m for m in log.messages["/joint_state"]})
+    assert client.wait_for("/joint_state", lambda m: m["cycle"] == max(logged), timeout=30)
+    assert client.wait_for("/events", lambda m: m["kind"] == "disarmed", timeout=30)
+    client.stop.set()
+    client.join(5)
     received = [orjson.loads(data) for _, data in client.received["/joint_state"]]
-    assert len(received) > 0.9 * len(logged)             # a live client on loopback keeps up
-    assert {m["cycle"] for m in received} & set(range(400, 800))   # trial 2, while it ran
-    for message in received:
-        assert message == logged[message["cycle"]]
+    assert received == [logged[k] for k in sorted(logged)]        # every cycle, as logged, in order
     states = [orjson.loads(data) for _, data in client.received["/joint_states"]]
-    by_cycle = {m["cycle"]: m for m in states}
-    for message in received[::50]:
-        joints = by_cycle[message["cycle"]]["joints"]
-        assert [j["name"] for j in joints] == ["joint1", "joint2"]
-        assert [j["position"] for j in joints] == message["q"]
-    assert client.received["/tf"] and client.received["/robot_description"]
+    assert len(states) == len(received) == len(client.received["/tf"])
+    for message, state in zip(received, states):
+        assert [j["name"] for j in state["joints"]] == ["joint1", "joint2"]
+        assert [j["position"] for j in state["joints"]] == message["q"]
+    assert len(client.received["/robot_description"]) == 3          # one per trial file
     assert b"<robot" in client.received["/robot_description"][0][1]
     events = [orjson.loads(data) for _, data in client.received["/events"]]
     assert any(e["kind"] == "disarmed" and e["level"] == 2 and e["message"] for e in events)

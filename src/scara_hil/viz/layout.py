@@ -1,6 +1,7 @@
 """The Foxglove layout shipped as foxglove_layout.json, built with foxglove-sdk's layout types
 (the format Foxglove itself defines, not a hand-kept JSON): the arm in 3D from its URDF and
-joint states, the joint errors, the torque and its learned part, the learning memories, events.
+joint states, the joints' positions against the reference, their errors, the torque and its
+learned part, the learning memories, the events.
 
 Regenerate after a change here: `python -m scara_hil.viz.layout` (a test checks the file is current).
 """
@@ -12,6 +13,9 @@ from pathlib import Path
 import foxglove.layouts as fl
 
 LAYOUT_FILE = Path(__file__).with_name("foxglove_layout.json")
+# what its panels subscribe to (Foxglove subscribes only to the topics its panels show)
+TOPICS = ("/robot_description", "/joint_states", "/events", "/joint_state", "/reference", "/error", "/torque",
+          "/learning")
 
 
 def layout() -> fl.Layout:
@@ -30,6 +34,8 @@ def layout() -> fl.Layout:
         fl.SplitItem(proportion=2, content=arm),
         fl.SplitItem(content=fl.LogPanel(title="events", config=fl.LogConfig(topic_to_render="/events")))])
     right = fl.SplitContainer(direction="column", items=[
+        fl.SplitItem(content=plot("joint position (rad)", *joints("/joint_state", "q", "q"),
+                                  *joints("/reference", "q_d", "q_d"))),
         fl.SplitItem(content=plot("joint error (rad)", *joints("/error", "e", "e"))),
         fl.SplitItem(content=plot("torque (N·m)", *joints("/torque", "command", "τ"), *joints("/torque", "tau_o", "τ_o"))),
         fl.SplitItem(content=plot("learning memories", *joints("/learning", "tau_o_memory", "τ_o memory"),
