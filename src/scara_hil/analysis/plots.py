@@ -80,7 +80,7 @@ def plot_envelope(path: Path | None, runs: dict[str, dict], period: float) -> Fi
                         color=f"C{i}", lw=1, label=f"{label}: envelope")
     ax.set_xlabel("trial")
     ax.set_ylabel("max |z| (rad/s)")
-    ax.set_title("Exponential convergence for three λ")
+    ax.set_title(f"Exponential convergence for {len(runs)} λ" if len(runs) > 1 else "Exponential convergence")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     fig.tight_layout()
