@@ -38,7 +38,7 @@ class TrialFile:
     """One trial's MCAP file: registered channels, the run's metadata and configuration."""
 
     def __init__(self, path: Path, metadata: dict[str, str], attachments: dict[str, bytes],
-                 first: list[tuple[str, int, bytes]] = ()):
+                 first: tuple[tuple[str, int, bytes], ...] = ()):
         self.path, self.part = path, path.with_name(path.name + ".part")
         self._stream = open(self.part, "wb")
         self._writer = Writer(self._stream, compression=CompressionType.ZSTD)
@@ -239,14 +239,14 @@ class RunLog:
         return TrialFile(path, {**self.metadata, "trial": str(trial), "flush_interval_s": repr(self.flush_interval)},
                          self.attachments, self._first_messages())
 
-    def _first_messages(self) -> list[tuple[str, int, bytes]]:
+    def _first_messages(self) -> tuple[tuple[str, int, bytes], ...]:
         """The URDF, so that each file (and a live client joining late) can draw the arm."""
         if self.robot_description is None:
-            return []
+            return ()
         message = ("/robot_description", time.time_ns(), schemas.robot_description(self.robot_description))
         if self.live is not None:
             self.live.publish(*message)
-        return [message]
+        return (message,)
 
     def _note_drops(self, current: TrialFile) -> None:
         if self.dropped > self._reported_drops:
