@@ -18,9 +18,11 @@ TRIALS = 3
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    """A 3-trial run over CAN (logs) and the same in simulation (summary only)."""
+    """A 3-trial run over CAN (logs) and the same in simulation (summary only). Unpaced: without
+    a deadline a busy machine cannot stop the run on stale cycles, and the figures are the same."""
     folder = tmp_path_factory.mktemp("runs")
-    assert main(["run", "paper", "--trials", str(TRIALS), "--out", str(folder / "can"), "--no-progress"]) == 0
+    assert main(["run", "paper", "--trials", str(TRIALS), "--out", str(folder / "can"), "--no-progress",
+                 "--no-pacing"]) == 0
     assert main(["simulate", "paper", "--trials", str(TRIALS), "--out", str(folder / "sim"), "--no-progress"]) == 0
     return folder
 
