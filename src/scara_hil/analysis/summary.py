@@ -31,6 +31,14 @@ def metrics_from_rows(rows: list[dict]) -> np.ndarray:
     return metrics_array([np.hstack([row[name] for name, _ in METRIC_COLUMNS]) for row in rows])
 
 
+TRIAL_ROWS = "trials.jsonl"     # beside summary.json: each trial's row, appended as the trial ends
+
+
+def read_trial_rows(path: Path) -> list[dict]:
+    """The rows of a trials.jsonl (summary.json's "trials" entries), complete lines only."""
+    return [json.loads(line) for line in Path(path).read_text().splitlines() if line.strip()]
+
+
 def make_summary(controller: str, lam: float, period: float, metrics: np.ndarray, **extra) -> dict:
     return {"controller": controller, "lambda": float(lam), "alpha": math.exp(-lam * period),
             **extra, "trials": trial_rows(metrics)}

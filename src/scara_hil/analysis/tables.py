@@ -19,10 +19,10 @@ import pandas as pd
 from ..log.reader import TrialLog, read_trial, trial_files
 from ..log.writer import LogError
 from ..sim.engine import METRIC_COLUMNS
+from .summary import TRIAL_ROWS, read_trial_rows
 
 PAIRS = {name for name, width in METRIC_COLUMNS if width == 2}
 MOVES = ("approach", "park")
-TRIAL_ROWS = "trials.jsonl"
 
 
 @dataclass
@@ -65,7 +65,7 @@ def load_run(path: str | Path) -> Run:
     if summary is not None:
         rows = summary["trials"]
     elif (folder / TRIAL_ROWS).is_file():
-        rows = [json.loads(line) for line in (folder / TRIAL_ROWS).read_text().splitlines() if line.strip()]
+        rows = read_trial_rows(folder / TRIAL_ROWS)
     else:
         rows = []
     if not logs and summary is None and not rows:

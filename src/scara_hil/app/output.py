@@ -5,10 +5,11 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
+from ..analysis.summary import TRIAL_ROWS
 from ..log import LogError
 
 # What marks a folder as holding a run or a report.
-RUN_MARKS = ("summary.json", "trials.jsonl", "report.md", "trial_*.mcap", "trial_*.mcap.part", "approach.mcap")
+RUN_MARKS = ("summary.json", TRIAL_ROWS, "report.md", "trial_*.mcap", "trial_*.mcap.part", "approach.mcap")
 
 
 def held_by(folder: Path) -> list[str]:

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ..analysis import plots
-from ..analysis.summary import make_summary, metrics_from_rows, trial_rows, write_summary
+from ..analysis.summary import TRIAL_ROWS, make_summary, metrics_from_rows, read_trial_rows, trial_rows, write_summary
 from ..config import config_files
 from ..control.controller import gains_for
 from ..config import Experiment
@@ -27,9 +27,6 @@ from ..loop.trials import TrialRecord
 
 if TYPE_CHECKING:
     from ..log.live import LiveServer
-
-TRIAL_ROWS = "trials.jsonl"
-
 
 def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace: bool = True,
                    progress: bool = False, log: bool = True, doctor: dict | None = None, park: bool = False,
@@ -69,7 +66,7 @@ def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace:
         identities = device.identities()
         events = list(device.events())
     elapsed = time.perf_counter() - started
-    rows = [json.loads(line) for line in (out / TRIAL_ROWS).read_text().splitlines()]
+    rows = read_trial_rows(out / TRIAL_ROWS)
     metrics = metrics_from_rows(rows)
     summary = make_summary(spec.name, spec.lam, experiment.trajectory.period, metrics,
                            config=experiment.source, rig=rig_name, boundary_layer=gains.epsilon,
