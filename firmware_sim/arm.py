@@ -3,7 +3,8 @@
 On each SYNC every drive latches its torque and reports the state sampled at that SYNC; the
 plant then runs one period with the latched torques held. Two clocks: `sync` advances the
 plant one period per SYNC (deterministic: for CI), `realtime` advances it with the wall clock
-in its own thread (true HIL timing).
+in its own thread (true HIL timing). The arm rests on its brakes until a drive is first enabled:
+a realtime plant would otherwise drift under the disturbance while the host starts the drives.
 """
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ import canopen
 import numpy as np
 
 from scara_hil.drive import cob_id
+from scara_hil.drive.cia402 import State
 from scara_hil.config import Plant
 from scara_hil.model.plant import HeldTorquePlant
 
@@ -48,6 +50,7 @@ class ArmEmulator:
         self.dt = plant.sample_period
         self.syncs = 0
         self.applied = np.zeros(2)          # N·m held by the motors
+        self.braked = True                  # until a drive is first enabled
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread = None
@@ -136,14 +139,20 @@ class ArmEmulator:
             glitch[f.joint - 1] += f.counts
             self.injector.injected["encoder_glitch"] += 1
         since_sync = max(0.0, time.time() - timestamp)    # the SYNC's bus timestamp: when it was sent
-        for i, drive in enumerate(self.drives):
-            scale = drive.scaling
-            drive.transmit(scale.position_to_wire(q[i]) + glitch[i], scale.velocity_to_wire(qd[i]), since_sync)
+        frames = [frame for i, drive in enumerate(self.drives)
+                  for frame in drive.tpdo_frames(drive.scaling.position_to_wire(q[i]) + glitch[i],
+                                                 drive.scaling.velocity_to_wire(qd[i]), since_sync)]
+        for cob, data in frames:       # back to back: a master woken by the first finds the rest queued
+            self.network.send_message(cob, data)
         if self.clock == "sync":
             self._advance()
 
     def _advance(self) -> None:
         with self._lock:
+            if self.braked:
+                if not any(d.state is State.OPERATION_ENABLED for d in self.drives):
+                    return
+                self.braked = False
             for i, drive in enumerate(self.drives):      # what each motor produces right now
                 self.applied[i] = drive.scaling.torque_from_wire(drive.applied_torque)
             self.physics.step(self.applied)

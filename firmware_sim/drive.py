@@ -322,23 +322,22 @@ class JointDrive:
         """The encoder (wire units) at a SYNC, or at power-on: what 0x6064 and 0x606C report."""
         self.position, self.velocity = position, velocity
 
-    def transmit(self, position: int, velocity: int, since_sync: float = 0.0) -> None:
+    def tpdo_frames(self, position: int, velocity: int, since_sync: float = 0.0) -> list[tuple[int, bytes]]:
         """TPDOs of this SYNC (transmission type 1), from the values sampled at the SYNC; any
         other object a master mapped is sent as the object dictionary holds it. Past the
         synchronous window 0x1007 (`since_sync` s after the SYNC was sent) they are discarded,
         as CiA 301 has it: a master must never take last period's state for this one's."""
         self.sample(position, velocity)
         if not self.powered or self.nmt_state != "OPERATIONAL":
-            return
+            return []
         if self.sync_window and since_sync > self.sync_window:
             self.counters["tpdo_outside_window"] += 1
-            return
+            return []
         values = self._process_values()
-        for cob, layout in self._tpdos:
-            self.network.send_message(cob, layout.pack(*(values[o.index] if o.index in values
-                                                         else self.value(o.index, o.subindex)
-                                                         for o in layout.objects)))
-            self.counters["tpdo"] += 1
+        self.counters["tpdo"] += len(self._tpdos)
+        return [(cob, layout.pack(*(values[o.index] if o.index in values else self.value(o.index, o.subindex)
+                                    for o in layout.objects)))
+                for cob, layout in self._tpdos]
 
     # -- faults ------------------------------------------------------------------------------
     def emergency(self, code: int, *, fault: bool) -> None:

@@ -5,7 +5,7 @@ A ScriptedBus stands in for the wire: each frame the host sends must be the scri
 ("tx", can_id, data) step, and the ("rx", ...) steps after it are the drives' answers, fed to
 network.notify() before send() returns. No emulator, no notifier thread, no real sleeps: the
 code's clocks (time.monotonic / perf_counter / sleep in drive_client and cyclic) are a fake
-that advances only when the code sleeps.
+that advances only when the code sleeps or waits on the bus for a frame that never comes.
 """
 import errno
 import math
@@ -39,9 +39,9 @@ class ScriptedBus(can.BusABC):
     (FULL, id, data)          the host tries to send this frame once and the tx queue refuses it;
     (ALWAYS_FULL, id, data)   the queue refuses this frame every time (the step stays)."""
 
-    def __init__(self, network: canopen.Network):
+    def __init__(self, network: canopen.Network, clock: "FakeClock"):
         super().__init__(channel="scripted")
-        self.network = network
+        self.network, self.clock = network, clock
         network.bus = self          # canopen sends through it; connect() is never called
         self.steps: list[tuple] = []
         self.sent: list[tuple[int, bytes]] = []       # what went on the wire, in order
@@ -67,6 +67,11 @@ class ScriptedBus(can.BusABC):
         while self.steps and self.steps[0][0] == RX:
             _, can_id, data, *stamp = self.steps.pop(0)
             self.network.notify(can_id, bytearray(data), stamp[0] if stamp else 0.0)
+
+    def recv(self, timeout=None):
+        """Every answer was notified during send: a wait for more only lets the (fake) time pass."""
+        self.clock.sleep(timeout or 0.0)
+        return None
 
     def _recv_internal(self, timeout):
         return None, False
@@ -163,8 +168,8 @@ def network():
 
 
 @pytest.fixture
-def bus(network):
-    bus = ScriptedBus(network)
+def bus(network, clock):
+    bus = ScriptedBus(network, clock)
     yield bus
     bus.shutdown()
 

@@ -218,6 +218,9 @@ def test_direct_device_run_matches_the_compiled_simulation(paper):
 def test_realtime_clock_advances_the_plant_with_the_wall_clock_not_with_sync(rig):
     r = rig(clock="realtime")
     physics = r.emulator.physics
+    r.device.open()          # boot, SDO set-up: the plant thread has ticked all along, on the brakes
+    assert physics.k == 0 and r.emulator.braked
+    r.device.arm()           # enabled by SDO: the brakes release, still no SYNC
     deadline = time.monotonic() + 5.0
     while physics.k < 20 and time.monotonic() < deadline:     # no SYNC sent: time alone moves it
         time.sleep(0.01)

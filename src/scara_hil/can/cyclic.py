@@ -2,16 +2,20 @@
 TPDOs (statusword, position, velocity, torque), decoded with precompiled layouts; each object
 is found by its role in the drive description (drive/description.py), not by its index.
 
-TPDOs are collected by canopen's dispatch thread into per-drive slots; the control thread
-waits for all of them, up to the feedback timeout. Missing, late, short or out-of-range
+The control thread reads the bus itself during the cycle, up to the feedback timeout, and hands
+every frame to `dispatch` (canopen's and the host's listeners; the TPDOs come back through
+network.notify into per-drive slots): no reader thread stands between the TPDO and the loop,
+so no GIL hand-off either. Frames that came between cycles are dispatched first, TPDOs among
+them counted late. No other thread may read the bus meanwhile (CanDevice stops its notifier
+for the cyclic phase). Missing, late, short or out-of-range
 feedback makes the cycle stale and is counted, never raised. A full tx queue (ENOBUFS) is
 retried briefly; if a command still cannot go out, no SYNC is sent and the cycle is stale.
 """
 from __future__ import annotations
 
 import errno
-import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import can
@@ -57,9 +61,11 @@ class CyclicExchange:
     commands and waits for the feedback of the next SYNC, so the SYNCs pace the loop."""
 
     def __init__(self, network: canopen.Network, bus: can.BusABC, drives: list[DriveClient],
-                 timeout: float, sync_period: float | None = None):
+                 timeout: float, sync_period: float | None = None,
+                 dispatch: Callable[[can.Message], None] | None = None):
         self.bus, self.drives, self.timeout = bus, drives, timeout
         self.sync_period = sync_period
+        self.dispatch = dispatch or (lambda msg: network.notify(msg.arbitration_id, msg.data, msg.timestamp))
         self._sync_task = None
         self.counters = Counters()
         self._rpdos = []                           # per drive: (COB-ID, layout, controlword first?)
@@ -80,8 +86,6 @@ class CyclicExchange:
         self._values = [dict() for _ in drives]
         self._arrived: set[int] = set()
         self._waiting = False
-        self._lock = threading.Lock()
-        self._done = threading.Event()
         self._sync = can.Message(arbitration_id=cob_id.SYNC, data=b"", is_extended_id=False)
 
     def tpdo_layouts(self) -> list[tuple[int, object]]:
@@ -89,34 +93,43 @@ class CyclicExchange:
         return [(cob, layout) for cob, (_, layout, _) in self._slots.items()]
 
     def on_tpdo(self, can_id: int, data: bytes, timestamp: float) -> None:
-        """A TPDO as canopen's dispatch hands it over (the network subscribes this)."""
+        """A TPDO as canopen's network.notify hands it over (the network subscribes this)."""
         drive, layout, roles = self._slots[can_id]
-        with self._lock:
-            if not self._waiting:
-                self.counters.late_frames += 1
-                return
-            if len(data) < layout.size:
-                self.counters.malformed_frames += 1
-                return
-            self.counters.frames_received += 1
-            values = self._values[drive]
-            for role, value in zip(roles, layout.unpack(bytes(data[:layout.size]))):
-                values[role] = value
-            values["t"] = timestamp
-            self._arrived.add(can_id)
-            if len(self._arrived) == self._expected:
-                self._done.set()
+        if not self._waiting:
+            self.counters.late_frames += 1
+            return
+        if len(data) < layout.size:
+            self.counters.malformed_frames += 1
+            return
+        self.counters.frames_received += 1
+        values = self._values[drive]
+        for role, value in zip(roles, layout.unpack(bytes(data[:layout.size]))):
+            values[role] = value
+        values["t"] = timestamp
+        self._arrived.add(can_id)
+
+    def _receive(self, seconds: float) -> bool:
+        """Read and dispatch frames until every TPDO of the cycle is in or `seconds` have passed
+        (0: only what is already there); True if complete."""
+        deadline = time.perf_counter() + seconds
+        while len(self._arrived) < self._expected:
+            left = deadline - time.perf_counter()
+            msg = self.bus.recv(max(left, 0.0))
+            if msg is not None:
+                self.dispatch(msg)
+            elif left <= 0:
+                break
+        return len(self._arrived) == self._expected
 
     def cycle(self, torque_wire: list[int], controlword: int | list[int] = cia402.ENABLE_OPERATION) -> Feedback:
         """One period: command every drive, SYNC, and wait for every TPDO (at most `timeout`).
         controlword: one for all drives, or one per drive."""
         words = controlword if isinstance(controlword, list) else [controlword] * len(self._rpdos)
-        with self._lock:
-            self._arrived.clear()
-            for values in self._values:
-                values.clear()
-            self._done.clear()
-            self._waiting = True
+        self._drain()
+        self._arrived.clear()
+        for values in self._values:
+            values.clear()
+        self._waiting = True
         commands = [can.Message(arbitration_id=cob, is_extended_id=False,
                                 data=layout.pack(word, torque) if controlword_first else layout.pack(torque, word))
                     for (cob, layout, controlword_first), torque, word in zip(self._rpdos, torque_wire, words)]
@@ -126,7 +139,7 @@ class CyclicExchange:
         sent = all(self._send(msg) for msg in commands) and self._send(self._sync)
         sent_at = time.time()
         if sent:
-            complete = self._done.wait(self.timeout)
+            complete = self._receive(self.timeout)
         else:
             self.counters.tx_lost_cycles += 1
             complete = False
@@ -139,15 +152,19 @@ class CyclicExchange:
         sent_at = time.time()
         if not sent:
             self.counters.tx_lost_cycles += 1
-        complete = self._done.wait(self.sync_period + self.timeout)
+        complete = self._receive(self.sync_period + self.timeout)
         return self._collect(complete and sent, sent_at)
+
+    def _drain(self) -> None:
+        """Dispatch what came since the last cycle (heartbeats, EMCY, late TPDOs), without waiting."""
+        self._waiting = False
+        while (msg := self.bus.recv(0.0)) is not None:
+            self.dispatch(msg)
 
     def _collect(self, complete: bool, sent_at: float) -> Feedback:
         """Stop accepting TPDOs for this cycle and decode what arrived."""
-        with self._lock:
-            self._waiting = False
-            values = [dict(v) for v in self._values]
-        return self._decode(values, complete, sent_at)
+        self._waiting = False
+        return self._decode(self._values, complete, sent_at)
 
     def stop_sync(self) -> None:
         """Stop a periodic SYNC (the drives' SYNC watchdogs then stop them, if still enabled)."""

@@ -3,6 +3,10 @@
 Sealed: whatever goes wrong below (a drive's refusal, DriveError; the interface's, can.CanError)
 leaves as DeviceFault, and the dispatch thread and the periodic sends are stopped before the
 caller may shut the bus, on every path out of open() and in close().
+
+Who reads the bus: a notifier thread while SDO and NMT wait for answers (start-up, enable,
+recovery's state reads, disable); the loop's own thread in the cyclic phase (can/cyclic.py),
+so a TPDO reaches the loop without a thread hand-off.
 """
 from __future__ import annotations
 
@@ -25,6 +29,7 @@ from .prediction import StatePredictor
 
 log = logging.getLogger("scara_hil.device")
 INT16 = 32767
+NOTIFIER_POLL_S = 0.01     # how long stopping the notifier may take (it re-checks this often)
 
 
 class _UnknownFrames(can.Listener):
@@ -52,7 +57,9 @@ class CanDevice(Device):
         known = {cob_id.SYNC}.union(*(cob_id.sent_by(n) for n in self.spec.nodes))
         self._unknown = _UnknownFrames(known)
         self.bus_errors = BusErrorMonitor(plant.safety.max_error_frames)
-        self.network.notifier = can.Notifier(bus, self.network.listeners + [self._unknown, self.bus_errors], 0.1)
+        self._listeners: list[can.Listener] = [*self.network.listeners, self._unknown, self.bus_errors]
+        self.network.notifier = None
+        self._read_in_background(True)
         self.exchange_path: CyclicExchange | None = None
         self._heartbeat = None
         self._events: list[dict] = []         # EMCY, CiA 402 state changes and bus errors, in order
@@ -88,7 +95,21 @@ class CanDevice(Device):
         for drive in self.drives:
             drive.start()
         self.exchange_path = CyclicExchange(self.network, self.bus, self.drives, self.spec.feedback_timeout,
-                                            self.plant.sample_period if self.spec.sync_source == "kernel" else None)
+                                            self.plant.sample_period if self.spec.sync_source == "kernel" else None,
+                                            dispatch=self._dispatch)
+
+    def _dispatch(self, msg: can.Message) -> None:
+        for listener in self._listeners:
+            listener.on_message_received(msg)
+
+    def _read_in_background(self, on: bool) -> None:
+        """A notifier thread reads the bus (on), or nobody but the cyclic exchange does (off)."""
+        notifier = self.network.notifier
+        if on and notifier is None:
+            self.network.notifier = can.Notifier(self.bus, self._listeners, NOTIFIER_POLL_S)
+        elif not on and notifier is not None:
+            notifier.stop(1.0)
+            self.network.notifier = None
 
     @property
     def paced_by_bus(self) -> bool:
@@ -97,7 +118,9 @@ class CanDevice(Device):
     def record_frames(self, tap: can.Listener) -> None:
         """Hand `tap` every frame in both directions: the bus echoes the host's own frames,
         or (interfaces that cannot) the host's sends are tapped."""
-        self.network.notifier.add_listener(tap)
+        self._listeners.append(tap)
+        if self.network.notifier is not None:
+            self.network.notifier.add_listener(tap)
         if not self.echoes_own_frames:
             tap.tap_sends(self.bus)
 
@@ -107,6 +130,7 @@ class CanDevice(Device):
             for drive in self.drives:
                 drive.enable()
         self.armed = True
+        self._read_in_background(False)       # the cyclic phase: the loop reads the bus itself
 
     def read_state(self) -> JointState:
         """Each drive's position and velocity actual values by SDO (no SYNC, nothing enabled)."""
@@ -165,7 +189,9 @@ class CanDevice(Device):
                  cia402.State.SWITCHED_ON: cia402.ENABLE_OPERATION, cia402.State.OPERATION_ENABLED: cia402.ENABLE_OPERATION,
                  cia402.State.QUICK_STOP_ACTIVE: cia402.DISABLE_VOLTAGE}
         hold = [max(-INT16, min(INT16, d.scaling.torque_to_wire(t))) for d, t in zip(self.drives, hold_torque)]
+        self._read_in_background(True)        # the SDO reads wait for answers
         states = [d.state() for d in self.drives]
+        self._read_in_background(False)
         sent = [0] * len(self.drives)
         for _ in range(max_cycles):
             words, torques = [], []
@@ -195,6 +221,7 @@ class CanDevice(Device):
             except can.CanError as exc:
                 log.warning("zero-torque cycle failed: %s", exc)
         self.armed = False
+        self._read_in_background(True)
         for drive in self.drives:
             try:
                 drive.disable()
@@ -243,7 +270,7 @@ class CanDevice(Device):
         if self._heartbeat is not None:
             self._heartbeat.stop()
             self._heartbeat = None
-        self.network.notifier.stop(1.0)
+        self._read_in_background(False)
 
     def counters(self) -> dict:
         out = self.exchange_path.counters.as_dict() if self.exchange_path else {}
