@@ -1,5 +1,5 @@
 """firmware-sim CONFIG [--interface I --channel C] [--clock sync|realtime]: the emulated drives
-as their own process, on any python-can bus (socketcan vcan0, a virtual bus, ...)."""
+as their own process, on any python-can bus (socketcan vcan0, udp_multicast, ...)."""
 from __future__ import annotations
 
 import argparse
@@ -7,6 +7,7 @@ import logging
 import signal
 import sys
 import threading
+from dataclasses import replace
 
 import can
 
@@ -22,6 +23,11 @@ def main(argv=None) -> int:
     parser.add_argument("--interface", help="python-can interface (default: the configuration's)")
     parser.add_argument("--channel", help="python-can channel (default: the configuration's)")
     parser.add_argument("--clock", choices=("sync", "realtime"))
+    parser.add_argument("--period", type=float, metavar="S", help="sample period (default: the configuration's)")
+    parser.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
+                        help="python-can Bus keyword argument, e.g. port=43113 (repeatable; replaces bus.options)")
+    parser.add_argument("--until-stdin-closes", action="store_true",
+                        help="also stop when stdin closes: the parent that started it has ended, however it ended")
     parser.add_argument("--inject", action="append", default=[], metavar="FAULT",
                         help="KIND[:key=value,...], e.g. drop:ids=0x182,rate=0.5,at=400 (repeatable; "
                              "kinds: " + ", ".join(KINDS) + ")")
@@ -31,6 +37,8 @@ def main(argv=None) -> int:
                         format="%(asctime)s firmware-sim %(message)s")
     try:
         plant = load_plant(args.config)
+        if args.period:
+            plant = replace(plant, sample_period=args.period)
         faults = list(plant.bus.emulator.faults) + [FaultSpec.parse(f) for f in args.inject]
     except ConfigError as exc:
         print(f"firmware-sim: configuration refused: {exc}", file=sys.stderr)
@@ -42,6 +50,8 @@ def main(argv=None) -> int:
     channel = args.channel or plant.bus.channel
     try:
         options = plant.bus.options if interface == plant.bus.interface else {}
+        if args.option:
+            options = dict(_option(o) for o in args.option)
         bus = can.Bus(interface=interface, channel=channel, **options)
     except (can.CanError, OSError, ValueError) as exc:
         print(f"firmware-sim: cannot open {interface}:{channel}: {exc}", file=sys.stderr)
@@ -49,6 +59,8 @@ def main(argv=None) -> int:
     done = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: done.set())
+    if args.until_stdin_closes:
+        threading.Thread(target=lambda: (sys.stdin.read(), done.set()), name="stdin", daemon=True).start()
     emulator = ArmEmulator(plant, bus, clock=args.clock, faults=faults).start()
     print(f"firmware-sim: drives {list(plant.bus.nodes)} on {interface}:{channel}, clock {emulator.clock}",
           flush=True)
@@ -56,6 +68,14 @@ def main(argv=None) -> int:
     emulator.stop()
     bus.shutdown()
     return 0
+
+
+def _option(text: str) -> tuple[str, object]:
+    """KEY=VALUE, the value as an int where it reads as one (a port), else as given."""
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise ValueError(f"--option {text!r}: expected KEY=VALUE")
+    return key, int(value) if value.lstrip("-").isdigit() else value
 
 
 if __name__ == "__main__":

@@ -111,3 +111,11 @@ def test_extends_a_missing_file_names_it(tmp_path):
     derived.write_text("extends: nowhere.yaml\n")
     with pytest.raises(ConfigError, match="nowhere.yaml: cannot read"):
         load_experiment(derived)
+
+
+def test_drives_in_a_child_process_need_a_bus_two_processes_share(write_config):
+    refused(write_config({"bus.emulator.spawn": True}), "bus.emulator.spawn",
+            "the virtual bus does not cross processes", "udp_multicast")
+    spawned = load_experiment(write_config({"bus.emulator.spawn": True, "bus.interface": "udp_multicast",
+                                            "bus.channel": "ff11::1"}))
+    assert spawned.bus.emulator.spawn and spawned.bus.emulator.process_id is None

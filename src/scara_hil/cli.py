@@ -104,11 +104,14 @@ def _parser() -> argparse.ArgumentParser:
     dbc.add_argument("--units-from-drives", action="store_true", help="start the drives (as doctor does) and "
                      "scale the signals to joint units from what they report; default: wire units")
 
-    bench = _command(commands, "bench", "the loop's timing, the highest sustained rate, and the "
-                                              "controller and CAN path costs")
+    bench = _command(commands, "bench", "the loop's timing against drives in-process and in their own "
+                                        "process beside the machine's floor, the highest sustained rate, "
+                                        "the log's cost, the bus load")
     bench.add_argument("config", type=Path, nargs="?", default=Path("paper"),
                        help=CONFIG_HELP + "; default: the bundled paper")
-    bench.add_argument("--seconds", type=int, default=5, help="length of the paced 400 Hz run")
+    bench.add_argument("--seconds", type=int, default=5, help="length of each paced run and floor measurement")
+    bench.add_argument("--rates", type=_rates, default=[400, 1000, 2000], metavar="HZ,HZ,...",
+                       help="the rates to try (default 400,1000,2000; each must give whole samples per trial)")
     bench.add_argument("--json", action="store_true", help="one JSON object instead of the table")
 
     exp = _command(commands, "experiment", "every run of the configuration's `runs`, "
@@ -170,9 +173,22 @@ def cmd_experiment(args) -> int:
 
 
 def cmd_run(args) -> int:
-    from .app.run import run_and_report
+    from .rig import drives_running
 
     experiment = _load(args).with_controller(args.controller, args.lam)
+    if args.rig == "direct":
+        return _run(args, experiment)
+    with drives_running(experiment) as experiment:     # one child process for doctor and run alike
+        bus = experiment.bus
+        if bus.emulator.process_id:
+            print(f"drives: firmware-sim process {bus.emulator.process_id} on {bus.interface}:{bus.channel} "
+                  f"{bus.options}", flush=True)
+        return _run(args, experiment)
+
+
+def _run(args, experiment) -> int:
+    from .app.run import run_and_report
+
     out = None if args.dry_run else output_folder(
         args.out, Path("logs") / f"{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}-{experiment.controller.kind}",
         args.overwrite)
@@ -284,8 +300,10 @@ def cmd_replay(args) -> int:
 def cmd_doctor(args) -> int:
     from .app.doctor import diagnose
 
-    experiment = _load(args)
-    checks = diagnose(experiment)
+    from .rig import drives_running
+
+    with drives_running(_load(args)) as experiment:
+        checks = diagnose(experiment)
     print(f"scara-hil doctor {args.config} ({experiment.bus.interface}:{experiment.bus.channel}):")
     print("\n".join(c.line() for c in checks))
     failed = [c for c in checks if not c.ok]
@@ -317,6 +335,16 @@ def cmd_init(args) -> int:
     return 0
 
 
+def _rates(text: str) -> list[int]:
+    try:
+        rates = [int(r) for r in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected rates in Hz, e.g. 400,1000,2000") from None
+    if not rates or min(rates) <= 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: rates must be positive")
+    return rates
+
+
 def cmd_dbc(args) -> int:
     from .app.doctor import drive_scalings
     from .can.dbc import cyclic_database
@@ -335,26 +363,35 @@ def cmd_dbc(args) -> int:
 def cmd_bench(args) -> int:
     import json
 
-    from .config import load_experiment
     from .app.bench import bench
 
-    figures = bench(load_experiment(args.config), args.seconds)
+    progress = None if args.json else (lambda text: print(f"bench: {text} …", file=sys.stderr, flush=True))
+    f = bench(_load(args), args.seconds, tuple(args.rates), progress)
     if args.json:
-        print(json.dumps(figures, indent=1, default=str))
+        print(json.dumps(f, indent=1, default=str))
         return 0
-    r = figures["ratios_to_period"]
-    print(f"period {figures['period_us']:.0f} µs (medians; ratio = share of the period)")
-    print(f"  controller step (adaptive)     {figures['controller_step_us']:8.1f} µs   {r['controller_step_us']:.3f}")
-    print(f"  host cycle work (CAN + control){figures['host_cycle_us']:8.1f} µs   {r['host_cycle_us']:.3f}")
-    print(f"  whole cycle via the emulator   {figures['whole_cycle_us']:8.1f} µs   {r['whole_cycle_us']:.3f}"
-          f"   (p99 {figures['whole_cycle_p99_us']:.0f} µs)")
-    print(f"  paced {args.seconds} s at 400 Hz: wake-up latency p99 {figures['latency_p99_us']:.0f} µs "
-          f"({r['latency_p99_us']:.2f}), max {figures['latency_max_us']:.0f} µs, overruns "
-          f"{figures['overruns']} of {figures['cycles']}{', fault: ' + figures['fault'] if figures['fault'] else ''}")
-    print(f"  highest sustained rate over the virtual bus: {figures['max_rate_hz']} Hz  "
-          + "  ".join(f"{k} Hz: {'ok' if v['sustained'] else 'no'} ({v['overruns']} overruns)"
-                      for k, v in figures["rates"].items()))
-    print(f"  real-time set-up: {figures['realtime'] or 'none asked'}")
+    print(f"host work per cycle {f['host_cycle_us']:.1f} µs ({f['ratios_to_period']['host_cycle_us']:.3f} of "
+          f"{f['period_us']:.0f} µs); controller step {f['controller_step_us']:.1f} µs; medians")
+    print("wake-up latency, µs (p50 and p99: median over the 1-s trials); floor: the same clock with no work")
+    print(f"{'rate':>7} {'drives':<12} {'overruns':>8} {'stale':>6} {'p50':>6} {'p99':>6} {'max':>7} "
+          f"{'floor p99':>9} {'ratio':>6} {'cyclictest p99':>14} {'bus load':>8}")
+    for rate in args.rates:
+        floor = f["floor"][rate]
+        cyclic = floor.get("cyclictest", {}).get("p99_us")
+        for where in ("in_process", "own_process"):
+            r = f[where][rate]
+            if not r["cycles"]:
+                print(f"{rate:>4} Hz {where.replace('_', ' '):<12} stopped before its first trial ended: {r['fault']}")
+                continue
+            print(f"{rate:>4} Hz {where.replace('_', ' '):<12} {r['overruns']:>8} {r['stale_cycles']:>6} "
+                  f"{r['latency_p50_us']:>6.0f} {r['latency_p99_us']:>6.0f} {r['latency_max_us']:>7.0f} "
+                  f"{floor['p99_us']:>9.0f} {r['latency_p99_us'] / floor['p99_us']:>6.2f} "
+                  f"{'' if cyclic is None else f'{cyclic:.0f}':>14} {f['bus_load'][rate]:>8.1%}"
+                  + (f"  stopped: {r['fault']}" if r["fault"] else "" if r["sustained"] else "  not sustained"))
+    print(f"highest rate sustained with drives in their own process (≤ 0.1 % overruns, no fault): "
+          f"{f['max_rate_hz']} Hz")
+    print(f"logging: p99 {f['log_overhead_p99']:.2f}× at {args.rates[0]} Hz (drives in their own process)")
+    print(f"real-time set-up: {f['own_process'][args.rates[0]]['realtime'] or 'none asked'}")
     return 0
 
 

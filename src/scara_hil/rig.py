@@ -1,18 +1,54 @@
-"""Build the Device a configuration names: the CAN drives (with the emulator on a virtual bus)
-or the direct simulation."""
+"""Build the Device a configuration names: the CAN drives (with the emulator on a virtual bus,
+or in a child process when bus.emulator.spawn asks for it) or the direct simulation."""
 from __future__ import annotations
 
 import contextlib
 import os
+import socket
 import uuid
+from collections.abc import Iterator
 from dataclasses import replace
 
 import can
 
+from .device import DeviceFault
 from .device.can_device import CanDevice
 from .device.direct import DirectDevice
 from .config import Experiment
 from .log.frame_tap import ECHOING_INTERFACES
+
+
+@contextlib.contextmanager
+def drives_running(experiment: Experiment) -> Iterator[Experiment]:
+    """With bus.emulator.spawn: firmware-sim started as a child process for the block, on a
+    private udp_multicast port (two runs never share a bus), and stopped after it; the child reads
+    the configuration file, and takes the bus, period and clock from here. Yields the
+    experiment whose bus reaches those drives (spawn off: they are running); else unchanged.
+    A child that does not come up is a DeviceFault with its reason."""
+    spec = experiment.bus
+    if not spec.emulator.spawn:
+        yield experiment
+        return
+    from firmware_sim.process import EmulatorProcess, EmulatorProcessError
+
+    options = dict(spec.options)
+    if spec.interface == "udp_multicast":
+        options["port"] = _free_udp_port()
+    child = EmulatorProcess(experiment.source, interface=spec.interface, channel=spec.channel, options=options,
+                            period=experiment.sample_period, clock=spec.emulator.clock)
+    try:
+        child.start()
+    except EmulatorProcessError as exc:
+        raise DeviceFault(f"the emulated drives did not start: {exc}", "drive") from None
+    with child:
+        emulator = replace(spec.emulator, spawn=False, process_id=child.pid)
+        yield replace(experiment, bus=replace(spec, options=options, emulator=emulator))
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET6 if socket.has_ipv6 else socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("", 0))
+        return s.getsockname()[1]
 
 
 @contextlib.contextmanager
@@ -38,6 +74,9 @@ def open_rig(experiment: Experiment, rig: str, trials: int, *, echo_own_frames: 
             emulator.stop()
             emulator_bus.shutdown()
             host_bus.shutdown()
+    elif spec.emulator.spawn:
+        with drives_running(experiment) as running, open_rig(running, rig, trials, echo_own_frames=echo_own_frames) as opened:
+            yield opened
     else:
         kwargs = {} if spec.interface in ("socketcan", "udp_multicast") else {"bitrate": spec.bitrate}
         echo = echo_own_frames and spec.interface in ECHOING_INTERFACES

@@ -6,6 +6,8 @@ import random
 import signal
 import subprocess
 import sys
+import time
+from pathlib import Path
 
 import pytest
 import yaml
@@ -81,3 +83,91 @@ def test_doctor_explains_a_ready_rig_and_a_dry_run_goes_up_and_back(bus_config, 
         assert check in doctor.stdout, doctor.stdout
     assert dry.returncode == 0, dry.stderr
     assert "unknown -> operation enabled" in dry.stdout
+
+
+# -- bus.emulator.spawn: scara-hil starts the drives as its own child process (configs/rig-process.yaml)
+
+@pytest.fixture
+def spawn_config(tmp_path):
+    """rig-process on the child's sync clock, unpaced: the figures do not depend on the scheduler."""
+    path = tmp_path / "spawn.yaml"
+    path.write_text(yaml.safe_dump({"extends": str(ROOT / "configs" / "rig-process.yaml"),
+                                    "bus": {"emulator": {"clock": "sync"}}}))
+    return path
+
+
+def _child_gone(pid: int, seconds: float = 10.0) -> bool:
+    """True once `pid` has exited (or is a zombie nobody reaps), within `seconds`."""
+    deadline = time.monotonic() + seconds
+    while True:
+        try:
+            if Path(f"/proc/{pid}/stat").read_text().split(") ")[1].startswith("Z"):
+                return True
+        except FileNotFoundError:
+            return True
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.05)
+
+
+def _start_host(config, out, trials):
+    """scara-hil run in its own process; returns it and the pid of the drives' process it started."""
+    host = subprocess.Popen([sys.executable, "-m", "scara_hil.cli", "run", str(config), "--trials", str(trials),
+                             "--no-pacing", "--no-progress", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    line = host.stdout.readline()
+    assert line.startswith("drives: firmware-sim process "), line + host.stderr.read()
+    return host, int(line.split()[3])
+
+
+def _first_trial_done(out, host, seconds: float = 60.0) -> None:
+    deadline = time.monotonic() + seconds
+    rows = out / "trials.jsonl"
+    while not (rows.exists() and rows.read_text().count("\n") >= 1):
+        assert host.poll() is None and time.monotonic() < deadline, host.stderr.read()
+        time.sleep(0.05)
+
+
+def test_run_starts_the_drives_in_a_child_process_and_stops_them(spawn_config, tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "scara_hil.cli", "run", str(spawn_config), "--trials", "2",
+                           "--no-pacing", "--no-progress", "--out", str(tmp_path / "run")],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    pid = int(proc.stdout.splitlines()[0].split()[3])
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert f"udp_multicast:ff11::5ca:4111, drives in process {pid}" in summary["rig"]
+    assert summary["doctor"]["passed"]                      # the same checks as a real rig, before arming
+    first, second = summary["trials"]
+    assert second["rms_error_rad"][0] < first["rms_error_rad"][0] and second["stale_cycles"] == 0
+    assert _child_gone(pid, 0.0)                            # stopped and reaped before the host exits
+
+
+def test_the_drives_process_ends_when_the_host_is_killed(spawn_config, tmp_path):
+    host, pid = _start_host(spawn_config, tmp_path / "run", 50)
+    _first_trial_done(tmp_path / "run", host)               # killed while cycling, drives enabled
+    host.send_signal(signal.SIGKILL)
+    host.wait(10)
+    assert _child_gone(pid), "firmware-sim outlived its host"
+
+
+def test_a_host_whose_drives_process_dies_stops_safely(spawn_config, tmp_path):
+    host, pid = _start_host(spawn_config, tmp_path / "run", 50)
+    _first_trial_done(tmp_path / "run", host)
+    os.kill(pid, signal.SIGKILL)                            # the drives vanish mid-trial
+    _, err = host.communicate(timeout=60)
+    assert host.returncode == 3, err
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["stopped_by"].startswith(("stale", "heartbeat")), summary["stopped_by"]
+    assert "run stopped safely" in err and "Traceback" not in err
+
+
+def test_drives_that_cannot_start_are_a_clear_error(tmp_path):
+    config = tmp_path / "nowhere.yaml"
+    config.write_text(yaml.safe_dump({"extends": str(ROOT / "configs" / "rig-process.yaml"),
+                                      "bus": {"interface": "socketcan", "channel": "nosuchcan0"}}))
+    proc = subprocess.run([sys.executable, "-m", "scara_hil.cli", "run", str(config), "--trials", "1",
+                           "--out", str(tmp_path / "run")], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 3, proc.stderr
+    assert "the emulated drives did not start: firmware-sim exited" in proc.stderr
+    assert "cannot open socketcan:nosuchcan0" in proc.stderr and "Traceback" not in proc.stderr
+    assert not (tmp_path / "run").exists()

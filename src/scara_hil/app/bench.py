@@ -1,20 +1,26 @@
-"""`scara-hil bench`: the loop's figures at 400 Hz, the highest rate it sustains over the
-virtual bus with the emulator, the controller step's cost and the CAN path's cost."""
+"""`scara-hil bench`: what the loop costs and holds on this machine, against drives in-process
+and in their own process, beside the machine's floor (README, "Timing")."""
 from __future__ import annotations
 
+import shutil
 import statistics
+import subprocess
+import tempfile
 import time
 from dataclasses import replace
+from pathlib import Path
 
 import can
 import canopen
 import numpy as np
 
+from ..can.bus_load import cycle_load
 from ..can.cyclic import CyclicExchange
 from ..config import Experiment
 from ..control import Controller
 from ..drive import cob_id
-from ..loop.run import run_trials
+from ..loop import realtime
+from ..loop.clock import ReleaseClock
 from ..rig import open_rig
 
 
@@ -47,8 +53,7 @@ class _LoopbackDrives(can.BusABC):
                 self.deliver(cob, data, 0.0)
 
     def _recv_internal(self, timeout):
-        time.sleep(timeout or 0.01)
-        return None, False
+        return None, False          # everything was delivered during send
 
 
 def host_cycle_us(experiment: Experiment, cycles: int = 4000) -> dict:
@@ -85,39 +90,137 @@ def host_cycle_us(experiment: Experiment, cycles: int = 4000) -> dict:
             "whole_cycle_p99_us": float(np.percentile(whole, 99) * 1e6)}
 
 
-def paced_run(experiment: Experiment, seconds: int) -> dict:
-    """A paced run over the virtual bus: timing tails and overruns of its trials."""
+RATES = (400, 1000, 2000)      # Hz: the paper's, and what a lab rig would try next
+OVERRUN_BUDGET = 0.001         # a rate is sustained with at most this share of overruns, and no fault
+OWN_PROCESS_GROUP = "ff11::5ca:4112"   # interface-local IPv6 multicast: nothing leaves the machine
+
+
+def on_rig(experiment: Experiment, where: str) -> Experiment:
+    """The experiment with its drives `in_process` (python-can's virtual bus, the emulator in a
+    thread) or in their `own_process` (firmware-sim as a child on udp_multicast, realtime clock),
+    whichever the configuration names."""
+    bus = experiment.bus
+    if where == "own_process" and not bus.emulator.spawn:
+        bus = replace(bus, interface="udp_multicast", channel=OWN_PROCESS_GROUP, options={},
+                      emulator=replace(bus.emulator, spawn=True, clock="realtime"))
+    elif where == "in_process" and bus.interface != "virtual":
+        bus = replace(bus, interface="virtual", channel="bench", options={},
+                      emulator=replace(bus.emulator, spawn=False, clock="sync"))
+    return replace(experiment, bus=bus)
+
+
+def at_rate(experiment: Experiment, rate: float) -> Experiment:
+    """The experiment sampled at `rate`; a cycle waits for its feedback at most 0.8 of its period
+    (longer, it would overrun anyway)."""
+    period = 1.0 / rate
+    bus = replace(experiment.bus, feedback_timeout=min(experiment.bus.feedback_timeout, 0.8 * period))
+    return replace(experiment, sample_period=period, bus=bus)
+
+
+def paced_run(experiment: Experiment, seconds: int, *, log: bool = False) -> dict:
+    """`scara-hil run` for `seconds` one-second trials (with or without its log): overruns,
+    stale cycles, fault, and the wake-up latency's median over trials of each trial's p50 / p99,
+    and its max."""
+    from .run import run_and_report
+
     exp = replace(experiment, trials=seconds)
-    with open_rig(exp, "can", seconds) as (device, _):
-        result = run_trials(exp, device, seconds)
-    lat = [t.timing["latency_us"]["p99"] for t in result.trials]
-    return {"latency_p99_us": max(lat) if lat else float("nan"),
-            "latency_max_us": max((t.timing["latency_us"]["max"] for t in result.trials), default=float("nan")),
-            "overruns": sum(t.overruns for t in result.trials), "cycles": result.cycles,
-            "fault": result.stopped_by, "realtime": result.realtime}
+    with tempfile.TemporaryDirectory(prefix="scara-hil-bench-") as out:
+        summary = run_and_report(exp, Path(out) / "run", log=log)
+    trials = summary["trials"]
+    latency = [t["timing"]["latency_us"] for t in trials]
+    cycles = sum(t["timing"]["cycles"] for t in trials)
+    return {"cycles": cycles, "overruns": sum(t["overruns"] for t in trials),
+            "stale_cycles": sum(t["stale_cycles"] for t in trials), "fault": summary["stopped_by"],
+            "latency_p50_us": _median(l["p50"] for l in latency), "latency_p99_us": _median(l["p99"] for l in latency),
+            "latency_max_us": max((l["max"] for l in latency), default=float("nan")),
+            "sustained": summary["stopped_by"] is None and cycles == exp.trials * exp.samples_per_trial
+                         and sum(t["overruns"] for t in trials) <= OVERRUN_BUDGET * cycles,
+            "realtime": summary["realtime"]}
 
 
-def max_rate_hz(experiment: Experiment, rates=(400, 800, 1600, 3200), seconds: int = 2) -> dict:
-    """The highest rate whose paced run ends without a fault and with ≤ 1 % overruns."""
-    tried, best = {}, 0
-    for rate in rates:
-        exp = replace(experiment, sample_period=1.0 / rate)
-        figures = paced_run(exp, seconds)
-        ok = figures["fault"] is None and figures["overruns"] <= 0.01 * figures["cycles"]
-        tried[rate] = {"sustained": ok, "overruns": figures["overruns"], "cycles": figures["cycles"],
-                       "fault": figures["fault"]}
-        if not ok:
-            break
-        best = rate
-    return {"max_rate_hz": best, "rates": tried}
+def floor(experiment: Experiment, rate: float, seconds: int) -> dict:
+    """The machine's floor at `rate`: the loop's own release clock and process set-up with no
+    work at all (wake-up latency, median over seconds of each second's p99), and cyclictest's
+    figures where rt-tests is installed."""
+    period, per_second = 1.0 / rate, int(rate)
+    latency = np.zeros(per_second * seconds)
+    with realtime.tuned_process(experiment.safety):
+        clock = ReleaseClock(period, sleeps=True, resyncs=True)
+        clock.start()
+        for k in range(len(latency)):
+            release = clock.wait()
+            woke = time.perf_counter()
+            latency[k] = woke - release
+            clock.advance(woke, woke > release + period)
+    chunks = latency.reshape(seconds, per_second) * 1e6
+    out = {"p50_us": float(np.median(np.percentile(chunks, 50, axis=1))),
+           "p99_us": float(np.median(np.percentile(chunks, 99, axis=1))), "max_us": float(chunks.max())}
+    cyclic = cyclictest(rate, seconds, experiment.safety.rt_priority)
+    if cyclic:
+        out["cyclictest"] = cyclic
+    return out
 
 
-def bench(experiment: Experiment, seconds: int = 5) -> dict:
+def cyclictest(rate: float, seconds: int, priority: int = 0) -> dict | None:
+    """rt-tests' cyclictest at `rate` for `seconds` (one thread, clock_nanosleep, SCHED_FIFO only
+    if the loop asks for it): p50 / p99 / max from its µs histogram; None if it is not installed."""
+    exe = shutil.which("cyclictest")
+    if exe is None:
+        return None
+    args = [exe, "-q", "-t", "1", "-i", str(int(round(1e6 / rate))), "-D", f"{seconds}s", "-h", "20000",
+            "-p", str(priority)]
+    proc = subprocess.run(args, capture_output=True, text=True, timeout=seconds + 30)
+    counts = {}
+    for line in proc.stdout.splitlines():
+        fields = line.split()
+        if len(fields) == 2 and fields[0].isdigit():
+            counts[int(fields[0])] = int(fields[1])
+    if not counts:
+        return {"error": (proc.stderr or proc.stdout).strip()[-300:]}
+    us = np.array(sorted(counts))
+    cumulative = np.cumsum([counts[u] for u in us]) / sum(counts.values())
+    at = lambda q: float(us[np.searchsorted(cumulative, q)])
+    return {"p50_us": at(0.5), "p99_us": at(0.99), "max_us": float(us[-1]), "samples": int(sum(counts.values()))}
+
+
+def bus_load(experiment: Experiment, rate: float) -> float:
+    """Share of the configured bitrate one cycle's frames (RPDOs, SYNC, TPDOs) take at `rate`."""
+    drives = [d.description for d in experiment.bus.drives]
+    sizes = [p.layout.size for d in drives for p in d.rpdos] + [0] + [p.layout.size for d in drives for p in d.tpdos]
+    return cycle_load(sizes, 1.0 / rate, experiment.bus.bitrate)
+
+
+def bench(experiment: Experiment, seconds: int = 5, rates=RATES, progress=None) -> dict:
+    """Every figure in one run on this machine (see README, "Timing"): the host's work per
+    cycle, the loop against drives in-process and in their own process at each rate, the floor
+    at each rate, their ratio, the highest sustained rate, the log's cost and the bus load."""
+    say = progress or (lambda text: None)
     period_us = experiment.sample_period * 1e6
+    say("host work per cycle")
     out = {"period_us": period_us, "controller_step_us": controller_step_us(experiment)}
     out.update(host_cycle_us(experiment))
-    out.update(paced_run(experiment, seconds))
-    out.update(max_rate_hz(experiment))
-    out["ratios_to_period"] = {k: out[k] / period_us for k in ("controller_step_us", "host_cycle_us",
-                                                               "whole_cycle_us", "latency_p99_us")}
+    runs = {"in_process": {}, "own_process": {}, "floor": {}}
+    for rate in rates:
+        for where in ("in_process", "own_process"):
+            say(f"{rate} Hz, drives {where.replace('_', ' ')}")
+            runs[where][rate] = paced_run(at_rate(on_rig(experiment, where), rate), seconds)
+        say(f"{rate} Hz, the floor")
+        runs["floor"][rate] = floor(experiment, rate, seconds)
+    out.update(runs)
+    own = runs["own_process"]
+    out["latency_p99_us"] = {rate: own[rate]["latency_p99_us"] for rate in rates}
+    out["floor_p99_us"] = {rate: runs["floor"][rate]["p99_us"] for rate in rates}
+    out["latency_over_floor"] = {rate: out["latency_p99_us"][rate] / out["floor_p99_us"][rate] for rate in rates}
+    out["max_rate_hz"] = max((rate for rate in rates if own[rate]["sustained"]), default=0)
+    say(f"{rates[0]} Hz, drives in their own process, logged")
+    logged = paced_run(at_rate(on_rig(experiment, "own_process"), rates[0]), seconds, log=True)
+    out["logged"] = {rates[0]: logged}
+    out["log_overhead_p99"] = logged["latency_p99_us"] / own[rates[0]]["latency_p99_us"]
+    out["bus_load"] = {rate: bus_load(experiment, rate) for rate in rates}
+    out["ratios_to_period"] = {k: out[k] / period_us for k in ("controller_step_us", "host_cycle_us")}
     return out
+
+
+def _median(values) -> float:
+    values = list(values)
+    return statistics.median(values) if values else float("nan")

@@ -130,4 +130,7 @@ def _modelled(rig: str) -> str:
 
 def _rig_name(experiment: Experiment, rig: str) -> str:
     bus = experiment.bus
-    return f"can ({bus.interface}:{bus.channel})" if rig == "can" else rig
+    if rig != "can":
+        return rig
+    child = f", drives in process {bus.emulator.process_id}" if bus.emulator.process_id else ""
+    return f"can ({bus.interface}:{bus.channel}{child})"

@@ -34,6 +34,8 @@ class EmulatorSpec:
     zero_offset: np.ndarray      # position actual value at the joint's zero (0x607C), increments
     start_pose: np.ndarray | None    # rad: the arm at rest here (None: where the trajectory starts)
     faults: tuple[FaultSpec, ...]    # to inject (config/faults.py)
+    spawn: bool = False          # scara-hil starts firmware-sim as a child process on this bus
+    process_id: int | None = None    # the child running these drives (rig.drives_running sets it)
 
 
 @dataclass(frozen=True)
@@ -69,6 +71,11 @@ def read_bus(section: Section, base: Path) -> BusSpec:
     )
     section.finish()
     _check_emulated_units(spec, section)
+    if spec.emulator.spawn and spec.interface == "virtual":
+        raise ConfigError(section.source, section.key("emulator.spawn"),
+                          "the virtual bus does not cross processes: give the bus an interface two processes "
+                          "share (udp_multicast on any machine, socketcan on a vcan), or drop spawn to run "
+                          "the drives in-process")
     return spec
 
 
@@ -173,7 +180,8 @@ def _read_emulator(section: Section) -> EmulatorSpec:
                         gear_ratio=section.array("gear_ratio", (2,), (1.0, 1.0), positive=True),
                         polarity=polarity.astype(int), zero_offset=zero.astype(int),
                         start_pose=section.array("start_pose", (2,)) if section.has("start_pose") else None,
-                        faults=parse_faults(faults, section.source))
+                        faults=parse_faults(faults, section.source),
+                        spawn=section.boolean("spawn", False))
     section.finish()
     return spec
 
