@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from scara_hil.app.bench import on_rig
 from scara_hil.control.controller import gains_for
 from scara_hil.config import load_experiment
 from scara_hil.log import FrameTap, RunLog, run_metadata, schemas
@@ -120,13 +121,16 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=int, default=20, help="length of each paced run")
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--rig", choices=("can", "direct"), default="can",
-                        help="can: the emulated drives in-process on the virtual bus; direct: the plant stepped "
+    parser.add_argument("--rig", choices=("can", "own-process", "direct"), default="can",
+                        help="can: the emulated drives in-process on the virtual bus; own-process: firmware-sim "
+                             "as a child process (udp_multicast, realtime clock); direct: the plant stepped "
                              "in the loop (no emulator threads sharing the interpreter)")
     parser.add_argument("--realtime", type=int, default=0, metavar="PRIORITY",
                         help="the loop under SCHED_FIFO at this priority (safety.realtime; needs root or rtprio)")
     args = parser.parse_args()
     paper = load_experiment(CONFIG)
+    if args.rig == "own-process":
+        paper, args.rig = on_rig(paper, "own_process"), "can"
     if args.realtime:
         paper = replace(paper, safety=replace(paper.safety, rt_priority=args.realtime))
     rates = [throughput(paper, 4000) for _ in range(args.repeats)]
@@ -141,7 +145,8 @@ def main():
     for _ in range(args.repeats):
         for mode in modes:
             runs[mode].append(paced(paper, args.seconds, mode, args.rig))
-    where = "over the virtual bus with the emulator" if args.rig == "can" else "on the direct rig"
+    where = ("on the direct rig" if args.rig == "direct" else f"over {paper.bus.interface} with the emulated drives "
+             f"{'in their own process' if paper.bus.emulator.spawn else 'in-process'}")
     print(f"paced {args.seconds} s at 400 Hz {where}, {args.repeats} runs each, "
           f"{f'SCHED_FIFO {args.realtime}' if args.realtime else 'no real-time priority'} "
           f"(medians over runs of per-trial medians):")

@@ -13,6 +13,7 @@ import can
 
 from scara_hil.config import ConfigError, load_plant
 from scara_hil.config.faults import KINDS, FaultSpec, FaultSpecError
+from scara_hil.loop.realtime import TIMER_SLACK_NS, timer_slack
 
 from .arm import ArmEmulator
 
@@ -61,6 +62,7 @@ def main(argv=None) -> int:
         signal.signal(sig, lambda *_: done.set())
     if args.until_stdin_closes:
         threading.Thread(target=lambda: (sys.stdin.read(), done.set()), name="stdin", daemon=True).start()
+    timer_slack(TIMER_SLACK_NS)       # inherited by the drives' threads: the realtime plant's ticks on time
     emulator = ArmEmulator(plant, bus, clock=args.clock, faults=faults).start()
     print(f"firmware-sim: drives {list(plant.bus.nodes)} on {interface}:{channel}, clock {emulator.clock}",
           flush=True)

@@ -42,3 +42,25 @@ def test_a_missing_interface_says_how_to_get_one(tmp_path, monkeypatch):
     monkeypatch.setattr(doctor, "SYS_NET", tmp_path)
     (check,) = doctor.interface_checks("socketcan", "can7", 1000000)
     assert not check.ok and "can7 does not exist" in check.detail and "type vcan" in check.detail
+
+
+def test_timing_says_what_of_a_lab_pc_set_up_the_machine_has(tmp_path, monkeypatch):
+    """A PREEMPT_RT kernel with CPUs 2-3 isolated and the performance governor, as README
+    "Timing" sets a lab PC up, and a loop asking for SCHED_FIFO 80 on CPU 3."""
+    from types import SimpleNamespace
+
+    cpu = tmp_path / "devices" / "system" / "cpu"
+    (cpu / "cpu0" / "cpufreq").mkdir(parents=True)
+    (cpu / "isolated").write_text("2-3\n")
+    (cpu / "cpu0" / "cpufreq" / "scaling_governor").write_text("performance\n")
+    (cpu.parent / "clocksource" / "clocksource0").mkdir(parents=True)
+    (cpu.parent / "clocksource" / "clocksource0" / "current_clocksource").write_text("tsc\n")
+    (tmp_path / "kernel").mkdir()
+    (tmp_path / "kernel" / "realtime").write_text("1\n")
+    monkeypatch.setattr(doctor, "SYS_CPU", cpu)
+    monkeypatch.setattr(doctor, "SYS_KERNEL", tmp_path / "kernel")
+    check = doctor.timing_check(SimpleNamespace(rt_priority=80, rt_cpu=3, rt_lock_memory=True))
+    assert check.ok and check.name == "timing (information)"
+    for words in ("kernel PREEMPT_RT", "isolated CPUs 2-3", "SCHED_FIFO 80, CPU 3, mlockall", "timer slack 1 ns",
+                  "governor performance", "clock source tsc"):
+        assert words in check.detail, check.detail

@@ -171,3 +171,23 @@ def test_drives_that_cannot_start_are_a_clear_error(tmp_path):
     assert "the emulated drives did not start: firmware-sim exited" in proc.stderr
     assert "cannot open socketcan:nosuchcan0" in proc.stderr and "Traceback" not in proc.stderr
     assert not (tmp_path / "run").exists()
+
+
+def test_the_log_keeps_each_host_frame_once_on_a_bus_that_echoes_it(spawn_config, tmp_path):
+    """udp_multicast hands the host its own frames back, marked received: they are dropped (the
+    tap records each when sent), not logged twice nor counted as unknown frames."""
+    from scara_hil.log import read_trial, trial_files
+
+    proc = subprocess.run([sys.executable, "-m", "scara_hil.cli", "run", str(spawn_config), "--trials", "1",
+                           "--no-pacing", "--no-progress", "--out", str(tmp_path / "run")],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    trial = read_trial([p for p in trial_files(tmp_path / "run") if p.name == "trial_0001.mcap"][0])
+    frames = trial.messages["/can"]
+    host_ids = {0x000, 0x080, 0x201, 0x202, 0x601, 0x602, 0x77F}
+    assert not [f for f in frames if f["id"] in host_ids and f["direction"] == "rx"]
+    syncs = [f["cycle"] for f in frames if f["id"] == 0x080]
+    assert syncs == list(range(400)) + [399]           # one per cycle, and the disarm's zero-torque cycle
+    assert {0x181, 0x182, 0x281, 0x282} <= {f["id"] for f in frames if f["direction"] == "rx"}
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["trials"][0]["bus_events"].get("unknown_frames", 0) == 0

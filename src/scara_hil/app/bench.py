@@ -167,13 +167,14 @@ def cyclictest(rate: float, seconds: int, priority: int = 0) -> dict | None:
     exe = shutil.which("cyclictest")
     if exe is None:
         return None
-    args = [exe, "-q", "-t", "1", "-i", str(int(round(1e6 / rate))), "-D", f"{seconds}s", "-h", "20000",
-            "-p", str(priority)]
+    args = [exe, "-q", "-t", "1", "-i", str(int(round(1e6 / rate))), "-D", f"{seconds}s", "-h", "20000"]
+    # as the loop runs: root's cyclictest would otherwise default to SCHED_FIFO
+    args += ["--policy=fifo", "-p", str(priority)] if priority else ["--policy=other"]
     proc = subprocess.run(args, capture_output=True, text=True, timeout=seconds + 30)
     counts = {}
     for line in proc.stdout.splitlines():
         fields = line.split()
-        if len(fields) == 2 and fields[0].isdigit():
+        if len(fields) == 2 and fields[0].isdigit() and int(fields[1]):
             counts[int(fields[0])] = int(fields[1])
     if not counts:
         return {"error": (proc.stderr or proc.stdout).strip()[-300:]}

@@ -20,6 +20,8 @@ from ..safety.faults import Fault
 
 MIN_TXQUEUELEN = 100       # frames: a few cycles' worth of RPDOs and SYNCs, with room for SDO
 SYS_NET = Path("/sys/class/net")
+SYS_CPU = Path("/sys/devices/system/cpu")
+SYS_KERNEL = Path("/sys/kernel")
 
 
 @dataclass
@@ -44,7 +46,42 @@ def diagnose(experiment: Experiment) -> list[Check]:
                         "none asked" if not granted else
                         f"refused: {refused} (run as root or raise RLIMIT_RTPRIO / RLIMIT_MEMLOCK)" if refused else
                         f"granted: {', '.join(granted)}"))
+    checks.append(timing_check(safety))
     return checks
+
+
+def timing_check(safety) -> Check:
+    """What of README "Timing"'s lab-PC set-up this machine has (information, never a failure):
+    the kernel's preemption model, isolated CPUs and the loop's, the right to SCHED_FIFO and
+    to lock memory, the CPU frequency governor, the clock source."""
+    import os
+    import resource
+
+    cpu = SYS_CPU
+    version = os.uname().version
+    preempt = ("PREEMPT_RT" if "PREEMPT_RT" in version or (SYS_KERNEL / "realtime").exists()
+               else next((m for m in ("PREEMPT_DYNAMIC", "PREEMPT") if m in version), "no preemption"))
+    isolated = _read(cpu / "isolated") or "none"
+    root = os.geteuid() == 0
+    rtprio = "root" if root else f"RLIMIT_RTPRIO {resource.getrlimit(resource.RLIMIT_RTPRIO)[1]}"
+    memlock = "root" if root else f"RLIMIT_MEMLOCK {resource.getrlimit(resource.RLIMIT_MEMLOCK)[1]}"
+    governor = _read(cpu / "cpu0" / "cpufreq" / "scaling_governor") or "no cpufreq (a VM?)"
+    clock = _read(cpu.parent / "clocksource" / "clocksource0" / "current_clocksource") or "unknown"
+    asked = (f"SCHED_FIFO {safety.rt_priority}" if safety.rt_priority else "no SCHED_FIFO asked") + \
+            (f", CPU {safety.rt_cpu}" if safety.rt_cpu is not None else ", any CPU") + \
+            (", mlockall" if safety.rt_lock_memory else "")
+    return Check("timing (information)", True,
+                 f"kernel {preempt}; isolated CPUs {isolated}; the loop: {asked}, timer slack "
+                 f"{realtime.TIMER_SLACK_NS} ns; SCHED_FIFO allowed by {rtprio}, memory locking by {memlock}; "
+                 f"governor {governor}; clock source {clock} (README, \"Timing\": what brings the loop near "
+                 f"the machine's floor)")
+
+
+def _read(path: Path) -> str:
+    try:
+        return path.read_text().strip()
+    except OSError:
+        return ""
 
 
 def interface_checks(interface: str, channel: str, bitrate: int) -> list[Check]:

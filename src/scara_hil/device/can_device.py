@@ -29,6 +29,9 @@ from .prediction import StatePredictor
 
 log = logging.getLogger("scara_hil.device")
 INT16 = 32767
+# python-can's udp_multicast hands each process its own frames back, marked as received. CANopen
+# gives every COB-ID one producer, so a frame with an ID the host produces is the host's echo.
+UNMARKED_ECHOES = ("udp_multicast",)
 NOTIFIER_POLL_S = 0.01     # how long stopping the notifier may take (it re-checks this often)
 
 
@@ -58,6 +61,8 @@ class CanDevice(Device):
         self._unknown = _UnknownFrames(known)
         self.bus_errors = BusErrorMonitor(plant.safety.max_error_frames)
         self._listeners: list[can.Listener] = [*self.network.listeners, self._unknown, self.bus_errors]
+        self._own_ids = ({cob_id.NMT, cob_id.SYNC, cob_id.heartbeat(plant.safety.host_node_id)}.union(
+            *(cob_id.sent_to(n) for n in self.spec.nodes)) if self.spec.interface in UNMARKED_ECHOES else set())
         self.network.notifier = None
         self._read_in_background(True)
         self.exchange_path: CyclicExchange | None = None
@@ -99,6 +104,8 @@ class CanDevice(Device):
                                             dispatch=self._dispatch)
 
     def _dispatch(self, msg: can.Message) -> None:
+        if msg.arbitration_id in self._own_ids:      # the host's own frame back (tapped when sent)
+            return
         for listener in self._listeners:
             listener.on_message_received(msg)
 
@@ -106,7 +113,7 @@ class CanDevice(Device):
         """A notifier thread reads the bus (on), or nobody but the cyclic exchange does (off)."""
         notifier = self.network.notifier
         if on and notifier is None:
-            self.network.notifier = can.Notifier(self.bus, self._listeners, NOTIFIER_POLL_S)
+            self.network.notifier = can.Notifier(self.bus, [self._dispatch], NOTIFIER_POLL_S)
         elif not on and notifier is not None:
             notifier.stop(1.0)
             self.network.notifier = None
@@ -119,8 +126,6 @@ class CanDevice(Device):
         """Hand `tap` every frame in both directions: the bus echoes the host's own frames,
         or (interfaces that cannot) the host's sends are tapped."""
         self._listeners.append(tap)
-        if self.network.notifier is not None:
-            self.network.notifier.add_listener(tap)
         if not self.echoes_own_frames:
             tap.tap_sends(self.bus)
 

@@ -2,7 +2,7 @@
 the emulator and the tools (a configured PDO COB-ID other than the default is not used here)."""
 from __future__ import annotations
 
-SYNC = 0x80
+NMT, SYNC = 0x000, 0x80
 EMCY, TPDO, RPDO, SDO_RESPONSE, SDO_REQUEST, HEARTBEAT = 0x80, 0x180, 0x200, 0x580, 0x600, 0x700
 
 
@@ -21,3 +21,8 @@ def heartbeat(node: int) -> int:
 def sent_by(node: int) -> set[int]:
     """Every COB-ID a drive `node` sends on: EMCY, its four TPDOs, SDO responses, heartbeat."""
     return {EMCY + node, SDO_RESPONSE + node, heartbeat(node)} | {pdo("tpdo", n, node) for n in range(1, 5)}
+
+
+def sent_to(node: int) -> set[int]:
+    """Every COB-ID the master sends to a drive `node` on: its four RPDOs and SDO requests."""
+    return {SDO_REQUEST + node} | {pdo("rpdo", n, node) for n in range(1, 5)}

@@ -2,7 +2,9 @@
 
 The loop `put`s plain tuples (see schemas) into a bounded queue and returns at once; when the
 queue is full the record is dropped and counted, and the drop is written as an event. The
-writer drains the queue in batches and does the encoding and compression off the cycle. Each
+writer drains the queue in batches and does the encoding and compression off the cycle, in
+its slack: woken as a cycle ends, it stops before the next release (it shares the loop's GIL,
+and a loop that wakes while it encodes waits for it), unless it is falling behind. Each
 trial is written as `trial_NNNN.mcap.part`, flushed (chunk closed, OS buffers written) at least
 every `flush_interval`, then finished, fsynced and renamed to `trial_NNNN.mcap`: after a crash
 the .part holds everything up to its last flush (`scara-hil replay` recovers it).
@@ -116,6 +118,7 @@ class RunLog:
         self._pending: deque = deque()
         self._drop_lock = threading.Lock()
         self._wake = threading.Event()
+        self._until: float | None = None     # the writer yields the GIL back before this
         self._stop = False
         self._thread: threading.Thread | None = None
         self._reported_drops = 0
@@ -150,9 +153,11 @@ class RunLog:
             with self._drop_lock:
                 self.dropped += 1
 
-    def end_cycle(self, record) -> None:
-        """Put the cycle's last record and wake the writer: the loop is about to sleep."""
+    def end_cycle(self, record, until: float | None = None) -> None:
+        """Put the cycle's last record and wake the writer: the loop is about to sleep, until
+        `until` (time.perf_counter; None: no deadline, the writer drains everything)."""
         self.put(record)
+        self._until = until
         self._wake.set()
 
     def event(self, kind: str, message: str, /, **fields) -> None:
@@ -181,10 +186,12 @@ class RunLog:
         trial = 0
         pending, live = self._pending, self.live
         next_flush = time.monotonic() + self.flush_interval
+        behind = self.queue_size // 4       # this much pending: write on, whatever the deadline
         try:
             while True:
                 stopping = self._stop       # read first: what was put before close() is written
-                while pending:
+                until = None if stopping else self._until
+                while pending and (until is None or time.perf_counter() < until or len(pending) > behind):
                     record = pending.popleft()
                     wanted = max(record.cycle, 0) // self.samples_per_trial + 1
                     segment = ("approach" if record.cycle <= APPROACH_CYCLES
@@ -205,7 +212,7 @@ class RunLog:
                             live.publish(topic, log_time, data)
                 if stopping:
                     break
-                if time.monotonic() >= next_flush:
+                if time.monotonic() >= next_flush and (until is None or time.perf_counter() < until):
                     if current is not None:
                         self._note_drops(current)
                         current.flush()

@@ -1,6 +1,6 @@
 """The process set-up a run asks for, all undone when it ends: real-time scheduling where the
-OS allows it (reported as asked and granted), a short GIL switch interval, SIGTERM as a Fault,
-and the garbage collector kept out of the cycles."""
+OS allows it (reported as asked and granted), a short GIL switch interval, no timer slack,
+SIGTERM as a Fault, and the garbage collector kept out of the cycles."""
 from __future__ import annotations
 
 import contextlib
@@ -18,7 +18,11 @@ from ..safety.faults import Fault
 MCL_CURRENT, MCL_FUTURE = 1, 2
 # Other threads (bus dispatch, emulator, log writer) hand the GIL back within this, not after
 # Python's default 5 ms: the loop waits at most this long for it when it wakes.
-GIL_SWITCH_INTERVAL = 0.0005
+GIL_SWITCH_INTERVAL = 0.0001
+# Linux lets a sleep of an ordinary thread end up to 50 µs late (its timer slack) to batch
+# wake-ups; the loop's thread asks for 1 ns: its releases are what it is for.
+TIMER_SLACK_NS = 1
+PR_SET_TIMERSLACK, PR_GET_TIMERSLACK = 29, 30
 
 
 @contextlib.contextmanager
@@ -29,11 +33,26 @@ def tuned_process(safety) -> Iterator[dict]:
     restore_signal = _fault_on_sigterm()
     interval = sys.getswitchinterval()
     sys.setswitchinterval(GIL_SWITCH_INTERVAL)
+    slack = timer_slack(TIMER_SLACK_NS)
     try:
         yield granted
     finally:
+        if slack is not None:
+            timer_slack(slack)
         sys.setswitchinterval(interval)
         restore_signal()
+
+
+def timer_slack(ns: int) -> int | None:
+    """Set the calling thread's timer slack (Linux); the previous value, None where there is none."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        previous = libc.prctl(PR_GET_TIMERSLACK, 0, 0, 0, 0)
+        if previous < 0 or libc.prctl(PR_SET_TIMERSLACK, ns, 0, 0, 0) != 0:
+            return None
+        return previous
+    except (OSError, AttributeError):
+        return None
 
 
 @contextlib.contextmanager

@@ -34,6 +34,8 @@ from .approach import Move, MoveController, move_gains, on_goal, plan_approach, 
 from .clock import ReleaseClock
 from .trials import TrialBuffer, TrialFigures, TrialRecord
 
+WRITER_MARGIN_S = 100e-6    # the log writer hands the GIL back this long before the next release
+
 
 @dataclass
 class RunResult:
@@ -222,8 +224,9 @@ class _Cycles:
         phases = (self.t_exchange - woke, self.t_control - self.t_exchange, t_checks - self.t_control, end - t_checks)
         slack = self.release + self.period - end
         missed = timing.record(woke - self.release, woke - self.woke_last, phases, slack)
-        if log is not None:
-            log.end_cycle(TimingRecord(k, t_ns, woke - self.release, woke - self.woke_last, phases, slack, missed))
+        if log is not None:       # the writer works in this cycle's slack, up to shortly before the next release
+            log.end_cycle(TimingRecord(k, t_ns, woke - self.release, woke - self.woke_last, phases, slack, missed),
+                          self.release + self.period - WRITER_MARGIN_S if self.pace else None)
         if self.pace:
             self.overruns.record(missed)
         self.clock.advance(end, missed)
