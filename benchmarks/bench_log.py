@@ -123,7 +123,7 @@ def main():
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--rig", choices=("can", "own-process", "direct"), default="can",
                         help="can: the emulated drives in-process on the virtual bus; own-process: firmware-sim "
-                             "as a child process (udp_multicast, realtime clock); direct: the plant stepped "
+                             "as a child process (the local bus, realtime clock); direct: the plant stepped "
                              "in the loop (no emulator threads sharing the interpreter)")
     parser.add_argument("--realtime", type=int, default=0, metavar="PRIORITY",
                         help="the loop under SCHED_FIFO at this priority (safety.realtime; needs root or rtprio)")

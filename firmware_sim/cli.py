@@ -1,5 +1,5 @@
 """firmware-sim CONFIG [--interface I --channel C] [--clock sync|realtime]: the emulated drives
-as their own process, on any python-can bus (socketcan vcan0, udp_multicast, ...)."""
+as their own process, on any python-can bus (socketcan vcan0, local, udp_multicast, ...)."""
 from __future__ import annotations
 
 import argparse

@@ -21,7 +21,7 @@ from .log.frame_tap import ECHOING_INTERFACES
 @contextlib.contextmanager
 def drives_running(experiment: Experiment) -> Iterator[Experiment]:
     """With bus.emulator.spawn: firmware-sim started as a child process for the block, on a
-    private udp_multicast port (two runs never share a bus), and stopped after it; the child reads
+    private port (local or udp_multicast: two runs never share a bus), and stopped after it; the child reads
     the configuration file, and takes the bus, period and clock from here. Yields the
     experiment whose bus reaches those drives (spawn off: they are running); else unchanged.
     A child that does not come up is a DeviceFault with its reason."""
@@ -32,7 +32,7 @@ def drives_running(experiment: Experiment) -> Iterator[Experiment]:
     from firmware_sim.process import EmulatorProcess, EmulatorProcessError
 
     options = dict(spec.options)
-    if spec.interface == "udp_multicast":
+    if spec.interface in ("local", "udp_multicast"):
         options["port"] = _free_udp_port()
     child = EmulatorProcess(experiment.source, interface=spec.interface, channel=spec.channel, options=options,
                             period=experiment.sample_period, clock=spec.emulator.clock)
@@ -78,7 +78,7 @@ def open_rig(experiment: Experiment, rig: str, trials: int, *, echo_own_frames: 
         with drives_running(experiment) as running, open_rig(running, rig, trials, echo_own_frames=echo_own_frames) as opened:
             yield opened
     else:
-        kwargs = {} if spec.interface in ("socketcan", "udp_multicast") else {"bitrate": spec.bitrate}
+        kwargs = {} if spec.interface in ("socketcan", "udp_multicast", "local") else {"bitrate": spec.bitrate}
         echo = echo_own_frames and spec.interface in ECHOING_INTERFACES
         if echo:
             kwargs["receive_own_messages"] = True

@@ -135,7 +135,7 @@ def test_run_starts_the_drives_in_a_child_process_and_stops_them(spawn_config, t
     assert proc.returncode == 0, proc.stderr
     pid = int(proc.stdout.splitlines()[0].split()[3])
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
-    assert f"udp_multicast:ff11::5ca:4111, drives in process {pid}" in summary["rig"]
+    assert f"local:ff11::5ca:4111, drives in process {pid}" in summary["rig"]
     assert summary["doctor"]["passed"]                      # the same checks as a real rig, before arming
     first, second = summary["trials"]
     assert second["rms_error_rad"][0] < first["rms_error_rad"][0] and second["stale_cycles"] == 0
@@ -173,12 +173,16 @@ def test_drives_that_cannot_start_are_a_clear_error(tmp_path):
     assert not (tmp_path / "run").exists()
 
 
-def test_the_log_keeps_each_host_frame_once_on_a_bus_that_echoes_it(spawn_config, tmp_path):
-    """udp_multicast hands the host its own frames back, marked received: they are dropped (the
-    tap records each when sent), not logged twice nor counted as unknown frames."""
+@pytest.mark.parametrize("interface", ["local", "udp_multicast"])
+def test_the_log_keeps_each_host_frame_once_as_sent(spawn_config, tmp_path, interface):
+    """local echoes the host's frames marked as sent; udp_multicast hands them back marked as
+    received, and they are dropped (the tap records each when sent): on neither is a frame
+    logged twice or counted as unknown."""
     from scara_hil.log import read_trial, trial_files
 
-    proc = subprocess.run([sys.executable, "-m", "scara_hil.cli", "run", str(spawn_config), "--trials", "1",
+    config = tmp_path / f"{interface}.yaml"
+    config.write_text(yaml.safe_dump({"extends": str(spawn_config), "bus": {"interface": interface}}))
+    proc = subprocess.run([sys.executable, "-m", "scara_hil.cli", "run", str(config), "--trials", "1",
                            "--no-pacing", "--no-progress", "--out", str(tmp_path / "run")],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr

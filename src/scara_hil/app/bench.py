@@ -92,16 +92,16 @@ def host_cycle_us(experiment: Experiment, cycles: int = 4000) -> dict:
 
 RATES = (400, 1000, 2000)      # Hz: the paper's, and what a lab rig would try next
 OVERRUN_BUDGET = 0.001         # a rate is sustained with at most this share of overruns, and no fault
-OWN_PROCESS_GROUP = "ff11::5ca:4112"   # interface-local IPv6 multicast: nothing leaves the machine
+OWN_PROCESS_GROUP = "ff11::5ca:4112"   # the local bus's interface-local IPv6 multicast group
 
 
 def on_rig(experiment: Experiment, where: str) -> Experiment:
     """The experiment with its drives `in_process` (python-can's virtual bus, the emulator in a
-    thread) or in their `own_process` (firmware-sim as a child on udp_multicast, realtime clock),
+    thread) or in their `own_process` (firmware-sim as a child on the local bus, realtime clock),
     whichever the configuration names."""
     bus = experiment.bus
     if where == "own_process" and not bus.emulator.spawn:
-        bus = replace(bus, interface="udp_multicast", channel=OWN_PROCESS_GROUP, options={},
+        bus = replace(bus, interface="local", channel=OWN_PROCESS_GROUP, options={},
                       emulator=replace(bus.emulator, spawn=True, clock="realtime"))
     elif where == "in_process" and bus.interface != "virtual":
         bus = replace(bus, interface="virtual", channel="bench", options={},

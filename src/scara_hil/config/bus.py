@@ -49,7 +49,7 @@ class BusSpec:
     boot_timeout: float          # s to wait for each drive's boot-up
     feedback_timeout: float      # s to wait for the TPDOs after a SYNC
     sync_source: str             # host: the loop sends SYNC each cycle; kernel: SocketCAN's broadcast manager
-    options: dict                # extra keyword arguments for can.Bus (e.g. port of udp_multicast)
+    options: dict                # extra keyword arguments for can.Bus (e.g. port of local or udp_multicast)
     emulator: EmulatorSpec       # what firmware_sim plays on this bus when no real drive answers
 
     @property
@@ -74,7 +74,7 @@ def read_bus(section: Section, base: Path) -> BusSpec:
     if spec.emulator.spawn and spec.interface == "virtual":
         raise ConfigError(section.source, section.key("emulator.spawn"),
                           "the virtual bus does not cross processes: give the bus an interface two processes "
-                          "share (udp_multicast on any machine, socketcan on a vcan), or drop spawn to run "
+                          "share (local or udp_multicast on any machine, socketcan on a vcan), or drop spawn to run "
                           "the drives in-process")
     return spec
 

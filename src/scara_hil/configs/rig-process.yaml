@@ -3,13 +3,15 @@
 # child process, runs the same start-up checks as on a real rig (doctor), and stops it at the
 # end; if the host dies, the child follows. Its plant runs on its own realtime clock.
 #
-# The bus is python-can's udp_multicast on an interface-local IPv6 group (ff11::, RFC 4291:
-# loopback only, nothing leaves the machine), on a free port chosen for each run, so two runs
-# never share a bus. Everything else is configs/paper.yaml.
+# The bus is scara-hil's python-can interface `local` (scara_hil/can/local_bus.py): SocketCAN
+# frames over an interface-local IPv6 multicast group (ff11::, RFC 4291: nothing leaves the
+# machine), on a free port chosen for each run, so two runs never share a bus. python-can's
+# udp_multicast works too (interface: udp_multicast), at about twice the cost per frame.
+# Everything else is configs/paper.yaml.
 extends: paper.yaml
 
 bus:
-  interface: udp_multicast
+  interface: local
   channel: "ff11::5ca:4111"
   feedback_timeout: 0.002    # s after SYNC; a cycle's exchange between two processes (README, "Timing")
   emulator:

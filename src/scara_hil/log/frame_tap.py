@@ -1,6 +1,6 @@
 """Every CAN frame the host sends or receives, handed to the run's log with the current cycle.
 
-Buses that echo their own frames (virtual, socketcan with receive_own_messages) give both
+Buses that echo their own frames (virtual, socketcan, local with receive_own_messages) give both
 directions in the bus's order, with the bus's timestamps, through one listener; on the
 others the host's sends are tapped as they are handed to the bus.
 """
@@ -12,7 +12,7 @@ import can
 
 from .schemas import FrameRecord
 
-ECHOING_INTERFACES = ("virtual", "socketcan")
+ECHOING_INTERFACES = ("virtual", "socketcan", "local")
 
 
 class FrameTap(can.Listener):
