@@ -1,5 +1,7 @@
 """The command line: what a user runs, and what it leaves on disk."""
 import json
+import subprocess
+import sys
 
 import pytest
 import yaml
@@ -184,3 +186,32 @@ def test_plots_return_their_figure_and_leave_the_backend_alone(tmp_path):
     fig = plots.plot_rms(tmp_path / "rms.png", {"run": summary})
     assert isinstance(fig, Figure) and len(fig.axes) == 2
     assert (tmp_path / "rms.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_bench_measures_both_rigs_against_the_floor(tmp_path):
+    """`bench --json` at one rate, one second each: every key the README's "Timing" quotes, the
+    bus load from the frames' worst-case bits (2 × 4-byte RPDOs, SYNC, 4 × 6-byte TPDOs: 705 bits
+    a cycle at 1 Mbit/s), and cyclictest's floor where rt-tests is installed (CI installs it).
+    The runs are paced on this machine's clock: a loaded machine may stop one on its overrun
+    policy, so their figures are checked for what they must be, not for a value."""
+    import math
+    import shutil
+
+    proc = subprocess.run([sys.executable, "-m", "scara_hil.cli", "bench", "--json", "--seconds", "1",
+                           "--rates", "400"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    f = json.loads(proc.stdout)
+    assert 0 < f["host_cycle_us"] < f["period_us"]
+    for where in ("in_process", "own_process"):
+        run = f[where]["400"]
+        assert run["sustained"] == (run["fault"] is None and run["cycles"] == 400 and run["overruns"] == 0), run
+        if run["cycles"]:
+            assert 0 < run["latency_p50_us"] <= run["latency_p99_us"] <= run["latency_max_us"]
+    assert 0 < f["floor"]["400"]["p50_us"] <= f["floor_p99_us"]["400"] <= f["floor"]["400"]["max_us"]
+    own = f["latency_p99_us"]["400"]
+    assert own == f["own_process"]["400"]["latency_p99_us"] or math.isnan(own)
+    assert f["latency_over_floor"]["400"] == pytest.approx(own / f["floor_p99_us"]["400"], nan_ok=True)
+    assert f["bus_load"]["400"] == pytest.approx(705 * 400 / 1e6)
+    assert f["max_rate_hz"] == (400 if f["own_process"]["400"]["sustained"] else 0)
+    if shutil.which("cyclictest"):
+        assert 0 < f["floor"]["400"]["cyclictest"]["p99_us"] and f["floor"]["400"]["cyclictest"]["samples"] > 300

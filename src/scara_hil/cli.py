@@ -389,7 +389,8 @@ def cmd_bench(args) -> int:
                   f"{'' if cyclic is None else f'{cyclic:.0f}':>14} {f['bus_load'][rate]:>8.1%}"
                   + (f"  stopped: {r['fault']}" if r["fault"] else "" if r["sustained"] else "  not sustained"))
     print(f"highest rate sustained with drives in their own process (≤ 0.1 % overruns, no fault): "
-          f"{f['max_rate_hz']} Hz")
+          f"{f['max_rate_hz']} Hz; the floor alone wakes a period late or more in "
+          + ", ".join(f"{f['floor'][rate]['late_share']:.2%} of cycles at {rate} Hz" for rate in args.rates))
     print(f"logging: p99 {f['log_overhead_p99']:.2f}× at {args.rates[0]} Hz (drives in their own process)")
     print(f"real-time set-up: {f['own_process'][args.rates[0]]['realtime'] or 'none asked'}")
     return 0

@@ -154,7 +154,9 @@ def floor(experiment: Experiment, rate: float, seconds: int) -> dict:
             clock.advance(woke, woke > release + period)
     chunks = latency.reshape(seconds, per_second) * 1e6
     out = {"p50_us": float(np.median(np.percentile(chunks, 50, axis=1))),
-           "p99_us": float(np.median(np.percentile(chunks, 99, axis=1))), "max_us": float(chunks.max())}
+           "p99_us": float(np.median(np.percentile(chunks, 99, axis=1))), "max_us": float(chunks.max()),
+           # what a loop doing nothing would count as overruns: woken a whole period late or more
+           "late_share": float((latency >= period).mean())}
     cyclic = cyclictest(rate, seconds, experiment.safety.rt_priority)
     if cyclic:
         out["cyclictest"] = cyclic

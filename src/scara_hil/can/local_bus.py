@@ -3,10 +3,10 @@
 Each frame is one UDP datagram to an interface-local IPv6 multicast group (ff11::/16, RFC 4291:
 it never leaves the machine) in SocketCAN's 16-byte `struct can_frame` (id with its EFF / RTR
 / ERR flags, length, 8 data bytes). Every process that opens the same group and port sees every
-frame, as on a wire. It does what python-can's udp_multicast does for this case at half the
-cost per frame (no msgpack, no select before each read, no ancillary timestamps: 83–97 µs
-against 165–221 µs for a cycle's three frames out and four back between two processes,
-benchmarks/bench_can_cycle.py), and it tells a process's own frames from the others': they are
+frame, as on a wire. It does what python-can's udp_multicast does for this case at less than
+half the cost per frame (no msgpack, no select before each read, no ancillary timestamps: a
+cycle's three frames out and four back between two processes take 139 µs against 317 µs,
+benchmarks/bench_cycle_paths.py), and it tells a process's own frames from the others': they are
 dropped, or, with receive_own_messages, handed back marked as sent (is_rx False), as SocketCAN
 does. Classic CAN only (no FD).
 """

@@ -1,0 +1,183 @@
+"""One CAN cycle's host cost against what a user would otherwise write, and the transport
+between two processes.
+
+    python benchmarks/bench_cycle_paths.py [--cycles N] [--repeats R]
+
+1. Host cost per cycle, no waiting (the drives answer during the SYNC's send, as
+   scara_hil.app.bench's loopback does), side by side in one run, median of R:
+   - ours: CyclicExchange (precompiled layouts, roles from the drive description), decoded to
+     SI units by the drives' scaling;
+   - canopen's PDO path: a RemoteNode per drive from the same EDS with the same PDO maps set on
+     its `rpdo` / `tpdo` (no SDO: the maps are local), per cycle `rpdo[1]["..."].raw = ...`,
+     `rpdo[1].transmit()`, `network.sync.transmit()`, TPDOs through canopen's own `on_message`
+     into the maps' variables, read back with `.raw` and scaled the same way.
+2. Transport: the cycle's frame pattern (two RPDOs and SYNC out, four TPDOs back) between two
+   processes, per cycle, median of R × N cycles, over scara-hil's `local` interface and over
+   python-can's udp_multicast, and their ratio.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import statistics
+import time
+
+import can
+import canopen
+import numpy as np
+
+from scara_hil.app.bench import _LoopbackDrives
+from scara_hil.can.cyclic import CyclicExchange
+from scara_hil.config import load_experiment
+from scara_hil.drive import cia402, cob_id
+from scara_hil.rig import open_rig
+
+TPDO_VALUES = {"Statusword": 0x27, "Position actual value": 1000, "Velocity actual value": 1000,
+               "Torque actual value": 1000}
+
+
+def ours(device, cycles: int) -> float:
+    """µs per cycle of the device's own exchange over drives that answer at once."""
+    loopback = _LoopbackDrives()
+    path = CyclicExchange(canopen.Network(), loopback, device.drives, 0.002)
+    loopback.deliver = path.on_tpdo
+    loopback.answer = [(cob, layout.pack(*([0x27] + [1000] * (len(layout.objects) - 1))))
+                       for cob, layout in path.tpdo_layouts()]
+    wire = [100, -100]
+    times = []
+    for _ in range(cycles):
+        start = time.perf_counter()
+        fb = path.cycle(wire)
+        q = fb.q + fb.qd + fb.tau                  # the SI values a controller gets
+        times.append(time.perf_counter() - start)
+    assert not fb.stale and np.isfinite(q).all()
+    loopback.shutdown()
+    return statistics.median(times) * 1e6
+
+
+def canopen_path(device, cycles: int) -> float:
+    """µs per cycle of the same exchange written with canopen's RemoteNode PDO maps."""
+    network = canopen.Network()
+    loopback = _LoopbackDrives()
+    network.bus = loopback
+    loopback.deliver = network.notify
+    nodes, maps, scalings = [], [], []
+    for drive in device.drives:
+        node = canopen.RemoteNode(drive.node_id, str(drive.description.eds))
+        network.add_node(node)
+        rpdo = node.rpdo[1]
+        rpdo.clear()
+        for name in ("Controlword", "Target torque"):
+            rpdo.add_variable(name)
+        rpdo.cob_id, rpdo.trans_type, rpdo.enabled = cob_id.pdo("rpdo", 1, drive.node_id), 1, True
+        tpdos = []
+        for number, names in ((1, ("Statusword", "Position actual value")),
+                              (2, ("Velocity actual value", "Torque actual value"))):
+            tpdo = node.tpdo[number]
+            tpdo.clear()
+            for name in names:
+                tpdo.add_variable(name)
+            tpdo.cob_id, tpdo.trans_type, tpdo.enabled = cob_id.pdo("tpdo", number, drive.node_id), 1, True
+            tpdo.subscribe()
+            tpdos.append(tpdo)
+            loopback.answer.append((tpdo.cob_id, _pack(tpdo, TPDO_VALUES)))
+        nodes.append(node)
+        maps.append((rpdo, tpdos))
+        scalings.append(drive.scaling)
+    arrived = {"n": 0}
+
+    def on_tpdo(_map):
+        arrived["n"] += 1
+    for _, tpdos in maps:
+        for tpdo in tpdos:
+            tpdo.add_callback(on_tpdo)
+    times, wire = [], [100, -100]
+    for _ in range(cycles):
+        start = time.perf_counter()
+        arrived["n"] = 0
+        for (rpdo, _), torque in zip(maps, wire):
+            rpdo["Controlword"].raw = cia402.ENABLE_OPERATION
+            rpdo["Target torque"].raw = torque
+            rpdo.transmit()
+        network.sync.transmit()
+        q, qd, tau = np.zeros(2), np.zeros(2), np.zeros(2)
+        for j, ((_, (first, second)), scale) in enumerate(zip(maps, scalings)):
+            cia402.state_of(first["Statusword"].raw)
+            q[j] = scale.position_from_wire(first["Position actual value"].raw)
+            qd[j] = scale.velocity_from_wire(second["Velocity actual value"].raw)
+            tau[j] = scale.torque_from_wire(second["Torque actual value"].raw)
+        times.append(time.perf_counter() - start)
+    assert arrived["n"] == 4 and np.isfinite(q + qd + tau).all()
+    loopback.shutdown()
+    return statistics.median(times) * 1e6
+
+
+def _pack(pdo_map, values) -> bytes:
+    """The frame a drive would send for this map, through canopen's own encoding."""
+    for var in pdo_map:
+        var.raw = values[var.name]
+    return bytes(pdo_map.data)
+
+
+def transport(interface: str, cycles: int) -> float:
+    """Median µs per cycle: three frames out, four back from a child process."""
+    group = "ff11::5ca:4120" if interface == "local" else "ff15::5ca:4120"
+    port = random.randint(40000, 60000)
+    frame = lambda i, n=6: can.Message(arbitration_id=i, data=bytes(n), is_extended_id=False)   # noqa: E731
+    child = os.fork()
+    if child == 0:
+        bus = can.Bus(interface=interface, channel=group, port=port)
+        while True:
+            msg = bus.recv(1.0)
+            if msg is not None and msg.arbitration_id == 0x7FF:
+                os._exit(0)
+            if msg is not None and msg.arbitration_id == 0x80:
+                for cob in (0x181, 0x281, 0x182, 0x282):
+                    bus.send(frame(cob))
+    bus = can.Bus(interface=interface, channel=group, port=port)
+    time.sleep(0.3)              # the child joins the group
+    times = []
+    for _ in range(cycles):
+        start = time.perf_counter()
+        for cob, n in ((0x201, 4), (0x202, 4), (0x80, 0)):
+            bus.send(frame(cob, n))
+        back = 0
+        while back < 4:
+            msg = bus.recv(0.5)
+            back += msg is not None and msg.arbitration_id in (0x181, 0x281, 0x182, 0x282)
+        times.append(time.perf_counter() - start)
+        time.sleep(0.001)
+    bus.send(frame(0x7FF, 0))
+    os.waitpid(child, 0)
+    bus.shutdown()
+    return statistics.median(times) * 1e6
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cycles", type=int, default=4000)
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args()
+    paper = load_experiment("paper")
+    with open_rig(paper, "can", 1) as (device, _):
+        device.open()           # the drives' scalings come from their answers, as in a run
+        mine, theirs = [], []
+        for _ in range(args.repeats):
+            mine.append(ours(device, args.cycles))
+            theirs.append(canopen_path(device, args.cycles))
+        device.close()
+    a, b = statistics.median(mine), statistics.median(theirs)
+    print(f"host cost of one cycle (2 RPDOs + SYNC out, 4 TPDOs decoded to SI), no waiting, median of "
+          f"{args.repeats} × {args.cycles}: ours {a:.1f} µs, canopen's PDO path {b:.1f} µs: ratio {b / a:.2f}")
+    local, multicast = [], []
+    for _ in range(args.repeats):
+        local.append(transport("local", args.cycles // 4))
+        multicast.append(transport("udp_multicast", args.cycles // 4))
+    a, b = statistics.median(local), statistics.median(multicast)
+    print(f"one cycle's frames between two processes (3 out, 4 back), median of {args.repeats} × "
+          f"{args.cycles // 4}: local {a:.0f} µs, udp_multicast {b:.0f} µs: ratio {b / a:.2f}")
+
+
+if __name__ == "__main__":
+    main()
