@@ -30,6 +30,7 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_simulate.py
 	$(BIN)/python benchmarks/bench_can_cycle.py
+	$(BIN)/python benchmarks/bench_cycle_paths.py
 	$(BIN)/python benchmarks/bench_log.py
 	$(BIN)/scara-hil bench configs/paper.yaml
 

@@ -3,8 +3,9 @@ overruns, wake-up latency, the longest run of overruns, stale cycles and memory,
 
     python benchmarks/soak.py [--minutes 10] [--rate 1000] [--out DIR]
 
-The overrun policy is off (a soak counts overruns, it does not stop on them); every other
-safety policy is the configuration's. One trial is one second (the paper's period).
+The overrun and stale policies are off (a soak counts overruns and stale cycles, it does not
+stop on them); every other safety policy is the configuration's. One trial is one second (the
+paper's period).
 """
 from __future__ import annotations
 
@@ -27,7 +28,7 @@ def main():
     paper = load_experiment("paper")
     exp = at_rate(on_rig(paper, "own_process"), args.rate)
     exp = replace(exp, trials=int(args.minutes * 60),
-                  safety=replace(exp.safety, overrun_consecutive=0, overrun_max=0))
+                  safety=replace(exp.safety, overrun_consecutive=0, overrun_max=0, stale_consecutive=0, stale_max=0))
     summary = run_and_report(exp, args.out, progress=True)
     trials = summary["trials"]
     cycles = sum(t["timing"]["cycles"] for t in trials)

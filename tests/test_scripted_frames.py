@@ -419,3 +419,25 @@ def test_disable_of_a_drive_not_enabled_only_disables_voltage_and_checks_it(driv
         drive.disable(timeout=0.0005)
     bus.assert_done()
     assert controlwords(bus) == [0x00]
+
+
+def test_a_flooded_bus_ends_the_cycle_stale_on_time(network, clock, drives):
+    """Someone floods the bus with a frame nobody listens for (0x7E5, each taking its 47 µs of
+    wire time) and drive 2 is silent: the cycle still ends at its feedback timeout, stale, and
+    between cycles the loop dispatches a bounded number of frames instead of reading forever."""
+    class Flood(ScriptedBus):
+        def recv(self, timeout=None):
+            self.read += 1
+            self.clock.sleep(47e-6)
+            return can.Message(arbitration_id=0x7E5, data=b"\xff" * 8, is_extended_id=False)
+
+    bus = Flood(network, clock)
+    bus.read = 0
+    exchange = CyclicExchange(network, bus, drives, timeout=0.001)
+    bus.expect(rpdo1(1, 0x0F, 0), rpdo1(2, 0x0F, 0), SYNC, *all_feedback()[:2])     # drive 2: nothing
+    started = clock.now
+    fb = exchange.cycle([0, 0])
+    assert fb.stale and fb.q[0] == math.pi / 2 and np.isnan(fb.q[1])
+    assert clock.now - started == pytest.approx(cyclic.DRAIN_MAX * 47e-6 + 0.001, abs=50e-6)
+    assert bus.read == cyclic.DRAIN_MAX + math.ceil(0.001 / 47e-6)
+    bus.shutdown()

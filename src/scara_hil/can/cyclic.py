@@ -26,6 +26,7 @@ from ..drive import cia402, cob_id
 from ..drive.cia402 import State
 from .drive_client import DriveClient
 
+DRAIN_MAX = 256         # frames dispatched between two cycles at most (a cycle brings ~10)
 TX_RETRY_S = 0.0005     # how long a full tx queue may hold a cycle's commands back
 
 
@@ -109,16 +110,16 @@ class CyclicExchange:
         self._arrived.add(can_id)
 
     def _receive(self, seconds: float) -> bool:
-        """Read and dispatch frames until every TPDO of the cycle is in or `seconds` have passed
-        (0: only what is already there); True if complete."""
+        """Read and dispatch frames until every TPDO of the cycle is in or `seconds` have
+        passed, however busy the bus; True if complete."""
         deadline = time.perf_counter() + seconds
         while len(self._arrived) < self._expected:
             left = deadline - time.perf_counter()
-            msg = self.bus.recv(max(left, 0.0))
+            if left <= 0:
+                break
+            msg = self.bus.recv(left)
             if msg is not None:
                 self.dispatch(msg)
-            elif left <= 0:
-                break
         return len(self._arrived) == self._expected
 
     def cycle(self, torque_wire: list[int], controlword: int | list[int] = cia402.ENABLE_OPERATION) -> Feedback:
@@ -156,9 +157,13 @@ class CyclicExchange:
         return self._collect(complete and sent, sent_at)
 
     def _drain(self) -> None:
-        """Dispatch what came since the last cycle (heartbeats, EMCY, late TPDOs), without waiting."""
+        """Dispatch what came since the last cycle (heartbeats, EMCY, late TPDOs), without waiting;
+        on a flooded bus at most DRAIN_MAX frames, the rest at the next cycle."""
         self._waiting = False
-        while (msg := self.bus.recv(0.0)) is not None:
+        for _ in range(DRAIN_MAX):
+            msg = self.bus.recv(0.0)
+            if msg is None:
+                return
             self.dispatch(msg)
 
     def _collect(self, complete: bool, sent_at: float) -> Feedback:
