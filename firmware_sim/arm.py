@@ -2,9 +2,14 @@
 
 On each SYNC every drive latches its torque and reports the state sampled at that SYNC; the
 plant then runs one period with the latched torques held. Two clocks: `sync` advances the
-plant one period per SYNC (deterministic: for CI), `realtime` advances it with the wall clock
-in its own thread (true HIL timing). The arm rests on its brakes until a drive is first enabled:
-a realtime plant would otherwise drift under the disturbance while the host starts the drives.
+plant one period per SYNC (deterministic: for CI); `realtime` keeps it on the wall clock. Its
+periods are phase-locked to the SYNCs, as a drive locks its control cycle to SYNC: a SYNC that
+comes late first brings the plant to its own time (the missed periods, with the torque held),
+and a thread moves the plant on while no SYNC comes at all. A plant on a free-running grid of
+its own sampled the state up to a period before the SYNC and applied the torque up to a period
+after it, a random extra delay a real drive does not add. The arm rests on its brakes until a
+drive is first enabled: a realtime plant would otherwise drift under the disturbance while
+the host starts the drives.
 """
 from __future__ import annotations
 
@@ -25,6 +30,7 @@ from .drive import JointDrive
 from .faults import FaultSpec, Injector
 
 log = logging.getLogger("firmware_sim")
+MAX_CATCH_UP = 40          # periods a realtime plant integrates at once; further behind, it resynchronises
 
 
 class ArmEmulator:
@@ -51,6 +57,7 @@ class ArmEmulator:
         self.syncs = 0
         self.applied = np.zeros(2)          # N·m held by the motors
         self.braked = True                  # until a drive is first enabled
+        self.plant_time = time.perf_counter()   # realtime clock: the plant has been integrated up to here
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread = None
@@ -125,6 +132,8 @@ class ArmEmulator:
     def _on_sync(self, can_id, data, timestamp) -> None:
         now = time.monotonic()
         with self._lock:
+            if self.clock == "realtime":
+                self._catch_up(time.perf_counter())
             self.syncs += 1
             self.injector.sync = self.syncs
             self._apply_timed_faults()
@@ -144,30 +153,39 @@ class ArmEmulator:
                                                  drive.scaling.velocity_to_wire(qd[i]), since_sync)]
         for cob, data in frames:       # back to back: a master woken by the first finds the rest queued
             self.network.send_message(cob, data)
-        if self.clock == "sync":
-            self._advance()
+        with self._lock:               # the period up to the next SYNC, off the SYNC's answer
+            if self.clock == "sync" or self.plant_time - time.perf_counter() < self.dt / 2:
+                self._step()
+                self.plant_time += self.dt
 
-    def _advance(self) -> None:
-        with self._lock:
-            if self.braked:
-                if not any(d.state is State.OPERATION_ENABLED for d in self.drives):
-                    return
-                self.braked = False
-            for i, drive in enumerate(self.drives):      # what each motor produces right now
-                self.applied[i] = drive.scaling.torque_from_wire(drive.applied_torque)
-            self.physics.step(self.applied)
-            for f in self.injector.active("stuck_joint"):
-                j = f.joint - 1
-                self.physics.state[j], self.physics.state[2 + j] = self._stuck_at, 0.0
+    def _catch_up(self, now: float) -> None:
+        """The periods the plant is behind `now` (a late or missing SYNC), with the torque held."""
+        behind = round((now - self.plant_time) / self.dt)
+        if behind > MAX_CATCH_UP:
+            log.warning("plant %.0f ms behind the wall clock; resynchronised", (now - self.plant_time) * 1e3)
+            self.plant_time = now - MAX_CATCH_UP * self.dt
+            behind = MAX_CATCH_UP
+        for _ in range(max(behind, 0)):
+            self._step()
+            self.plant_time += self.dt
+
+    def _step(self) -> None:
+        """One period of the plant with what the motors produce now (the lock held)."""
+        if self.braked:
+            if not any(d.state is State.OPERATION_ENABLED for d in self.drives):
+                return
+            self.braked = False
+        for i, drive in enumerate(self.drives):
+            self.applied[i] = drive.scaling.torque_from_wire(drive.applied_torque)
+        self.physics.step(self.applied)
+        for f in self.injector.active("stuck_joint"):
+            j = f.joint - 1
+            self.physics.state[j], self.physics.state[2 + j] = self._stuck_at, 0.0
 
     def _run_realtime(self) -> None:
-        next_release = time.perf_counter()
-        while not self._stop.is_set():
-            next_release += self.dt
-            self._advance()
-            delay = next_release - time.perf_counter()
-            if delay > 0:
-                time.sleep(delay)
-            elif delay < -0.1:
-                log.warning("plant fell %.0f ms behind the wall clock; resynchronised", -delay * 1e3)
-                next_release = time.perf_counter()
+        """Without SYNCs (before the first, after the last, a stalled master) the wall clock
+        still moves the arm: the plant is kept within a period of it."""
+        while not self._stop.wait(self.dt):
+            with self._lock:
+                if time.perf_counter() - self.plant_time > self.dt:
+                    self._catch_up(time.perf_counter())
