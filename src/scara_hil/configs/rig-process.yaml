@@ -16,4 +16,5 @@ bus:
   feedback_timeout: 0.002    # s after SYNC; a cycle's exchange between two processes (README, "Timing")
   emulator:
     spawn: true              # firmware-sim as a child process of scara-hil
-    clock: realtime          # the plant moves with the wall clock, as a real arm does
+    clock: realtime          # the plant moves with the wall clock, as a real arm does; an overrun
+                             # then costs the learning (README, "Timing"); sync ties it to the cycles
