@@ -25,12 +25,11 @@ class EmulatorProcess:
     (shown when it fails). A context manager: started on entry, stopped on exit."""
 
     def __init__(self, config: str | Path, *, interface: str, channel: str, options: dict, period: float,
-                 clock: str | None = None, inject: tuple[str, ...] = ()):
+                 clock: str | None = None):
         self.args = [sys.executable, "-m", "firmware_sim.cli", str(config), "--until-stdin-closes",
                      "--interface", interface, "--channel", channel, "--period", repr(period)]
         self.args += [a for key, value in options.items() for a in ("--option", f"{key}={value}")]
         self.args += ["--clock", clock] if clock else []
-        self.args += [a for fault in inject for a in ("--inject", fault)]
         self.proc: subprocess.Popen | None = None
         self.ready_line = ""
 
