@@ -6,7 +6,7 @@ between two processes.
 1. Host cost per cycle, no waiting (the drives answer during the SYNC's send, as
    scara_hil.app.bench's loopback does), side by side in one run, median of R:
    - ours: CyclicExchange (precompiled layouts, roles from the drive description), decoded to
-     SI units by the drives' scaling;
+     SI units by the drives' scaling, over scara_hil.app.bench's loopback_exchange;
    - canopen's PDO path: a RemoteNode per drive from the same EDS with the same PDO maps set on
      its `rpdo` / `tpdo` (no SDO: the maps are local), per cycle `rpdo[1]["..."].raw = ...`,
      `rpdo[1].transmit()`, `network.sync.transmit()`, TPDOs through canopen's own `on_message`
@@ -27,8 +27,7 @@ import can
 import canopen
 import numpy as np
 
-from scara_hil.app.bench import _LoopbackDrives
-from scara_hil.can.cyclic import CyclicExchange
+from scara_hil.app.bench import _LoopbackDrives, loopback_exchange
 from scara_hil.config import load_experiment
 from scara_hil.drive import cia402, cob_id
 from scara_hil.rig import open_rig
@@ -39,11 +38,7 @@ TPDO_VALUES = {"Statusword": 0x27, "Position actual value": 1000, "Velocity actu
 
 def ours(device, cycles: int) -> float:
     """µs per cycle of the device's own exchange over drives that answer at once."""
-    loopback = _LoopbackDrives()
-    path = CyclicExchange(canopen.Network(), loopback, device.drives, 0.002)
-    loopback.deliver = path.on_tpdo
-    loopback.answer = [(cob, layout.pack(*([0x27] + [1000] * (len(layout.objects) - 1))))
-                       for cob, layout in path.tpdo_layouts()]
+    path, loopback = loopback_exchange(device.drives, 0.002)
     wire = [100, -100]
     times = []
     for _ in range(cycles):

@@ -36,8 +36,8 @@ def start_emulator(config):
     return proc
 
 
-def run_host(config, out, *extra):
-    return subprocess.run([sys.executable, "-m", "scara_hil.cli", "run", str(config), "--trials", "2",
+def run_host(config, out, *extra, trials=2):
+    return subprocess.run([sys.executable, "-m", "scara_hil.cli", "run", str(config), "--trials", str(trials),
                            "--no-pacing", "--no-progress", "--out", str(out), *extra],
                           capture_output=True, text=True, timeout=120, env={**os.environ})
 
@@ -129,9 +129,7 @@ def _first_trial_done(out, host, seconds: float = 60.0) -> None:
 
 
 def test_run_starts_the_drives_in_a_child_process_and_stops_them(spawn_config, tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "scara_hil.cli", "run", str(spawn_config), "--trials", "2",
-                           "--no-pacing", "--no-progress", "--out", str(tmp_path / "run")],
-                          capture_output=True, text=True, timeout=120)
+    proc = run_host(spawn_config, tmp_path / "run")
     assert proc.returncode == 0, proc.stderr
     pid = int(proc.stdout.splitlines()[0].split()[3])
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
@@ -165,8 +163,7 @@ def test_drives_that_cannot_start_are_a_clear_error(tmp_path):
     config = tmp_path / "nowhere.yaml"
     config.write_text(yaml.safe_dump({"extends": str(ROOT / "configs" / "rig-process.yaml"),
                                       "bus": {"interface": "socketcan", "channel": "nosuchcan0"}}))
-    proc = subprocess.run([sys.executable, "-m", "scara_hil.cli", "run", str(config), "--trials", "1",
-                           "--out", str(tmp_path / "run")], capture_output=True, text=True, timeout=120)
+    proc = run_host(config, tmp_path / "run", trials=1)
     assert proc.returncode == 3, proc.stderr
     assert "the emulated drives did not start: firmware-sim exited" in proc.stderr
     assert "cannot open socketcan:nosuchcan0" in proc.stderr and "Traceback" not in proc.stderr
@@ -182,9 +179,7 @@ def test_the_log_keeps_each_host_frame_once_as_sent(spawn_config, tmp_path, inte
 
     config = tmp_path / f"{interface}.yaml"
     config.write_text(yaml.safe_dump({"extends": str(spawn_config), "bus": {"interface": interface}}))
-    proc = subprocess.run([sys.executable, "-m", "scara_hil.cli", "run", str(config), "--trials", "1",
-                           "--no-pacing", "--no-progress", "--out", str(tmp_path / "run")],
-                          capture_output=True, text=True, timeout=120)
+    proc = run_host(config, tmp_path / "run", trials=1)
     assert proc.returncode == 0, proc.stderr
     trial = read_trial([p for p in trial_files(tmp_path / "run") if p.name == "trial_0001.mcap"][0])
     frames = trial.messages["/can"]

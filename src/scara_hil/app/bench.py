@@ -56,6 +56,17 @@ class _LoopbackDrives(can.BusABC):
         return None, False          # everything was delivered during send
 
 
+def loopback_exchange(drives, timeout: float) -> tuple[CyclicExchange, _LoopbackDrives]:
+    """The drives' cyclic exchange over drives that answer each SYNC at once, in the sending
+    thread (enabled, every other object 1000 on the wire): the host's cost alone."""
+    loopback = _LoopbackDrives()
+    exchange = CyclicExchange(canopen.Network(), loopback, drives, timeout)
+    loopback.deliver = exchange.on_tpdo
+    loopback.answer = [(cob, layout.pack(*([0x27] + [1000] * (len(layout.objects) - 1))))
+                       for cob, layout in exchange.tpdo_layouts()]
+    return exchange, loopback
+
+
 def host_cycle_us(experiment: Experiment, cycles: int = 4000) -> dict:
     """Median host work of one CAN cycle (encode RPDOs + SYNC, decode TPDOs, CiA 402 check,
     controller step), no waiting; and a whole cycle through the emulator for reference."""
@@ -68,11 +79,8 @@ def host_cycle_us(experiment: Experiment, cycles: int = 4000) -> dict:
             device.exchange(np.array([12.0, 1.5]))
             whole.append(time.perf_counter() - start)
         # the same device over drives that answer at once: its exchange path is a public seam
-        over_the_bus, loopback = device.exchange_path, _LoopbackDrives()
-        device.exchange_path = CyclicExchange(canopen.Network(), loopback, device.drives, experiment.bus.feedback_timeout)
-        loopback.deliver = device.exchange_path.on_tpdo
-        loopback.answer = [(cob, layout.pack(*([0x27] + [1000] * (len(layout.objects) - 1))))
-                           for cob, layout in device.exchange_path.tpdo_layouts()]
+        over_the_bus = device.exchange_path
+        device.exchange_path, loopback = loopback_exchange(device.drives, experiment.bus.feedback_timeout)
         ctrl = Controller(experiment, input_delay=1)
         table = experiment.trajectory.sampled(experiment.sample_period)
         work, tau = [], np.zeros(2)

@@ -7,6 +7,8 @@ the configuration's, and the real-time set-up. `scara-hil run` runs it before ar
 from __future__ import annotations
 
 import json
+import os
+import resource
 import subprocess
 import time
 from dataclasses import dataclass
@@ -54,9 +56,6 @@ def timing_check(safety) -> Check:
     """What of README "Timing"'s lab-PC set-up this machine has (information, never a failure):
     the kernel's preemption model, isolated CPUs and the loop's, the right to SCHED_FIFO and
     to lock memory, the CPU frequency governor, the clock source."""
-    import os
-    import resource
-
     cpu = SYS_CPU
     version = os.uname().version
     preempt = ("PREEMPT_RT" if "PREEMPT_RT" in version or (SYS_KERNEL / "realtime").exists()
