@@ -3,13 +3,15 @@
     python benchmarks/bench_log.py [--seconds S] [--repeats R]
 
 1. Throughput: one run's worth of records (per cycle: the cycle, its timing and 7 CAN frames,
-   as the loop and the frame tap hand them over) written as fast as the writer thread can:
+   as the loop and the frame tap hand them over) written as fast as the writer can:
    messages per second, bytes per message with zstd, the compression ratio. Median of R.
 2. Disturbance: paced runs over the virtual bus with the emulator, in turn without logging,
-   logged, and logged with the live view (`run --live`: foxglove-sdk's server, a Foxglove
-   client in its own process on loopback subscribed to the layout's topics), R each: median over the runs of the
-   per-trial medians of latency p99, the phases, overruns and stale cycles, and the ratios to
-   the run without a log, and of live to logged.
+   logged (the writer process), logged by a writer thread in the host (as before the writer
+   process, and as --live does), and logged with the live view (`run --live`: foxglove-sdk's
+   server, a Foxglove client in its own process on loopback subscribed to the layout's
+   topics), R each: median over the runs of per-trial medians of latency p99, the phases,
+   overruns, stale cycles and the host process's CPU time per cycle (all its threads: what
+   logging takes from the loop's interpreter), and the ratios to the run without a log.
 """
 from __future__ import annotations
 
@@ -59,10 +61,10 @@ def throughput(experiment, cycles: int) -> dict:
     with tempfile.TemporaryDirectory() as folder:
         log = RunLog(Path(folder), experiment.samples_per_trial, _metadata(experiment), queue_size=len(items) + 1,
                      link_lengths=LENGTHS)
-        for item in items:          # queued before the writer starts: its own pace is measured
-            log.put(item)
+        log.open(min_free_bytes=0)  # the writer process started: its own pace is measured
         started = time.perf_counter()
-        log.open(min_free_bytes=0)
+        for item in items:
+            log.put(item)
         log.close()
         elapsed = time.perf_counter() - started
         size = sum(p.stat().st_size for p in Path(folder).glob("*.mcap"))
@@ -72,7 +74,7 @@ def throughput(experiment, cycles: int) -> dict:
 
 
 def paced(experiment, seconds: int, mode: str, rig: str = "can") -> dict:
-    """mode: "no log", "logged" or "live" (logged, and served to a Foxglove client in its own
+    """mode: "no log", "logged", "in thread" (the writer a thread of the host) or "live" (logged, and served to a Foxglove client in its own
     process subscribed to what the shipped layout's panels show, as the app would be)."""
     exp = replace(experiment, trials=seconds)
     logged = mode != "no log"
@@ -85,22 +87,27 @@ def paced(experiment, seconds: int, mode: str, rig: str = "can") -> dict:
             assert client.stdout.readline().strip() == "subscribed"
         if logged:
             log = RunLog(Path(folder), exp.samples_per_trial, _metadata(exp, device.input_delay),
-                         link_lengths=LENGTHS, live=live).open()
+                         link_lengths=LENGTHS, live=live, in_thread=mode == "in thread").open()
             if rig == "can":
                 device.record_frames(FrameTap(log))
+        cpu = time.process_time()
         try:
             result = run_trials(exp, device, seconds, log=log)
         finally:
+            cpu = time.process_time() - cpu
             if log:
                 log.close()
             received = json.loads(client.communicate("", timeout=30)[0]) if client else {}
     trials = result.trials[1:] or result.trials          # the first trial includes warm-up
+    if not trials:
+        raise SystemExit(f"the {mode} run stopped before its first trial ended: {result.stopped_by}")
     med = lambda f: statistics.median(f(t) for t in trials)    # noqa: E731
     return {"latency_p99_us": med(lambda t: t.timing["latency_us"]["p99"]),
             "exchange_us": med(lambda t: t.timing["phases_us"]["exchange"]["p50"]),
             "control_us": med(lambda t: t.timing["phases_us"]["control"]["p50"]),
             "log_us": med(lambda t: t.timing["phases_us"]["log"]["p50"]),
             "overruns": sum(t.overruns for t in result.trials), "stale": sum(t.stale_cycles for t in result.trials),
+            "host_cpu_us": cpu / max(1, result.cycles) * 1e6,
             "cycles": result.cycles, "fault": result.stopped_by, "dropped": log.dropped if log else 0,
             "received": sum(received.values()), "written": log.messages if log else 0}
 
@@ -140,7 +147,7 @@ def main():
           f"{best['cycles_per_s']:,.0f} cycles/s = {cycle_rate:.1f}× the 400 Hz loop), "
           f"{best['bytes_per_message']:.1f} bytes/message with zstd (compression {best['compression_ratio']:.1f}×); "
           f"median of {args.repeats}")
-    modes = ("no log", "logged", "live")
+    modes = ("no log", "logged", "in thread", "live")
     runs = {mode: [] for mode in modes}
     for _ in range(args.repeats):
         for mode in modes:
@@ -150,10 +157,12 @@ def main():
     print(f"paced {args.seconds} s at 400 Hz {where}, {args.repeats} runs each, "
           f"{f'SCHED_FIFO {args.realtime}' if args.realtime else 'no real-time priority'} "
           f"(medians over runs of per-trial medians):")
-    print(f"  {'':16s}{'no log':>10s}{'logged':>10s}{'live':>10s}{'logged/no':>11s}{'live/logged':>12s}")
-    for key in ("latency_p99_us", "exchange_us", "control_us", "log_us", "overruns", "stale"):
-        a, b, c = (statistics.median(r[key] for r in runs[mode]) for mode in modes)
-        print(f"  {key:16s}{a:10.1f}{b:10.1f}{c:10.1f}{_ratio(b, a):11.2f}{_ratio(c, b):12.2f}")
+    print(f"  {'':16s}{'no log':>10s}{'logged':>10s}{'in thread':>10s}{'live':>10s}{'logged/no':>11s}"
+          f"{'thread/no':>11s}{'live/no':>9s}")
+    for key in ("latency_p99_us", "exchange_us", "control_us", "log_us", "host_cpu_us", "overruns", "stale"):
+        a, b, c, d = (statistics.median(r[key] for r in runs[mode]) for mode in modes)
+        print(f"  {key:16s}{a:10.1f}{b:10.1f}{c:10.1f}{d:10.1f}{_ratio(b, a):11.2f}{_ratio(c, a):11.2f}"
+              f"{_ratio(d, a):9.2f}")
     faults = [r["fault"] for rs in runs.values() for r in rs if r["fault"]]
     received = sum(r["received"] for r in runs["live"]) / max(1, sum(r["cycles"] for r in runs["live"]))
     print(f"  faults: {faults or 'none'}; records dropped: {sum(r['dropped'] for rs in runs.values() for r in rs)}; "

@@ -40,3 +40,36 @@ def write_config(tmp_path):
         path.write_text(yaml.safe_dump(data))
         return path
     return write
+
+
+def children_of(pid: int) -> list[int]:
+    """The processes whose parent is `pid` now (from /proc), to follow them after it dies."""
+    children = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            children.append(int(stat.parent.name))
+    return children
+
+
+def wait_gone(pids, timeout: float) -> bool:
+    """Whether every pid has exited (or is a zombie) within `timeout` s."""
+    import time
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        alive = []
+        for pid in pids:
+            try:
+                state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+            except OSError:
+                continue
+            if state != "Z":
+                alive.append(pid)
+        if not alive:
+            return True
+        time.sleep(0.01)
+    return False

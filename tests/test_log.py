@@ -1,5 +1,5 @@
-"""The trial log: what goes in comes out, a crash keeps what was flushed, bad input is refused
-in plain words, a full disk is a fault and a full queue is counted."""
+"""The trial log: what goes in comes out, a dead host loses nothing it sent, a crash of both
+keeps what was flushed, bad input is refused in plain words, a full disk is a fault and a full queue is counted."""
 import os
 import subprocess
 import sys
@@ -47,8 +47,10 @@ def write_run(folder: Path, trials: int, **options) -> RunLog:
     return log
 
 
-def test_every_record_comes_back_exactly(tmp_path):
-    log = write_run(tmp_path, 2)
+@pytest.mark.parametrize("in_thread", [False, True], ids=["writer process", "writer thread"])
+def test_every_record_comes_back_exactly(tmp_path, in_thread):
+    log = write_run(tmp_path, 2, in_thread=in_thread)
+    assert log.messages == sum(len(schemas.encode(r)) for k in range(2 * M) for r in (cycle_record(k), timing_record(k))) + 2 * M + 1
     assert [p.name for p in trial_files(tmp_path)] == ["trial_0001.mcap", "trial_0002.mcap"]
     assert log.dropped == 0 and not list(tmp_path.glob("*.part"))
     second = read_trial(tmp_path / "trial_0002.mcap")
@@ -65,6 +67,38 @@ def test_every_record_comes_back_exactly(tmp_path):
     assert second.messages["/events"][-1]["kind"] == "fault"
     overruns = [m["cycle"] for m in second.messages["/timing"] if m["overrun"]]
     assert overruns == [k for k in range(M, 2 * M) if k % 13 == 0]
+
+
+HOST_THEN_SIGKILL = """
+import os, signal, sys
+sys.path.insert(0, sys.argv[1])
+from tests.test_log import M, META, cycle_record, timing_record
+from scara_hil.log import RunLog
+log = RunLog(sys.argv[2], M, META).open()
+for k in range(int(sys.argv[3])):
+    log.cycle = k
+    log.put(cycle_record(k))
+    log.end_cycle(timing_record(k))
+log._stop = True        # the thread sends what is queued and ends; the writer is not told to stop
+log._wake.set()
+log._thread.join()
+print(log._sink.process.pid, flush=True)
+os.kill(os.getpid(), signal.SIGKILL)
+"""
+
+
+def test_the_host_killed_its_writer_finishes_the_files_with_everything_sent(tmp_path):
+    from tests.conftest import ROOT, wait_gone
+    cycles = 2 * M + M // 2
+    host = subprocess.run([sys.executable, "-c", HOST_THEN_SIGKILL, str(ROOT), str(tmp_path), str(cycles)],
+                          capture_output=True, text=True, timeout=120)
+    assert host.returncode == -9, host.stderr
+    assert wait_gone([int(host.stdout)], timeout=30)
+    files = trial_files(tmp_path)
+    assert [p.name for p in files] == ["trial_0001.mcap", "trial_0002.mcap", "trial_0003.mcap"]
+    trials = [read_trial(p) for p in files]
+    assert all(t.finished for t in trials) and [t.cycles for t in trials] == [M, M, M // 2]
+    assert not list(tmp_path.glob("*.part"))
 
 
 def test_metadata_and_configuration_travel_with_each_trial(tmp_path):
@@ -122,10 +156,11 @@ def test_unwritable_folder_and_full_disk_are_refused_before_the_run(tmp_path, mo
         RunLog(tmp_path / "run", M, META).open()
 
 
-def test_a_disk_that_fills_during_the_run_is_a_fault_and_the_rig_stops(tmp_path, paper):
+@pytest.mark.parametrize("in_thread", [False, True], ids=["writer process", "writer thread"])
+def test_a_disk_that_fills_during_the_run_is_a_fault_and_the_rig_stops(tmp_path, paper, in_thread):
     """/dev/full answers every write with ENOSPC, as a full disk does."""
     exp = replace(paper, trials=3)
-    log = RunLog(tmp_path, exp.samples_per_trial, META).open()
+    log = RunLog(tmp_path, exp.samples_per_trial, META, in_thread=in_thread).open()
     (tmp_path / "trial_0001.mcap.part").symlink_to("/dev/full")
     device = DirectDevice(exp)
     result = run_trials(exp, device, 3, pace=False, log=log)

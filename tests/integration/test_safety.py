@@ -20,7 +20,7 @@ from scara_hil.control import Controller
 from scara_hil.device.can_device import CanDevice
 from scara_hil.drive.cia402 import State
 from scara_hil.loop.run import run_trials
-from tests.conftest import PAPER, ROOT
+from tests.conftest import PAPER, ROOT, children_of, wait_gone
 
 
 class Sniffer(can.Listener):
@@ -175,7 +175,7 @@ def udp_config(tmp_path):
     return path
 
 
-def test_host_killed_mid_trial_drives_reach_zero_torque_within_the_timeout(udp_config):
+def test_host_killed_mid_trial_drives_reach_zero_torque_and_the_logs_are_finished(udp_config):
     from scara_hil.config import load_plant
     plant = load_plant(udp_config)
     bus = can.Bus(interface="udp_multicast", channel=plant.bus.channel, **plant.bus.options)
@@ -188,6 +188,7 @@ def test_host_killed_mid_trial_drives_reach_zero_torque_within_the_timeout(udp_c
         while not (emu.syncs > 600 and all(d.applied_torque for d in emu.drives)) and time.monotonic() < deadline:
             time.sleep(0.01)
         assert emu.syncs > 600, host.stderr.read1().decode() if host.poll() is not None else "no SYNCs"
+        writer = children_of(host.pid)           # the log's writer process
         killed = time.monotonic()
         os.kill(host.pid, signal.SIGKILL)
         while any(d.applied_torque for d in emu.drives) and time.monotonic() < killed + 2.0:
@@ -199,14 +200,16 @@ def test_host_killed_mid_trial_drives_reach_zero_torque_within_the_timeout(udp_c
         print(f"\nhost SIGKILLed: drives at zero torque {elapsed * 1e3:.0f} ms later "
               f"(SYNC timeout {plant.safety.drive_sync_timeout * 1e3:g} ms, budget {budget * 1e3:.0f} ms)")
         assert elapsed < budget
-        # The logs: every cycle but those of the last flush interval, recovered from the .part.
+        # The logs: the writer outlives the host and finishes the files with every cycle it was
+        # sent (a cycle's records go out in its slack: the last one or two may not have).
+        assert writer and wait_gone(writer, timeout=30)
         cycles_run = emu.syncs        # final: the drives' watchdogs tripped, no SYNC came since
         replayed = replay(udp_config.parent / "run")
         logged = sum(t["cycles"] for t in replayed.summary["trials"] + replayed.summary["partial_trials"])
-        print(f"replay recovered {logged} of the {cycles_run} cycles before the kill "
-              f"({logged / cycles_run:.1%}; lost {(cycles_run - logged) * plant.sample_period:.2f} s)")
-        assert any(".part: recovered" in note for note in replayed.notes)
-        assert cycles_run - 1 / plant.sample_period <= logged <= cycles_run
+        print(f"the logs hold {logged} of the {cycles_run} cycles before the kill "
+              f"(lost {cycles_run - logged}), every file finished")
+        assert not list((udp_config.parent / "run").glob("*.part"))
+        assert cycles_run - 3 <= logged <= cycles_run
     finally:
         host.kill()
         host.wait()

@@ -18,7 +18,7 @@ from firmware_sim import ArmEmulator
 from scara_hil.analysis.replay import replay
 from scara_hil.config import load_experiment, load_plant
 from scara_hil.log import read_trial, trial_files
-from tests.conftest import ROOT
+from tests.conftest import ROOT, children_of, wait_gone
 
 CONFIG = ROOT / "configs" / "ci-vcan.yaml"
 CHANNEL = os.environ.get("SCARA_HIL_VCAN", "vcan0")
@@ -153,6 +153,7 @@ def test_host_killed_the_drives_stop_on_their_own(tmp_path, capsys):
         while not (emu.syncs > 300 and all(d.applied_torque for d in emu.drives)) and time.monotonic() < deadline:
             assert run.poll() is None, run.stderr.read()
             time.sleep(0.01)
+        writer = children_of(run.pid)            # the log's writer process
         killed = time.monotonic()
         run.kill()
         while any(d.applied_torque for d in emu.drives) and time.monotonic() < killed + 10:
@@ -163,8 +164,11 @@ def test_host_killed_the_drives_stop_on_their_own(tmp_path, capsys):
             print(f"\nhost SIGKILLed over vcan: drives at zero torque {elapsed * 1e3:.0f} ms later "
                   f"(SYNC timeout {plant.safety.drive_sync_timeout * 1e3:g} ms)")
         assert elapsed < plant.safety.drive_sync_timeout + 0.5
-        recovered = replay(tmp_path / "run")
-        assert any(".part: recovered" in note for note in recovered.notes)
+        # the writer outlives the host: it finishes the files with every cycle it was sent
+        assert writer and wait_gone(writer, timeout=60)
+        replayed = replay(tmp_path / "run")
+        logged = sum(t["cycles"] for t in replayed.summary["trials"] + replayed.summary["partial_trials"])
+        assert not list((tmp_path / "run").glob("*.part")) and emu.syncs - 3 <= logged <= emu.syncs
     finally:
         stop(run, signal.SIGKILL)
         emu.stop()

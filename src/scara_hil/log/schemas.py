@@ -114,6 +114,36 @@ class FrameRecord(NamedTuple):
     is_extended_id: bool
 
 
+# CycleRecord's array fields, sent to the writer process as one float64 buffer (pack, unpack)
+_CYCLE_SCALARS = ("cycle", "t_ns", "stale", "saturated", "d0_hat")
+_CYCLE_ARRAYS = tuple(i for i, name in enumerate(CycleRecord._fields) if name not in _CYCLE_SCALARS)
+
+
+def pack(record):
+    """A record as cheap to pickle as possible: a CycleRecord's 14 arrays as one buffer (pickling
+    them one by one costs ~50 µs a cycle, this ~5); the other records are plain already."""
+    if type(record) is not CycleRecord:
+        return record
+    r = record
+    return (r.cycle, r.t_ns, bool(r.stale), bool(r.saturated), float(r.d0_hat), len(r.theta_hat),
+            np.concatenate([r[i] for i in _CYCLE_ARRAYS]).tobytes())
+
+
+def unpack(item):
+    """pack's inverse."""
+    if type(item) is not tuple:
+        return item
+    cycle, t_ns, stale, saturated, d0_hat, n_theta, buffer = item
+    values = np.frombuffer(buffer)
+    arrays, at = [], 0
+    for i in _CYCLE_ARRAYS:
+        size = n_theta if CycleRecord._fields[i] == "theta_hat" else 2
+        arrays.append(values[at:at + size])
+        at += size
+    fields = dict(zip((CycleRecord._fields[i] for i in _CYCLE_ARRAYS), arrays))
+    return CycleRecord(cycle=cycle, t_ns=t_ns, stale=stale, saturated=saturated, d0_hat=d0_hat, **fields)
+
+
 def schema(topic: str) -> tuple[str, bytes]:
     """(schema name, JSON Schema) of a channel."""
     if topic in VIEWS:

@@ -1,20 +1,25 @@
-"""One MCAP file per trial, written by a thread so that the control loop never waits on disk.
+"""One MCAP file per trial, written by a process so that the control loop never waits on disk
+and shares its interpreter with almost none of the logging.
 
 The loop `put`s plain tuples (see schemas) into a bounded queue and returns at once; when the
-queue is full the record is dropped and counted, and the drop is written as an event. The
-writer drains the queue in batches and does the encoding and compression off the cycle, in
-its slack: woken as a cycle ends, it stops before the next release (it shares the loop's GIL,
-and a loop that wakes while it encodes waits for it), unless it is falling behind. Each
-trial is written as `trial_NNNN.mcap.part`, flushed (chunk closed, OS buffers written) at least
-every `flush_interval`, then finished, fsynced and renamed to `trial_NNNN.mcap`: after a crash
-the .part holds everything up to its last flush (`scara-hil replay` recovers it).
+queue is full the record is dropped and counted, and the drop is written as an event. A
+thread drains the queue in the cycle's slack (woken as a cycle ends, it stops before the next
+release unless it is falling behind) and sends each batch, packed, to the writer process,
+which encodes, compresses and writes. Each trial is written as `trial_NNNN.mcap.part`, flushed
+(chunk closed, OS buffers written) at least every `flush_interval`, then finished, fsynced and
+renamed to `trial_NNNN.mcap`. If the host dies, the writer finishes the files with what it was
+sent; if both die, the .part holds everything up to its last flush (`scara-hil replay`
+recovers it).
 """
 from __future__ import annotations
 
 import json
 import logging
+import multiprocessing
 import os
+import pickle
 import shutil
+import signal
 import threading
 import time
 from collections import deque
@@ -85,35 +90,121 @@ class TrialFile:
 APPROACH_CYCLES = -2
 
 
+class TrialFiles:
+    """Records into their files: the trial their cycle belongs to (−1: start-up, trial 1), the
+    approach's cycles to approach.mcap, cycles past `planned_trials` to park.mcap. Runs where
+    the writing is done: the writer process, or with `live` the writer thread."""
+
+    def __init__(self, folder: Path, samples_per_trial: int, metadata: dict[str, str], attachments: dict[str, bytes],
+                 planned_trials: int | None, flush_interval: float, link_lengths: tuple[float, float] | None,
+                 robot_description: str | None, live=None):
+        self.folder, self.samples_per_trial, self.planned_trials = Path(folder), samples_per_trial, planned_trials
+        self.metadata, self.attachments, self.flush_interval = metadata, attachments, flush_interval
+        self.encode = schemas.Encoder(link_lengths).encode
+        self.robot_description = robot_description     # the URDF: written first in every file
+        self.live = live                                # a LiveServer: every message also goes out live
+        self.current: TrialFile | None = None
+        self.trial = 0
+        self._moves: dict[str, TrialFile] = {}          # approach.mcap, park.mcap: open beside the trial's
+        self.trials = 0                                 # trial files opened
+        self.moves: list[str] = []                      # approach / park files opened
+        self.messages = 0
+        self.next_flush = time.monotonic() + flush_interval
+
+    def write(self, record) -> None:
+        wanted = max(record.cycle, 0) // self.samples_per_trial + 1
+        segment = ("approach" if record.cycle <= APPROACH_CYCLES
+                   else "park" if self.planned_trials and wanted > self.planned_trials else None)
+        if segment is not None:
+            target = self._moves.get(segment) or self._moves.setdefault(segment, self._open_move(segment))
+        else:
+            if self.current is None or wanted > self.trial:
+                if self.current is not None:
+                    self.current.finish()
+                self.trial = wanted
+                self.current = self._open_trial(wanted)
+            target = self.current
+        for topic, log_time, data in self.encode(record):
+            target.write(topic, log_time, data)
+            self.messages += 1
+            if self.live is not None:
+                self.live.publish(topic, log_time, data)
+
+    def flush_due(self) -> bool:
+        return time.monotonic() >= self.next_flush
+
+    def flush(self) -> None:
+        for file in (self.current, *self._moves.values()):
+            if file is not None:
+                file.flush()
+        self.next_flush = time.monotonic() + self.flush_interval
+
+    def finish(self) -> None:
+        for file in (self.current, *self._moves.values()):
+            if file is not None:
+                file.finish()
+
+    def failure(self, exc: OSError) -> str:
+        where = self.current.part if self.current else self.folder
+        return f"writing {where} failed: {exc.strerror or exc}"
+
+    def counts(self) -> dict:
+        return {"messages": self.messages, "trials": self.trials, "moves": self.moves}
+
+    def _open_move(self, name: str) -> TrialFile:
+        self.moves.append(name)
+        return TrialFile(self.folder / f"{name}.mcap", {**self.metadata, "segment": name,
+                                                         "flush_interval_s": repr(self.flush_interval)},
+                         self.attachments, self._first_messages())
+
+    def _open_trial(self, trial: int) -> TrialFile:
+        self.trials += 1
+        return TrialFile(trial_path(self.folder, trial), {**self.metadata, "trial": str(trial),
+                                                          "flush_interval_s": repr(self.flush_interval)},
+                         self.attachments, self._first_messages())
+
+    def _first_messages(self) -> tuple[tuple[str, int, bytes], ...]:
+        """The URDF, so that each file (and a live client joining late) can draw the arm."""
+        if self.robot_description is None:
+            return ()
+        message = ("/robot_description", time.time_ns(), schemas.robot_description(self.robot_description))
+        if self.live is not None:
+            self.live.publish(*message)
+        return (message,)
+
+
 class RunLog:
     """The run's trial logs under `folder`, fed by `put` from the loop and by the frame tap.
 
     `cycle` is the loop's current cycle: frames that arrive meanwhile are stamped with it.
-    With `live`, the writer thread also hands each message, as written, to a LiveServer.
-    Records go to the file of the trial their cycle belongs to (−1: start-up, trial 1); the
-    approach's cycles to approach.mcap, and cycles past `planned_trials` to park.mcap.
+    The encoding and the files are a writer process's (TrialFiles there): this process's
+    writer thread only packs each cycle's records into one message to it, in the cycle's slack,
+    so the loop shares its interpreter with ~15 µs of logging per cycle instead of ~150. If
+    this process dies, the writer still finishes the files with everything it was sent.
+    in_thread: the thread writes the files itself (as it must with `live`, a LiveServer, which
+    lives in this process: each message goes to it as written).
     """
 
     def __init__(self, folder: Path, samples_per_trial: int, metadata: dict[str, str],
                  attachments: dict[str, bytes] | None = None, *, queue_size: int = 65536,
                  flush_interval: float = 0.5, drain_interval: float = 0.05, planned_trials: int | None = None,
                  link_lengths: tuple[float, float] | None = None, robot_description: str | None = None,
-                 live=None):
-        self.folder, self.samples_per_trial = Path(folder), samples_per_trial
-        self.encode = schemas.Encoder(link_lengths).encode
-        self.robot_description = robot_description     # the URDF: written first in every file
-        self.live = live                                # a LiveServer: every message also goes out live
-        self.planned_trials = planned_trials     # cycles past these trials are the park's
-        self.moves: list[str] = []               # approach / park files opened
-        self.metadata, self.attachments = metadata, attachments or {}
+                 live=None, in_thread: bool = False):
+        self.folder = Path(folder)
+        self.live, self.in_thread = live, in_thread or live is not None
+        self._files_args = dict(folder=self.folder, samples_per_trial=samples_per_trial, metadata=metadata,
+                                attachments=attachments or {}, planned_trials=planned_trials,
+                                flush_interval=flush_interval, link_lengths=link_lengths,
+                                robot_description=robot_description)
         self.queue_size, self.flush_interval, self.drain_interval = queue_size, flush_interval, drain_interval
         self.cycle = -1
         self.dropped = 0
-        self.error: str | None = None        # set by the writer thread when writing failed
-        self.trials = 0                      # trial files opened (no per-trial state is kept)
-        self.messages = 0
+        self.error: str | None = None        # set when writing failed
+        self.trials = 0                      # trial files opened, known once closed
+        self.moves: list[str] = []           # approach / park files opened, known once closed
+        self.messages = 0                    # messages written, known once closed
         # A deque's append and popleft are atomic: a put takes no lock and wakes no thread. The
-        # loop wakes the writer once per cycle (end_cycle), so that it encodes while the loop
+        # loop wakes the writer once per cycle (end_cycle), so that it works while the loop
         # sleeps, not while it computes; otherwise it drains every drain_interval.
         self._pending: deque = deque()
         self._drop_lock = threading.Lock()
@@ -121,6 +212,7 @@ class RunLog:
         self._until: float | None = None     # the writer yields the GIL back before this
         self._stop = False
         self._thread: threading.Thread | None = None
+        self._sink: _ThreadSink | _ProcessSink | None = None
         self._reported_drops = 0
 
     def open(self, min_free_bytes: int = 64 << 20) -> RunLog:
@@ -140,6 +232,8 @@ class RunLog:
         if free < min_free_bytes:
             raise LogError(f"only {free >> 20} MiB free in {self.folder}; the run's logs need at least "
                            f"{min_free_bytes >> 20} MiB")
+        self._sink = (_ThreadSink(TrialFiles(**self._files_args, live=self.live)) if self.in_thread
+                      else _ProcessSink(self._files_args))
         self._stop = False
         self._thread = threading.Thread(target=self._work, name="mcap-writer", daemon=True)
         self._thread.start()
@@ -164,13 +258,16 @@ class RunLog:
         self.put(schemas.EventRecord(self.cycle, time.time_ns(), kind, message, fields))
 
     def close(self) -> None:
-        """Write what is queued, finish the open trial file (fsync, rename), stop the thread."""
+        """Write what is queued, finish the open files (fsync, rename), stop the writer."""
         if self._thread is None:
             return
         self._stop = True
         self._wake.set()
         self._thread.join()
         self._thread = None
+        counts, error = self._sink.close()
+        self.messages, self.trials, self.moves = counts["messages"], counts["trials"], counts["moves"]
+        self.error = self.error or error
         if self.dropped:
             log.warning("the log dropped %d records (writer queue full)", self.dropped)
 
@@ -181,88 +278,155 @@ class RunLog:
         self.close()
 
     def _work(self) -> None:
-        current: TrialFile | None = None
-        moves: dict[str, TrialFile] = {}       # approach.mcap, park.mcap: open beside the trial's
-        trial = 0
-        pending, live = self._pending, self.live
-        next_flush = time.monotonic() + self.flush_interval
+        pending, sink = self._pending, self._sink
         behind = self.queue_size // 4       # this much pending: write on, whatever the deadline
-        try:
-            while True:
-                stopping = self._stop       # read first: what was put before close() is written
-                until = None if stopping else self._until
-                while pending and (until is None or time.perf_counter() < until or len(pending) > behind):
-                    record = pending.popleft()
-                    wanted = max(record.cycle, 0) // self.samples_per_trial + 1
-                    segment = ("approach" if record.cycle <= APPROACH_CYCLES
-                               else "park" if self.planned_trials and wanted > self.planned_trials else None)
-                    if segment is not None:
-                        target = moves.get(segment) or moves.setdefault(segment, self._open_move(segment))
-                    else:
-                        if current is None or wanted > trial:
-                            if current is not None:
-                                current.finish()
-                            trial = wanted
-                            current = self._open_trial(trial)
-                        target = current
-                    for topic, log_time, data in self.encode(record):
-                        target.write(topic, log_time, data)
-                        self.messages += 1
-                        if live is not None:
-                            live.publish(topic, log_time, data)
-                if stopping:
-                    break
-                if time.monotonic() >= next_flush and (until is None or time.perf_counter() < until):
-                    if current is not None:
-                        self._note_drops(current)
-                        current.flush()
-                    for move in moves.values():
-                        move.flush()
-                    next_flush = time.monotonic() + self.flush_interval
-                self._wake.wait(self.drain_interval)
-                self._wake.clear()
-            if current is not None:
-                self._note_drops(current)
-                current.finish()
-            for move in moves.values():
-                move.finish()
-        except OSError as exc:
-            self.error = f"writing {current.part if current else self.folder} failed: {exc.strerror or exc}"
-            log.error("%s", self.error)
-            while not self._stop:           # keep the loop's puts cheap until close()
+        next_note = time.monotonic() + self.flush_interval
+        while True:
+            stopping = self._stop           # read first: what was put before close() is written
+            until = None if stopping else self._until
+            batch = []
+            while pending and (until is None or time.perf_counter() < until or len(pending) > behind):
+                batch.append(pending.popleft())
+            if stopping or time.monotonic() >= next_note:
+                batch.extend(self._drop_note())
+                next_note = time.monotonic() + self.flush_interval
+            if batch or stopping:
+                error = sink.write(batch, until if not stopping else None)
+                if error and not self.error:
+                    self.error = error
+                    log.error("%s", error)
+            if stopping:
+                break
+            self._wake.wait(self.drain_interval)
+            self._wake.clear()
+            if self.error:                  # keep the loop's puts cheap until close()
                 pending.clear()
-                self._wake.wait(self.drain_interval)
-                self._wake.clear()
 
-    def _open_move(self, name: str) -> TrialFile:
-        self.moves.append(name)
-        return TrialFile(self.folder / f"{name}.mcap", {**self.metadata, "segment": name,
-                                                         "flush_interval_s": repr(self.flush_interval)},
-                         self.attachments, self._first_messages())
+    def _drop_note(self) -> list:
+        if self.dropped <= self._reported_drops:
+            return []
+        new = self.dropped - self._reported_drops
+        self._reported_drops = self.dropped
+        log.warning("log queue full: %d records dropped (%d in all)", new, self.dropped)
+        return [schemas.EventRecord(self.cycle, time.time_ns(), "log_drop", f"{new} records dropped (queue full)",
+                                    {"total": self.dropped})]
 
-    def _open_trial(self, trial: int) -> TrialFile:
-        path = trial_path(self.folder, trial)
-        self.trials += 1
-        return TrialFile(path, {**self.metadata, "trial": str(trial), "flush_interval_s": repr(self.flush_interval)},
-                         self.attachments, self._first_messages())
 
-    def _first_messages(self) -> tuple[tuple[str, int, bytes], ...]:
-        """The URDF, so that each file (and a live client joining late) can draw the arm."""
-        if self.robot_description is None:
-            return ()
-        message = ("/robot_description", time.time_ns(), schemas.robot_description(self.robot_description))
-        if self.live is not None:
-            self.live.publish(*message)
-        return (message,)
+class _ThreadSink:
+    """The writer thread writes the files itself (a live run: the server is in this process)."""
 
-    def _note_drops(self, current: TrialFile) -> None:
-        if self.dropped > self._reported_drops:
-            new = self.dropped - self._reported_drops
-            self._reported_drops = self.dropped
-            log.warning("log queue full: %d records dropped (%d in all)", new, self.dropped)
-            for topic, t, data in self.encode(schemas.EventRecord(self.cycle, time.time_ns(), "log_drop",
-                                                  f"{new} records dropped (queue full)", {"total": self.dropped})):
-                current.write(topic, t, data)
+    def __init__(self, files: TrialFiles):
+        self.files, self.error = files, None
+
+    def write(self, batch: list, until: float | None) -> str | None:
+        if self.error:
+            return self.error
+        try:
+            for record in batch:
+                self.files.write(record)
+            if self.files.flush_due() and (until is None or time.perf_counter() < until):
+                self.files.flush()
+        except OSError as exc:
+            self.error = self.files.failure(exc)
+        return self.error
+
+    def close(self) -> tuple[dict, str | None]:
+        if not self.error:
+            try:
+                self.files.finish()
+            except OSError as exc:
+                self.error = self.files.failure(exc)
+        return self.files.counts(), self.error
+
+
+class _ProcessSink:
+    """Each batch, packed (schemas.pack), as one message to the writer process."""
+
+    def __init__(self, files_args: dict):
+        context = multiprocessing.get_context("spawn")     # no fork of a process with threads
+        self.conn, child = context.Pipe()
+        self.process = context.Process(target=_write_in_child, args=(child, files_args), name="mcap-writer",
+                                       daemon=True)
+        self.process.start()
+        child.close()
+        self.error = None
+        if self._receive(timeout=60) != ("ready",):
+            raise LogError(f"the log's writer process did not start (exit code {self.process.exitcode})")
+
+    def write(self, batch: list, until: float | None) -> str | None:
+        if batch and not self.error:
+            try:
+                self.conn.send_bytes(pickle.dumps([schemas.pack(record) for record in batch], protocol=5))
+            except OSError:
+                self.error = f"the log's writer process ended (exit code {self.process.exitcode})"
+        if not self.error and self.conn.poll():
+            self._receive()
+        return self.error
+
+    def close(self) -> tuple[dict, str | None]:
+        counts = {"messages": 0, "trials": 0, "moves": []}
+        try:
+            self.conn.send_bytes(b"")
+            while (reply := self._receive(timeout=120)) is not None:
+                if reply[0] == "done":
+                    counts = reply[1]
+                    break
+        except OSError:
+            pass
+        self.process.join(timeout=30)
+        self.conn.close()
+        return counts, self.error
+
+    def _receive(self, timeout: float | None = None):
+        if timeout is not None and not self.conn.poll(timeout):
+            return None
+        try:
+            reply = self.conn.recv()
+        except EOFError:
+            self.error = self.error or f"the log's writer process ended (exit code {self.process.exitcode})"
+            return None
+        if reply[0] == "error":
+            self.error = self.error or reply[1]
+        return reply
+
+
+def _write_in_child(conn, files_args: dict) -> None:
+    """The writer process: batches in, files out, until the host says stop or is gone; then
+    the files are finished with everything that came, so a dead host loses nothing it sent."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)        # Ctrl-C is the host's: it stops the run, then us
+    files = TrialFiles(**files_args)
+    conn.send(("ready",))
+    error = None
+    while True:
+        try:
+            blob = conn.recv_bytes()
+        except (EOFError, OSError):
+            break
+        if not blob:
+            break
+        if error is None:
+            try:
+                for item in pickle.loads(blob):
+                    files.write(schemas.unpack(item))
+                if files.flush_due():
+                    files.flush()
+            except OSError as exc:
+                error = files.failure(exc)
+                _tell(conn, ("error", error))
+    if error is None:
+        try:
+            files.finish()
+        except OSError as exc:
+            error = files.failure(exc)
+            _tell(conn, ("error", error))
+    _tell(conn, ("done", files.counts()))
+
+
+def _tell(conn, message) -> None:
+    try:
+        conn.send(message)
+    except OSError:
+        pass        # the host is gone
 
 
 def run_metadata(experiment, run_id: str, rig: str, gains) -> dict[str, str]:
