@@ -14,6 +14,7 @@ the host starts the drives.
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 
@@ -37,8 +38,9 @@ class ArmEmulator:
     def __init__(self, plant: Plant, bus: can.BusABC, *, clock: str | None = None,
                  product_codes: tuple[int | None, int | None] = (None, None),
                  supported_modes: tuple[int, ...] = (10,), boot: tuple[bool, bool] = (True, True),
-                 faults: list[FaultSpec] = ()):
+                 faults: list[FaultSpec] = (), wall_clock=time.perf_counter):
         self.plant = plant
+        self.now = wall_clock               # what the realtime plant follows (a test's own clock)
         self.clock = clock or plant.bus.emulator.clock
         self.network = canopen.Network(bus)
         self.injector = Injector(list(faults), self.network.send_message)
@@ -57,7 +59,7 @@ class ArmEmulator:
         self.syncs = 0
         self.applied = np.zeros(2)          # N·m held by the motors
         self.braked = True                  # until a drive is first enabled
-        self.plant_time = time.perf_counter()   # realtime clock: the plant has been integrated up to here
+        self.plant_time = self.now()   # realtime clock: the plant has been integrated up to here
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread = None
@@ -133,7 +135,7 @@ class ArmEmulator:
         now = time.monotonic()
         with self._lock:
             if self.clock == "realtime":
-                self._catch_up(time.perf_counter())
+                self._catch_up(self.now())
             self.syncs += 1
             self.injector.sync = self.syncs
             self._apply_timed_faults()
@@ -154,13 +156,19 @@ class ArmEmulator:
         for cob, data in frames:       # back to back: a master woken by the first finds the rest queued
             self.network.send_message(cob, data)
         with self._lock:               # the period up to the next SYNC, off the SYNC's answer
-            if self.clock == "sync" or self.plant_time - time.perf_counter() < self.dt / 2:
+            # (realtime: unless the plant is there already; a master catching up on a stall sends
+            # SYNCs back to back, and the arm does not run ahead of the wall clock for them)
+            if self.clock == "sync" or self.plant_time <= self.now():
                 self._step()
                 self.plant_time += self.dt
 
     def _catch_up(self, now: float) -> None:
-        """The periods the plant is behind `now` (a late or missing SYNC), with the torque held."""
-        behind = round((now - self.plant_time) / self.dt)
+        """The whole periods the plant is behind `now` (a late or missing SYNC), with the torque
+        held. Whole: a SYNC reaches the drive after it was due (the master's wake-up, the bus,
+        this process's own scheduling), never before, so one up to a period late is still its
+        own period's; rounding instead took one half a period late for the next period's, and
+        the sample and the torque slipped a period against the master's index."""
+        behind = math.floor((now - self.plant_time) / self.dt)
         if behind > MAX_CATCH_UP:
             log.warning("plant %.0f ms behind the wall clock; resynchronised", (now - self.plant_time) * 1e3)
             self.plant_time = now - MAX_CATCH_UP * self.dt
@@ -187,5 +195,5 @@ class ArmEmulator:
         still moves the arm: the plant is kept within a period of it."""
         while not self._stop.wait(self.dt):
             with self._lock:
-                if time.perf_counter() - self.plant_time > self.dt:
-                    self._catch_up(time.perf_counter())
+                if self.now() - self.plant_time > self.dt:
+                    self._catch_up(self.now())

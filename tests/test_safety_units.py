@@ -61,9 +61,14 @@ def test_trial_timing_statistics():
         timing.record(50e-6 * (i + 1), 0.0025, (1e-4, 2e-5, 1e-5, 3e-6), slack)
     summary = timing.summary()
     assert summary["overruns"] == 2 and summary["longest_overrun_run"] == 2
-    assert summary["skipped_releases"] == 2 * 2          # each late by more than two periods
+    assert summary["releases_run_late"] == 2 * 2         # each late by more than two periods
     assert summary["latency_us"]["max"] == pytest.approx(500)
     assert summary["phases_us"]["exchange"]["p50"] == pytest.approx(100)
+    # A stall, then the cycles that catch up on it: one overrun, not three.
+    stall = TrialTiming(6, 0.0025)
+    for slack in (0.001, -0.006, -0.004, -0.0015, 0.0005, 0.001):
+        stall.record(1e-4, 0.0025, (1e-4, 2e-5, 1e-5, 3e-6), slack)
+    assert stall.summary()["overruns"] == 1 and stall.summary()["catching_up"] == 2
     hist = histogram(np.array([1e-6, 1.1e-6, 1e-3]))
     assert sum(hist["counts"]) == 3 and hist["edges_us"][0] == 1.0
 

@@ -1,5 +1,6 @@
 """The host and the emulated drives over python-can's virtual bus: start-up, cycles, bad input."""
 import time
+import uuid
 from dataclasses import replace
 
 import can
@@ -10,7 +11,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from firmware_sim import ArmEmulator
 from scara_hil.device import DeviceFault
+from scara_hil.drive import cob_id
 from scara_hil.drive.cia402 import State
 from scara_hil.loop.run import run_trials
 from scara_hil.analysis.summary import trial_rows
@@ -296,3 +299,32 @@ def test_an_unpaced_run_is_reproducible_and_predicted_by_simulate(paper, tmp_pat
     for ran, sim in zip(runs[0]["trials"], predicted, strict=True):
         for key in keys:
             np.testing.assert_allclose(ran[key], sim[key], rtol=1e-6, err_msg=key)
+
+
+def test_the_realtime_plant_keeps_each_sync_in_its_own_period(paper):
+    """A SYNC reaches the drive after it was due, never before: anywhere within its period it
+    is sampled at its period's start. A stall moves the arm on (torque held); the SYNCs of a
+    master catching up on it are sampled where the arm is, never ahead of the wall clock, and
+    the first on time is in its own period again."""
+    bus = can.Bus(interface="virtual", channel=f"test-{uuid.uuid4().hex[:8]}")
+    now = [100.0]
+    emulator = ArmEmulator(paper, bus, clock="realtime", wall_clock=lambda: now[0])
+    emulator.braked = False
+    sampled_at = []
+    apply_faults = emulator._apply_timed_faults
+    emulator._apply_timed_faults = lambda: (sampled_at.append(emulator.physics.k), apply_faults())
+    dt, rng = emulator.dt, np.random.default_rng(7)
+
+    def sync(slot: int, late: float) -> int:
+        now[0] = 100.0 + (slot + late) * dt
+        emulator._on_sync(cob_id.SYNC, b"", time.time())
+        return sampled_at[-1]                       # the period of the arm's state it answered with
+    try:
+        assert [sync(k, rng.uniform(0.0, 0.95)) for k in range(100)] == list(range(100))
+        # SYNC 100 comes 2.4 periods late, the master's next two back to back after it.
+        assert [sync(100, 2.4), sync(101, 1.6), sync(102, 0.8)] == [102, 103, 103]
+        assert [sync(k, rng.uniform(0.0, 0.95)) for k in range(103, 150)] == list(range(103, 150))
+        assert emulator.physics.k == 150
+    finally:
+        emulator.network.notifier.stop()
+        bus.shutdown()

@@ -19,22 +19,32 @@ class TrialTiming:
         self.latency = np.zeros(cycles)       # wake-up − release, s
         self.interval = np.zeros(cycles)      # wake-up − previous wake-up, s
         self.phases = np.zeros((cycles, len(PHASES)))
-        self.slack = np.zeros(cycles)         # next release − end of work, s (< 0: overrun)
-        self.skipped = 0                      # releases that passed entirely while one cycle ran
+        self.slack = np.zeros(cycles)         # next release − end of work, s (< 0: past its deadline)
+        self.overrun = np.zeros(cycles, bool)
+        self.late = 0                         # releases that passed entirely while one cycle ran (run late)
+        self.catching_up = 0                  # cycles past their deadline only for starting late
+        self._previous_slack = np.inf
 
     def record(self, latency, interval, phases, slack) -> bool:
+        """One cycle's figures; True if it was an overrun: past its deadline and no less so than
+        the cycle before. A cycle after a stall starts late and ends past its deadline, but less
+        so than its predecessor: it is catching up (counted apart), and one stall is one
+        overrun, while a loop losing ground every cycle overruns every cycle."""
         i = self.n
         self.latency[i], self.interval[i], self.slack[i] = latency, interval, slack
         self.phases[i] = phases
         self.n += 1
-        overrun = slack < 0
-        if overrun:
-            self.skipped += int(-slack // self.period)
+        overrun = bool(slack < 0 and slack <= self._previous_slack)
+        self.overrun[i] = overrun
+        self._previous_slack = slack
+        if slack < 0:
+            self.catching_up += not overrun
+            self.late += int(-slack // self.period)
         return overrun
 
     def summary(self) -> dict:
         n = self.n
-        overrun = self.slack[:n] < 0
+        overrun = self.overrun[:n]
         longest, run = 0, 0
         for o in overrun:
             run = run + 1 if o else 0
@@ -43,7 +53,8 @@ class TrialTiming:
         return {
             "cycles": n,
             "overruns": int(overrun.sum()),
-            "skipped_releases": self.skipped,
+            "catching_up": self.catching_up,
+            "releases_run_late": self.late,
             "longest_overrun_run": longest,
             "latency_us": _tails(self.latency[:n]),
             "period_us": _tails(self.interval[1:n]),

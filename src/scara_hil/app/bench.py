@@ -153,18 +153,19 @@ def floor(experiment: Experiment, rate: float, seconds: int) -> dict:
     period, per_second = 1.0 / rate, int(rate)
     latency = np.zeros(per_second * seconds)
     with realtime.tuned_process(experiment.safety):
-        clock = ReleaseClock(period, sleeps=True, resyncs=True)
+        clock = ReleaseClock(period, sleeps=True)
         clock.start()
         for k in range(len(latency)):
             release = clock.wait()
             woke = time.perf_counter()
             latency[k] = woke - release
-            clock.advance(woke, woke > release + period)
+            clock.advance()
     chunks = latency.reshape(seconds, per_second) * 1e6
     out = {"p50_us": float(np.median(np.percentile(chunks, 50, axis=1))),
            "p99_us": float(np.median(np.percentile(chunks, 99, axis=1))), "max_us": float(chunks.max()),
-           # what a loop doing nothing would count as overruns: woken a whole period late or more
-           "late_share": float((latency >= period).mean())}
+           # what a loop doing nothing would count as overruns: woken a whole period late or more,
+           # and not less so than the wake-up before (those are catching up on a stall: loop/clock.py)
+           "late_share": float(((latency >= period) & (latency >= np.r_[-np.inf, latency[:-1]])).mean())}
     cyclic = cyclictest(rate, seconds, experiment.safety.rt_priority)
     if cyclic:
         out["cyclictest"] = cyclic

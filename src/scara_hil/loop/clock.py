@@ -1,6 +1,10 @@
 """The loop's release clock: releases on a fixed grid k·T after the start, so lateness never
-accumulates as drift; a cycle that ends past its successor's release is an overrun, and the
-releases it covered are skipped so that the next cycle starts on the grid again."""
+accumulates as drift. A cycle that ends past its successor's release is an overrun; the next
+cycle then starts at once, late, rather than skipping to the grid's next free slot: cycle k
+keeps standing for the rig's time k·T. A rig whose arm moves on the wall clock (real drives,
+the emulator's realtime clock) would otherwise see every skipped release slip the loop's sample
+index a period against the arm's time, and with it the learned memories against the
+disturbance, which is periodic in time (the paper's d1 with period δ)."""
 from __future__ import annotations
 
 import time
@@ -8,10 +12,10 @@ import time
 
 class ReleaseClock:
     """sleeps: wait for each release (False: the rig paces the loop, a bus-sent SYNC, or nothing
-    does, and the grid only measures); resyncs: skip the releases an overrun covered."""
+    does, and the grid only measures)."""
 
-    def __init__(self, period: float, *, sleeps: bool, resyncs: bool):
-        self.period, self.sleeps, self.resyncs = period, sleeps, resyncs
+    def __init__(self, period: float, *, sleeps: bool):
+        self.period, self.sleeps = period, sleeps
         self.origin = 0.0
         self.slot = 0
 
@@ -20,7 +24,8 @@ class ReleaseClock:
         return self.origin
 
     def wait(self) -> float:
-        """Sleep until this cycle's release (if the clock sleeps); returns the release time."""
+        """Sleep until this cycle's release (if the clock sleeps and it is still ahead); returns
+        the release time."""
         release = self.origin + self.slot * self.period
         if self.sleeps:
             delay = release - time.perf_counter()
@@ -28,8 +33,6 @@ class ReleaseClock:
                 time.sleep(delay)
         return release
 
-    def advance(self, end: float, missed: bool) -> None:
-        """After a cycle that ended at `end`: the next release, past the ones an overrun covered."""
+    def advance(self) -> None:
+        """The next release: the next slot of the grid, whether or not it has passed."""
         self.slot += 1
-        if missed and self.resyncs:
-            self.slot = int((end - self.origin) / self.period) + 1

@@ -135,7 +135,7 @@ class _Cycles:
         self.soft = SoftLimits(safety.soft_position, safety.soft_velocity, safety.max_tracking_error)
         self.overruns = MissPolicy("overrun", safety.overrun_consecutive, safety.overrun_max, safety.window)
         self.stale = MissPolicy("stale", safety.stale_consecutive, safety.stale_max, safety.window)
-        self.clock = ReleaseClock(self.period, sleeps=pace and not device.paced_by_bus, resyncs=pace)
+        self.clock = ReleaseClock(self.period, sleeps=pace and not device.paced_by_bus)
         self.buffer = TrialBuffer(self.m)
 
     def start(self) -> None:
@@ -229,7 +229,7 @@ class _Cycles:
                           self.release + self.period - WRITER_MARGIN_S if self.pace else None)
         if self.pace:
             self.overruns.record(missed)
-        self.clock.advance(end, missed)
+        self.clock.advance()
         self.woke_last = woke
 
     def _check(self, state, error: np.ndarray) -> None:
