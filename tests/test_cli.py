@@ -196,6 +196,7 @@ def test_bench_measures_both_rigs_against_the_floor(tmp_path):
     policy, so their figures are checked for what they must be, not for a value."""
     import math
     import shutil
+    import statistics
 
     proc = subprocess.run([sys.executable, "-m", "scara_hil.cli", "bench", "--json", "--seconds", "1",
                            "--rates", "400"], capture_output=True, text=True, timeout=300)
@@ -213,5 +214,8 @@ def test_bench_measures_both_rigs_against_the_floor(tmp_path):
     assert f["latency_over_floor"]["400"] == pytest.approx(own / f["floor_p99_us"]["400"], nan_ok=True)
     assert f["bus_load"]["400"] == pytest.approx(705 * 400 / 1e6)
     assert f["max_rate_hz"] == (400 if f["own_process"]["400"]["sustained"] else 0)
+    pairs = f["log_pairs"]["400"]
+    assert len(pairs) == 3 and f["log_overhead_p99"] == pytest.approx(statistics.median(
+        p["with"]["latency_p99_us"] / p["without"]["latency_p99_us"] for p in pairs), nan_ok=True)
     if shutil.which("cyclictest"):
         assert 0 < f["floor"]["400"]["cyclictest"]["p99_us"] and f["floor"]["400"]["cyclictest"]["samples"] > 300

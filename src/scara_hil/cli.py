@@ -114,6 +114,36 @@ def _parser() -> argparse.ArgumentParser:
                        help="the rates to try (default 400,1000,2000; each must give whole samples per trial)")
     bench.add_argument("--json", action="store_true", help="one JSON object instead of the table")
 
+    swp = _command(commands, "sweep", "a study: the configured controller against PD in simulation at every point "
+                                      "of a grid (and/or random samples) over configuration keys; resumable")
+    swp.add_argument("config", type=Path, help=CONFIG_HELP)
+    swp.add_argument("--grid", action="append", default=[], metavar="KEY=VALUES",
+                     help="a key and its values: a,b,c (YAML each; [20,10],[40,20] is two lists), LOW:HIGH:COUNT "
+                          "(evenly spaced), or xF,xG (the configured value times F, G); repeatable, every "
+                          "combination is a point")
+    swp.add_argument("--sample", action="append", default=[], metavar="KEY=LOW:HIGH",
+                     help="a key drawn uniformly from [LOW, HIGH] at each of --samples draws (per grid point)")
+    swp.add_argument("--samples", type=int, default=0, metavar="N", help="random draws of the --sample keys")
+    swp.add_argument("--seed", type=int, default=0, help="seed of the random draws")
+    swp.add_argument("--rig-model", choices=("can", "direct"), help="as simulate's; default: the configuration's")
+    swp.add_argument("--ray", metavar="ADDRESS", help="run the points as Ray tasks on the cluster at ADDRESS "
+                                                      "(host:port, or auto); default: all local cores")
+    swp.add_argument("--workers", type=int, help="local processes (default: one per core)")
+    swp.add_argument("--chunk", type=int, help="points per task (default: about 4 tasks per worker, at most 25)")
+    swp.add_argument("--out", type=Path, help="the study's folder (default: logs/sweep); a rerun into the same "
+                                              "folder skips the points it finished")
+    swp.add_argument("--retry-failed", action="store_true", help="on a rerun, run the points that failed again")
+    swp.add_argument("--no-progress", action="store_true", help=NO_PROGRESS_HELP)
+
+    ide = _command(commands, "identify", "the arm's parameters (the identifiable combinations of θ, friction "
+                                         "included) by least squares from a run's logs; writes a nominal: block")
+    ide.add_argument("run", type=Path, help="a run folder (trial_NNNN.mcap)")
+    ide.add_argument("--config", type=Path, help="the configuration whose robot the figures are compared with and "
+                                                 "whose lengths the nominal block keeps (default: the run's own)")
+    ide.add_argument("--cutoff", type=float, default=20.0, metavar="HZ",
+                     help="zero-phase low-pass of q, q̇ and τ before differentiating (default 20 Hz)")
+    ide.add_argument("--out", type=Path, help="the nominal: block (YAML); default: RUN/identified.yaml")
+
     exp = _command(commands, "experiment", "every run of the configuration's `runs`, "
                                                  "the paper's figures 4–7 and a report")
     exp.add_argument("config", type=Path, help=CONFIG_HELP)
@@ -169,6 +199,34 @@ def cmd_experiment(args) -> int:
     run_experiment(experiment, out, progress=not args.no_progress)
     print((out / "report.md").read_text())
     print(f"wrote {out}/")
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    from .app.sweep import study_points, sweep
+    from .config.bundled import bundled_config
+    from .study.grid import GridError
+
+    config = args.config if args.config.exists() else bundled_config(str(args.config)) or args.config
+    try:
+        points = study_points(config, args.grid, args.sample, args.samples, args.seed)
+    except GridError as exc:
+        print(f"scara-hil: sweep refused: {exc}", file=sys.stderr)
+        return 2
+    out = args.out or Path("logs/sweep")
+    result = sweep(config, points, out, rig=args.rig_model, ray=args.ray, workers=args.workers, chunk=args.chunk,
+                   retry_failed=args.retry_failed, progress=not args.no_progress)
+    skipped = result.points - result.run
+    print(f"sweep: {result.points} points ({skipped} finished before, {result.run} run, {result.failed} failed) "
+          f"on {result.where} with {result.workers} workers in {result.seconds:.1f} s "
+          f"({result.points_per_s:.1f} points/s) -> {', '.join(str(p) for p in result.tables)}, {result.report}")
+    return 0
+
+
+def cmd_identify(args) -> int:
+    from .app.identify import report_identification
+
+    print(report_identification(args.run, args.config, args.cutoff, args.out or args.run / "identified.yaml"))
     return 0
 
 
@@ -391,7 +449,8 @@ def cmd_bench(args) -> int:
     print(f"highest rate sustained with drives in their own process (≤ 0.1 % overruns, no fault): "
           f"{f['max_rate_hz']} Hz; the floor alone wakes a period late or more in "
           + ", ".join(f"{f['floor'][rate]['late_share']:.2%} of cycles at {rate} Hz" for rate in args.rates))
-    print(f"logging: p99 {f['log_overhead_p99']:.2f}× at {args.rates[0]} Hz (drives in their own process)")
+    print(f"logging: p99 {f['log_overhead_p99']:.2f}× at {args.rates[0]} Hz (drives in their own process; median of "
+          f"{len(f['log_pairs'][args.rates[0]])} pairs of runs without and with the log)")
     print(f"real-time set-up: {f['own_process'][args.rates[0]]['realtime'] or 'none asked'}")
     return 0
 
@@ -400,7 +459,8 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         return {"init": cmd_init, "simulate": cmd_simulate, "experiment": cmd_experiment, "run": cmd_run, "replay": cmd_replay,
-                "doctor": cmd_doctor, "dbc": cmd_dbc, "bench": cmd_bench}[args.command](args)
+                "doctor": cmd_doctor, "dbc": cmd_dbc, "bench": cmd_bench, "sweep": cmd_sweep,
+                "identify": cmd_identify}[args.command](args)
     except ConfigError as exc:
         print(f"scara-hil: configuration refused: {exc}", file=sys.stderr)
         return 2

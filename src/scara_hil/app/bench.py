@@ -99,6 +99,7 @@ def host_cycle_us(experiment: Experiment, cycles: int = 4000) -> dict:
 
 
 RATES = (400, 1000, 2000)      # Hz: the paper's, and what a lab rig would try next
+LOG_PAIRS = 3                  # unlogged and logged runs side by side; the log's cost is their median ratio
 OVERRUN_BUDGET = 0.001         # a rate is sustained with at most this share of overruns, and no fault
 OWN_PROCESS_GROUP = "ff11::5ca:4112"   # the local bus's interface-local IPv6 multicast group
 
@@ -224,10 +225,13 @@ def bench(experiment: Experiment, seconds: int = 5, rates=RATES, progress=None) 
     out["floor_p99_us"] = {rate: runs["floor"][rate]["p99_us"] for rate in rates}
     out["latency_over_floor"] = {rate: out["latency_p99_us"][rate] / out["floor_p99_us"][rate] for rate in rates}
     out["max_rate_hz"] = max((rate for rate in rates if own[rate]["sustained"]), default=0)
-    say(f"{rates[0]} Hz, drives in their own process, logged")
-    logged = paced_run(at_rate(on_rig(experiment, "own_process"), rates[0]), seconds, log=True)
-    out["logged"] = {rates[0]: logged}
-    out["log_overhead_p99"] = logged["latency_p99_us"] / own[rates[0]]["latency_p99_us"]
+    rig = at_rate(on_rig(experiment, "own_process"), rates[0])
+    pairs = []
+    for i in range(LOG_PAIRS):      # side by side in time: a single pair moves ±50 % on a shared machine
+        say(f"{rates[0]} Hz, drives in their own process, without and with the log ({i + 1}/{LOG_PAIRS})")
+        pairs.append((paced_run(rig, seconds), paced_run(rig, seconds, log=True)))
+    out["log_pairs"] = {rates[0]: [{"without": bare, "with": logged} for bare, logged in pairs]}
+    out["log_overhead_p99"] = _median(logged["latency_p99_us"] / bare["latency_p99_us"] for bare, logged in pairs)
     out["bus_load"] = {rate: bus_load(experiment, rate) for rate in rates}
     out["ratios_to_period"] = {k: out[k] / period_us for k in ("controller_step_us", "host_cycle_us")}
     return out

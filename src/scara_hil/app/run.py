@@ -42,7 +42,7 @@ def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace:
         gains = gains_for(experiment, device.input_delay)
         run_log = None
         if log:
-            metadata = run_metadata(experiment, out.name, rig_name, gains)
+            metadata = run_metadata(experiment, out.name, rig_name, gains, device.input_delay)
             configs = {path.name: path.read_bytes() for path in config_files(experiment.source)}
             arm = experiment.robot
             run_log = stack.enter_context(RunLog(out, experiment.samples_per_trial, metadata, configs,

@@ -92,9 +92,12 @@ class Experiment:
         return experiment
 
 
-def load_experiment(path: str | Path) -> Experiment:
-    """A configuration file as a validated Experiment (ConfigError names the file and the key)."""
-    root = load_yaml(path)
+def load_experiment(path: str | Path, overrides: dict | None = None, *, figure_runs: bool = True) -> Experiment:
+    """A configuration file as a validated Experiment (ConfigError names the file and the key);
+    overrides: dotted keys set on top of the file ({"controller.L": [40, 20]}), as a sweep does;
+    figure_runs=False: `runs:` (the experiment report's list) is left unread, as only the
+    configured controller is wanted (checking an adaptive run's conditions takes ~0.8 s)."""
+    root = load_yaml(path, overrides=overrides)
     plant = read_plant(root)
     trials = root.integer("trials", minimum=1)
     robot = plant["robot"]
@@ -106,7 +109,11 @@ def load_experiment(path: str | Path) -> Experiment:
     nominal_section.finish()
     period = plant["trajectory"].period
     controller = _read_controller(root.section("controller"), period, plant["torque_limit"], plant["sample_period"])
-    runs = _read_runs(root, controller, period)
+    if figure_runs:
+        runs = _read_runs(root, controller, period)
+    else:
+        root.raw("runs", None)
+        runs = (RunSpec(controller.kind, controller.kind, controller.lam, None),)
     approach = read_approach(root.section("approach", default={}))
     root.finish()
     experiment = Experiment(trials=trials, nominal=nominal, controller=controller, runs=runs, approach=approach,

@@ -14,6 +14,10 @@ import numpy as np
 import yaml
 
 
+# libyaml's safe loader where PyYAML has it (~10× faster: a sweep loads a configuration per point)
+SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
 class ConfigError(ValueError):
     """A configuration that cannot be run, with the file and key it came from."""
 
@@ -22,9 +26,10 @@ class ConfigError(ValueError):
         super().__init__(f"{source}: {key}: {message}" if key else f"{source}: {message}")
 
 
-def load_yaml(path: str | Path, _depth: int = 0) -> "Section":
+def load_yaml(path: str | Path, _depth: int = 0, overrides: dict | None = None) -> "Section":
     """A configuration file, or a bundled one by name ("paper"); `extends: OTHER.yaml` takes
-    OTHER (relative to this file) as the base and overrides it key by key."""
+    OTHER (relative to this file) as the base and overrides it key by key. `overrides`
+    ({"controller.beta": 0.1, ...}) set dotted keys last, as if the file said so."""
     path = Path(path)
     if not path.exists() and _depth == 0:
         from .bundled import bundled_config, bundled_names
@@ -37,7 +42,7 @@ def load_yaml(path: str | Path, _depth: int = 0) -> "Section":
     except OSError as exc:
         raise ConfigError(str(path), "", f"cannot read: {exc.strerror}") from None
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=SAFE_LOADER)
     except yaml.YAMLError as exc:
         raise ConfigError(str(path), "", f"not valid YAML: {exc}") from None
     if not isinstance(data, dict):
@@ -50,7 +55,17 @@ def load_yaml(path: str | Path, _depth: int = 0) -> "Section":
             raise ConfigError(str(path), "extends", "more than 8 levels (a cycle?)")
         base_path = path.parent / base
         data = _merged(_anchored(load_yaml(base_path, _depth + 1)._data, base_path.parent), data)
+    for dotted, value in (overrides or {}).items():
+        data = _merged(data, _nested(dotted, value))
     return Section(data, str(path), "")
+
+
+def _nested(dotted: str, value) -> dict:
+    """"a.b.c", v → {"a": {"b": {"c": v}}}"""
+    out = value
+    for key in reversed(dotted.split(".")):
+        out = {key: out}
+    return out
 
 
 def config_files(path: str | Path) -> list[Path]:
@@ -92,10 +107,14 @@ def _anchor(node, keys: tuple, folder: Path) -> None:
 
 
 def _merged(base: dict, override: dict) -> dict:
-    """`override` on top of `base`: mappings merge key by key, anything else replaces."""
+    """`override` on top of `base`: mappings merge key by key, null removes the base's key (a
+    fourier trajectory over a sinusoid's: `amplitude: null`), anything else replaces."""
     out = dict(base)
     for key, value in override.items():
-        out[key] = _merged(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+        if value is None:
+            out.pop(key, None)
+        else:
+            out[key] = _merged(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
     return out
 
 

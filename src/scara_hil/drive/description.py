@@ -10,6 +10,8 @@ import yaml
 
 from .pdo import PdoLayout
 
+SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)     # libyaml's where PyYAML has it
+
 
 @dataclass(frozen=True)
 class PdoSpec:
@@ -58,7 +60,7 @@ class DriveDescription:
         cyclic mapping than the file's: each mapped object must be in the EDS, each PDO fit 8
         bytes, and the mapping carry every role the loop uses (DescriptionError says which)."""
         path = Path(path)
-        data = yaml.safe_load(path.read_text())
+        data = yaml.load(path.read_text(), Loader=SAFE_LOADER)
         eds = Path(eds) if eds is not None else path.parent / data["eds"]
         od = canopen.import_od(str(eds))
         cyclic = {**data["cyclic"], **(cyclic or {})}

@@ -429,8 +429,9 @@ def _tell(conn, message) -> None:
         pass        # the host is gone
 
 
-def run_metadata(experiment, run_id: str, rig: str, gains) -> dict[str, str]:
-    """What a reader needs to interpret a trial without the configuration at hand."""
+def run_metadata(experiment, run_id: str, rig: str, gains, input_delay: int | None = None) -> dict[str, str]:
+    """What a reader needs to interpret a trial without the configuration at hand (input_delay:
+    the cycles the rig holds a command back, for `identify`)."""
     from importlib import metadata as importlib_metadata
 
     spec = experiment.controller
@@ -450,6 +451,7 @@ def run_metadata(experiment, run_id: str, rig: str, gains) -> dict[str, str]:
         "gains": json.dumps(gain_values), "git_revision": _git_revision(), "versions": json.dumps(versions),
         "config": experiment.source, "hf_cutoff_hz": repr(float(experiment.hf_cutoff_hz)),
         "learning_filter_hz": repr(float(spec.learning_filter_hz)),
+        **({"input_delay": str(input_delay)} if input_delay is not None else {}),
     }
 
 

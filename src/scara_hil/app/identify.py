@@ -1,0 +1,43 @@
+"""`scara-hil identify`: the identification's table against the configuration's arm, and the
+nominal: block it gives."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from ..analysis.identify import identify
+from ..config import ConfigError, load_plant
+from ..log import read_trial, trial_files
+from ..model.parameters import LINK_KEYS
+
+
+def report_identification(run: Path, config: Path | None, cutoff_hz: float, out: Path) -> str:
+    result = identify(run, cutoff_hz=cutoff_hz)
+    if config is None:
+        config = Path(read_trial(trial_files(run)[0]).metadata.get("config", ""))
+        if not config.is_file():
+            raise ConfigError(str(config), "", "the run's configuration is not here; give it with --config")
+    arm = load_plant(config).robot
+    truth = result.combination @ arm.theta()
+    lines = [f"identified from {result.samples} cycles of {run} (command delay {result.input_delay} cycle, "
+             f"low-pass {cutoff_hz:g} Hz, zero-phase); condition number {result.condition:.1f} (columns scaled); "
+             f"torque residual RMS {result.residual_rms[0]:.3g}, {result.residual_rms[1]:.3g} N·m",
+             f"{'base parameter':34s}{'estimate':>12s}{'std error':>12s}{config.name + ' (true)':>22s}{'error':>9s}"]
+    for name, value, se, true in zip(result.names, result.estimate, result.std_error, truth):
+        lines.append(f"{name:34s}{value:12.5g}{se:12.2g}{true:22.5g}{(value - true) / abs(true):9.2%}")
+    if result.unidentifiable:
+        lines.append(f"not identifiable on their own (only inside the combinations above): "
+                     f"{', '.join(result.unidentifiable)}")
+    if result.poorly_excited:
+        lines.append(f"poorly excited by this trajectory (std error > 5 % of the value): "
+                     f"{', '.join(result.poorly_excited)}")
+    nominal = result.nominal(arm)
+    block = {"nominal": {name: {key: float(np.round(getattr(link, key), 6)) for key in LINK_KEYS}
+                         for name, link in (("link1", nominal.link1), ("link2", nominal.link2))}}
+    header = (f"# identified by `scara-hil identify {run}` (base parameters: {'; '.join(result.names)});\n"
+              f"# lengths and centres of mass kept from {config.name}: the torque does not tell them apart\n")
+    out.write_text(header + yaml.safe_dump(block, sort_keys=False))
+    lines.append(f"-> {out} (a nominal: block for the configuration)")
+    return "\n".join(lines)

@@ -1,0 +1,1 @@
+"""Studies over many simulations: grids of configuration keys, run locally or on Ray."""

@@ -1,0 +1,72 @@
+"""Where a study's chunks of points run: on this machine's cores (a process pool), or as Ray
+tasks on an existing Ray cluster. Both yield each chunk's rows as it finishes, in any order.
+
+A task carries the configuration's path and each point's overrides, not a built Experiment
+(its trajectory holds closures, which do not pickle): on a cluster, the configuration and the
+files it names must be at the same path on every node (a shared file system or the same
+checkout), as they are on a local cluster.
+"""
+from __future__ import annotations
+
+import multiprocessing
+import os
+from collections.abc import Iterator
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+from ..config import ConfigError, load_experiment
+from .evaluate import run_chunk
+
+Chunk = list[tuple[str, dict]]          # (point id, overrides)
+
+
+def run_points(config: str, chunk: Chunk, rig: str | None) -> list[dict]:
+    """One task: build each point's experiment (a bad value fails that point) and run them."""
+    built = []
+    for point, overrides in chunk:
+        try:
+            built.append((point, overrides, load_experiment(config, overrides, figure_runs=False)))
+        except ConfigError as exc:
+            built.append((point, overrides, f"ConfigError: {exc}"))
+    return run_chunk(built, rig)
+
+
+def chunks(points: Chunk, size: int) -> list[Chunk]:
+    return [points[i:i + size] for i in range(0, len(points), size)]
+
+
+def local(config: str, work: list[Chunk], rig: str | None, workers: int | None = None) -> Iterator[list[dict]]:
+    """On this machine's cores: one process per core, forked after the compiled kernels were
+    loaded here, so that no worker compiles or loads them again."""
+    workers = workers or os.cpu_count() or 1
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork")) as pool:
+        pending = {pool.submit(run_points, config, chunk, rig) for chunk in work}
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for future in done:
+                yield future.result()
+
+
+def on_ray(config: str, work: list[Chunk], rig: str | None, address: str) -> Iterator[list[dict]]:
+    """As Ray tasks on the cluster at `address` ("auto": the one this machine belongs to)."""
+    try:
+        import ray
+    except ModuleNotFoundError:
+        raise SystemExit("scara-hil sweep --ray needs Ray: pip install 'scara-hil[study]'") from None
+    ray.init(address=address, log_to_driver=False, logging_level="warning")
+    try:
+        task = ray.remote(num_cpus=1, max_retries=2)(run_points)
+        pending = [task.remote(config, chunk, rig) for chunk in work]
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            yield ray.get(done[0])
+    finally:
+        ray.shutdown()
+
+
+def cluster_cpus(address: str) -> int:
+    import ray
+    ray.init(address=address, log_to_driver=False, logging_level="warning")
+    try:
+        return int(ray.cluster_resources().get("CPU", 1))
+    finally:
+        ray.shutdown()

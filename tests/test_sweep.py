@@ -1,0 +1,143 @@
+"""scara-hil sweep: the points a grid means, each point's figures as simulate computes them,
+failures recorded without ending the study, a killed study resumed without redoing a point,
+and the same table from a real local Ray cluster as from the local cores."""
+import csv
+import json
+import os
+import secrets
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from scara_hil.cli import main
+from scara_hil.config import load_experiment
+from scara_hil.sim import simulate
+from scara_hil.sim.engine import RMS_E
+from scara_hil.study import grid
+
+
+def test_grid_values_lists_ranges_factors_and_refusals():
+    assert grid.grid_values("k", "0.05,0.1,0.2", None) == [0.05, 0.1, 0.2]
+    assert grid.grid_values("k", "[20,10],[40,20]", None) == [[20, 10], [40, 20]]
+    assert grid.grid_values("k", "1:10:10", None) == list(range(1, 11))
+    assert grid.grid_values("k", "0.5:1.5:3", None) == [0.5, 1.0, 1.5]
+    assert grid.grid_values("k", "x0.5,x2", [40.0, 20.0]) == [[20.0, 10.0], [80.0, 40.0]]
+    assert len(grid.points({"a": [1, 2], "b": [3, 4, 5]}, {}, 0, 0)) == 6
+    drawn = grid.points({"a": [1, 2]}, {"c": (0.0, 1.0)}, 4, seed=3)
+    assert len(drawn) == 8 and [p["c"] for p in drawn[:4]] == [p["c"] for p in drawn[4:]]
+    assert all(0 <= p["c"] <= 1 for p in drawn)
+    assert [p["c"] for p in drawn[:4]] != [p["c"] for p in grid.points({"a": [1, 2]}, {"c": (0.0, 1.0)}, 4, 4)[:4]]
+    for bad, message in (("k", "expected KEY=VALUES"), ("k=1:2:0", "whole COUNT"), ("k=x2", "configured value"),
+                         ("k=a:b:3", "of numbers")):
+        with pytest.raises(grid.GridError, match=message):
+            key, values = grid.parse_assignment(bad)
+            grid.grid_values(key, values, None)
+    assert grid.point_id({"a": 1, "b": 2}) == grid.point_id({"b": 2, "a": 1})
+
+
+@pytest.fixture
+def study_config(write_config):
+    return write_config({"trials": 4})
+
+
+def sweep(config, out, *extra):
+    return main(["sweep", str(config), "--out", str(out), "--no-progress", *extra])
+
+
+def rows(out) -> list[dict]:
+    with open(out / "points.csv") as f:
+        return list(csv.DictReader(f))
+
+
+def test_a_sweep_gives_each_point_the_figures_simulate_gives_it(study_config, tmp_path, capsys):
+    out = tmp_path / "study"
+    assert sweep(study_config, out, "--grid", "controller.beta=0.05,0.2", "--grid", "disturbance.seed=1,2",
+                 "--workers", "2") == 0
+    assert "4 points (0 finished before, 4 run, 0 failed)" in capsys.readouterr().out
+    table = rows(out)
+    assert [(r["set:controller.beta"], r["set:disturbance.seed"]) for r in table] == [
+        ("0.05", "1"), ("0.05", "2"), ("0.2", "1"), ("0.2", "2")]
+    for row in table:     # against the simulator called directly on the same configuration
+        exp = load_experiment(study_config, {"controller.beta": float(row["set:controller.beta"]),
+                                             "disturbance.seed": int(row["set:disturbance.seed"])})
+        learning, pd = simulate(exp, record=False).metrics, simulate(exp.with_controller("pd"), record=False).metrics
+        assert float(row["rms_error_rad_j2"]) == learning[-1, RMS_E + 1]
+        assert float(row["improvement_j1"]) == pd[-1, RMS_E] / learning[-1, RMS_E]
+    assert (out / "report.md").exists() and (out / "improvement_by_controller_beta.png").stat().st_size > 10_000
+    assert (out / "heatmap_controller_beta_disturbance_seed.png").exists()
+
+
+def test_a_point_that_fails_is_recorded_and_the_study_goes_on(study_config, tmp_path, capsys):
+    out = tmp_path / "study"
+    assert sweep(study_config, out, "--grid", "controller.beta=0.1,-1,0.2", "--workers", "1") == 0
+    assert "1 failed" in capsys.readouterr().out
+    status = {r["set:controller.beta"]: (r["status"], r["error"]) for r in rows(out)}
+    assert status["0.1"][0] == status["0.2"][0] == "ok"
+    assert status["-1"][0] == "failed" and "controller.beta" in status["-1"][1]
+    assert "## Failed points" in (out / "report.md").read_text()
+
+
+def test_a_misspelt_key_or_a_bad_grid_is_refused_before_anything_runs(study_config, tmp_path, capsys):
+    assert sweep(study_config, tmp_path / "a", "--grid", "controller.betta=0.1,0.2") == 2
+    assert "controller.betta" in capsys.readouterr().err
+    assert sweep(study_config, tmp_path / "b", "--grid", "controller.beta") == 2
+    assert "expected KEY=VALUES" in capsys.readouterr().err
+    assert not (tmp_path / "a" / "points.jsonl").exists()
+
+
+def test_a_killed_sweep_resumes_without_redoing_a_finished_point(study_config, tmp_path):
+    out = tmp_path / "study"
+    args = [sys.executable, "-m", "scara_hil.cli", "sweep", str(study_config), "--out", str(out), "--no-progress",
+            "--grid", "disturbance.seed=1:24:24", "--workers", "2", "--chunk", "1"]
+    first = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    journal = out / "points.jsonl"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and first.poll() is None:
+        if journal.exists() and len(journal.read_text().splitlines()) >= 6:
+            break
+        time.sleep(0.05)
+    os.killpg(first.pid, signal.SIGKILL)            # the sweep and its workers, mid-study
+    first.wait()
+    finished = [json.loads(line)["point"] for line in journal.read_text().splitlines()]
+    assert 6 <= len(finished) < 24, "the sweep was not killed halfway"
+    second = subprocess.run(args, capture_output=True, text=True, timeout=300)
+    assert second.returncode == 0, second.stderr
+    assert f"24 points ({len(finished)} finished before, {24 - len(finished)} run, 0 failed)" in second.stdout
+    points = [json.loads(line)["point"] for line in journal.read_text().splitlines()]
+    assert len(points) == 24 == len(set(points))     # none redone, none lost
+    assert len(rows(out)) == 24
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_the_same_study_on_a_local_ray_cluster_gives_the_same_table(study_config, tmp_path, capsys, monkeypatch):
+    """A real cluster: `ray start --head` on loopback with two worker CPUs, token authentication
+    on (Ray's default since 2.61) with a token of the test's own, as a lab's cluster would."""
+    ray = Path(sys.executable).with_name("ray")
+    port = free_port()
+    monkeypatch.setenv("RAY_AUTH_MODE", "token")
+    monkeypatch.setenv("RAY_AUTH_TOKEN", secrets.token_hex(16))
+    monkeypatch.setenv("RAY_USAGE_STATS_ENABLED", "0")
+    env = dict(os.environ)
+    started = subprocess.run([str(ray), "start", "--head", "--node-ip-address", "127.0.0.1", "--port", str(port),
+                              "--num-cpus", "2", "--include-dashboard", "false", "--disable-usage-stats"],
+                             capture_output=True, text=True, timeout=180, env=env)
+    assert started.returncode == 0, started.stderr
+    try:
+        grid_args = ["--grid", "controller.beta=0.05,0.1,0.2", "--grid", "disturbance.seed=1,2"]
+        assert sweep(study_config, tmp_path / "ray", *grid_args, "--ray", f"127.0.0.1:{port}") == 0
+        assert "on 127.0.0.1" in capsys.readouterr().out
+    finally:
+        subprocess.run([str(ray), "stop", "--force"], capture_output=True, timeout=120, env=env)
+    assert sweep(study_config, tmp_path / "local", *grid_args, "--workers", "2") == 0
+    figures = lambda table: [{k: v for k, v in r.items() if k != "seconds"} for r in table]   # noqa: E731
+    assert figures(rows(tmp_path / "ray")) == figures(rows(tmp_path / "local"))
