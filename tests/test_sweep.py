@@ -56,20 +56,20 @@ def rows(out) -> list[dict]:
 
 def test_a_sweep_gives_each_point_the_figures_simulate_gives_it(study_config, tmp_path, capsys):
     out = tmp_path / "study"
-    assert sweep(study_config, out, "--grid", "controller.beta=0.05,0.2", "--grid", "disturbance.seed=1,2",
+    assert sweep(study_config, out, "--grid", "controller.beta=0.05,0.2", "--grid", "nominal.scale=0.7,0.9",
                  "--workers", "2") == 0
     assert "4 points (0 finished before, 4 run, 0 failed)" in capsys.readouterr().out
     table = rows(out)
-    assert [(r["set:controller.beta"], r["set:disturbance.seed"]) for r in table] == [
-        ("0.05", "1"), ("0.05", "2"), ("0.2", "1"), ("0.2", "2")]
+    assert [(r["set:controller.beta"], r["set:nominal.scale"]) for r in table] == [
+        ("0.05", "0.7"), ("0.05", "0.9"), ("0.2", "0.7"), ("0.2", "0.9")]
     for row in table:     # against the simulator called directly on the same configuration
         exp = load_experiment(study_config, {"controller.beta": float(row["set:controller.beta"]),
-                                             "disturbance.seed": int(row["set:disturbance.seed"])})
+                                             "nominal.scale": float(row["set:nominal.scale"])})
         learning, pd = simulate(exp, record=False).metrics, simulate(exp.with_controller("pd"), record=False).metrics
         assert float(row["rms_error_rad_j2"]) == learning[-1, RMS_E + 1]
         assert float(row["improvement_j1"]) == pd[-1, RMS_E] / learning[-1, RMS_E]
     assert (out / "report.md").exists() and (out / "improvement_by_controller_beta.png").stat().st_size > 10_000
-    assert (out / "heatmap_controller_beta_disturbance_seed.png").exists()
+    assert (out / "heatmap_controller_beta_nominal_scale.png").exists()
 
 
 def test_a_point_that_fails_is_recorded_and_the_study_goes_on(study_config, tmp_path, capsys):
@@ -80,6 +80,11 @@ def test_a_point_that_fails_is_recorded_and_the_study_goes_on(study_config, tmp_
     assert status["0.1"][0] == status["0.2"][0] == "ok"
     assert status["-1"][0] == "failed" and "controller.beta" in status["-1"][1]
     assert "## Failed points" in (out / "report.md").read_text()
+    # Run again: its failure is the point's result; --retry-failed runs it again (and it fails again).
+    assert sweep(study_config, out, "--grid", "controller.beta=0.1,-1,0.2", "--workers", "1") == 0
+    assert "3 finished before, 0 run, 0 failed) nothing left to run" in capsys.readouterr().out
+    assert sweep(study_config, out, "--grid", "controller.beta=0.1,-1,0.2", "--workers", "1", "--retry-failed") == 0
+    assert "2 finished before, 1 run, 1 failed" in capsys.readouterr().out
 
 
 def test_a_misspelt_key_or_a_bad_grid_is_refused_before_anything_runs(study_config, tmp_path, capsys):

@@ -217,9 +217,10 @@ def cmd_sweep(args) -> int:
     result = sweep(config, points, out, rig=args.rig_model, ray=args.ray, workers=args.workers, chunk=args.chunk,
                    retry_failed=args.retry_failed, progress=not args.no_progress)
     skipped = result.points - result.run
+    pace = (f"on {result.where} with {result.workers} workers in {result.seconds:.1f} s "
+            f"({result.points_per_s:.1f} points/s)" if result.run else "nothing left to run")
     print(f"sweep: {result.points} points ({skipped} finished before, {result.run} run, {result.failed} failed) "
-          f"on {result.where} with {result.workers} workers in {result.seconds:.1f} s "
-          f"({result.points_per_s:.1f} points/s) -> {', '.join(str(p) for p in result.tables)}, {result.report}")
+          f"{pace} -> {', '.join(str(p) for p in result.tables)}, {result.report}")
     return 0
 
 

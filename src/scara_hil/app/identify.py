@@ -34,10 +34,11 @@ def report_identification(run: Path, config: Path | None, cutoff_hz: float, out:
         lines.append(f"poorly excited by this trajectory (std error > 5 % of the value): "
                      f"{', '.join(result.poorly_excited)}")
     nominal = result.nominal(arm)
-    block = {"nominal": {name: {key: float(np.round(getattr(link, key), 6)) for key in LINK_KEYS}
-                         for name, link in (("link1", nominal.link1), ("link2", nominal.link2))}}
+    block = {"nominal": {"scale": None, **{name: {key: float(np.round(getattr(link, key), 6)) for key in LINK_KEYS}
+                                           for name, link in (("link1", nominal.link1), ("link2", nominal.link2))}}}
     header = (f"# identified by `scara-hil identify {run}` (base parameters: {'; '.join(result.names)});\n"
-              f"# lengths and centres of mass kept from {config.name}: the torque does not tell them apart\n")
+              f"# lengths and centres of mass kept from {config.name}: the torque does not tell them apart;\n"
+              f"# scale: null removes a scale the configuration (or the one it extends) has\n")
     out.write_text(header + yaml.safe_dump(block, sort_keys=False))
     lines.append(f"-> {out} (a nominal: block for the configuration)")
     return "\n".join(lines)

@@ -102,7 +102,7 @@ def load_experiment(path: str | Path, overrides: dict | None = None, *, figure_r
     trials = root.integer("trials", minimum=1)
     robot = plant["robot"]
     nominal_section = root.section("nominal")
-    if nominal_section.has("scale"):
+    if nominal_section.raw("scale", None) is not None:        # scale: null, beside links, as identify writes
         nominal = robot.scaled(nominal_section.number("scale", positive=True))
     else:
         nominal = read_arm(nominal_section)
