@@ -66,9 +66,13 @@ def test_trial_timing_statistics():
     assert summary["phases_us"]["exchange"]["p50"] == pytest.approx(100)
     # A stall, then the cycles that catch up on it: one overrun, not three.
     stall = TrialTiming(6, 0.0025)
-    for slack in (0.001, -0.006, -0.004, -0.0015, 0.0005, 0.001):
-        stall.record(1e-4, 0.0025, (1e-4, 2e-5, 1e-5, 3e-6), slack)
-    assert stall.summary()["overruns"] == 1 and stall.summary()["catching_up"] == 2
+    for latency, slack in ((1e-4, 0.001), (2e-4, -0.006), (6e-3, -0.004), (4e-3, -0.0015), (1.5e-3, 0.0005),
+                           (1e-4, 0.001)):
+        stall.record(latency, 0.0025, (1e-4, 2e-5, 1e-5, 3e-6), slack)
+    figures = stall.summary()
+    assert figures["overruns"] == 1 and figures["catching_up"] == 2
+    # Wake-up latency is the OS's, of cycles that slept; the three that followed the stall at once lag
+    assert figures["latency_us"]["max"] == pytest.approx(200) and figures["release_lag_us"]["max"] == pytest.approx(6000)
     hist = histogram(np.array([1e-6, 1.1e-6, 1e-3]))
     assert sum(hist["counts"]) == 3 and hist["edges_us"][0] == 1.0
 

@@ -21,6 +21,7 @@ class TrialTiming:
         self.phases = np.zeros((cycles, len(PHASES)))
         self.slack = np.zeros(cycles)         # next release − end of work, s (< 0: past its deadline)
         self.overrun = np.zeros(cycles, bool)
+        self.slept = np.zeros(cycles, bool)   # released in the future when the cycle before ended
         self.late = 0                         # releases that passed entirely while one cycle ran (run late)
         self.catching_up = 0                  # cycles past their deadline only for starting late
         self._previous_slack = np.inf
@@ -36,6 +37,7 @@ class TrialTiming:
         self.n += 1
         overrun = bool(slack < 0 and slack <= self._previous_slack)
         self.overrun[i] = overrun
+        self.slept[i] = self._previous_slack >= 0
         self._previous_slack = slack
         if slack < 0:
             self.catching_up += not overrun
@@ -56,12 +58,14 @@ class TrialTiming:
             "catching_up": self.catching_up,
             "releases_run_late": self.late,
             "longest_overrun_run": longest,
-            "latency_us": _tails(self.latency[:n]),
+            # the OS's wake-up latency: cycles that slept (a cycle catching up on a stall did not)
+            "latency_us": _tails(self.latency[:n][self.slept[:n]]),
+            "release_lag_us": _tails(self.latency[:n]),        # every cycle's start after its release
             "period_us": _tails(self.interval[1:n]),
             "slack_us": _tails(self.slack[:n]),
             "work_us": _tails(work),
             "phases_us": {p: _tails(self.phases[:n, i]) for i, p in enumerate(PHASES)},
-            "latency_histogram": histogram(self.latency[:n]),
+            "latency_histogram": histogram(self.latency[:n][self.slept[:n]]),
             "period_histogram": histogram(self.interval[1:n]),
         }
 

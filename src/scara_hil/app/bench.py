@@ -161,9 +161,13 @@ def floor(experiment: Experiment, rate: float, seconds: int) -> dict:
             woke = time.perf_counter()
             latency[k] = woke - release
             clock.advance()
+    # as the loop's figures: wake-ups after a sleep (one a period late or more is followed at once,
+    # without a sleep, by the ones its stall covered: loop/clock.py)
+    slept = np.r_[True, latency[:-1] < period].reshape(seconds, per_second)
     chunks = latency.reshape(seconds, per_second) * 1e6
-    out = {"p50_us": float(np.median(np.percentile(chunks, 50, axis=1))),
-           "p99_us": float(np.median(np.percentile(chunks, 99, axis=1))), "max_us": float(chunks.max()),
+    out = {"p50_us": float(np.median([np.percentile(c[m], 50) for c, m in zip(chunks, slept)])),
+           "p99_us": float(np.median([np.percentile(c[m], 99) for c, m in zip(chunks, slept)])),
+           "max_us": float(chunks.max()),
            # what a loop doing nothing would count as overruns: woken a whole period late or more,
            # and not less so than the wake-up before (those are catching up on a stall: loop/clock.py)
            "late_share": float(((latency >= period) & (latency >= np.r_[-np.inf, latency[:-1]])).mean())}
