@@ -45,6 +45,13 @@ def main():
           f"max {max(t['timing']['latency_us']['max'] for t in trials):.0f} µs")
     print(f"resident memory: {rss[0] / 1024:.1f} MiB after trial 1, {rss[-1] / 1024:.1f} MiB after trial "
           f"{len(trials)} ({(rss[-1] - rss[0]) / 1024:+.1f} MiB); log {args.out}")
+    rms = [t["rms_error_rad"] for t in trials]
+    late = rms[-min(60, len(rms)):]
+    print(f"learning: RMS error at trial {min(25, len(rms))} {rms[min(25, len(rms)) - 1][0]:.2g}, "
+          f"{rms[min(25, len(rms)) - 1][1]:.2g} rad; median of the last {len(late)} trials "
+          f"{statistics.median(r[0] for r in late):.2g}, {statistics.median(r[1] for r in late):.2g} rad; "
+          f"HF torque of the last {statistics.median(t['torque_hf_rms_nm'][0] for t in trials[-len(late):]):.2f}, "
+          f"{statistics.median(t['torque_hf_rms_nm'][1] for t in trials[-len(late):]):.2f} N·m (median)")
     base = floor(exp, args.rate, 30)
     print(f"the floor at {args.rate} Hz just after (30 s, no work): p99 {base['p99_us']:.0f} µs, max "
           f"{base['max_us']:.0f} µs; cyclictest p99 {base.get('cyclictest', {}).get('p99_us', 'n/a')} µs")

@@ -101,6 +101,23 @@ def test_the_host_killed_its_writer_finishes_the_files_with_everything_sent(tmp_
     assert not list(tmp_path.glob("*.part"))
 
 
+def test_a_users_script_without_a_main_guard_logs_once(tmp_path):
+    """The writer process is started on its own, not by re-importing the caller's __main__ (as
+    multiprocessing's spawn would: this script would then run twice, the second time in the child)."""
+    from tests.conftest import ROOT
+    script = tmp_path / "my_run.py"
+    script.write_text(f"""import sys
+sys.path.insert(0, {str(ROOT)!r})
+from tests.test_log import M, write_run
+print("ran", flush=True)
+write_run(__import__("pathlib").Path({str(tmp_path / "run")!r}), 1)
+""")
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.count("ran") == 1
+    assert read_trial(tmp_path / "run" / "trial_0001.mcap").cycles == M
+
+
 def test_metadata_and_configuration_travel_with_each_trial(tmp_path):
     write_run(tmp_path, 1)
     from mcap.reader import make_reader

@@ -15,14 +15,16 @@ from __future__ import annotations
 
 import json
 import logging
-import multiprocessing
 import os
 import pickle
 import shutil
 import signal
+import subprocess
+import sys
 import threading
 import time
 from collections import deque
+from multiprocessing.connection import Connection
 from pathlib import Path
 
 from mcap.writer import CompressionType, Writer
@@ -340,66 +342,77 @@ class _ThreadSink:
 
 
 class _ProcessSink:
-    """Each batch, packed (schemas.pack), as one message to the writer process."""
+    """Each batch, packed (schemas.pack), as one message to the writer process: a child
+    `python -c` on pipes (not multiprocessing's spawn, which would import the user's own
+    __main__ again in the child and run a script without a main guard twice)."""
 
     def __init__(self, files_args: dict):
-        context = multiprocessing.get_context("spawn")     # no fork of a process with threads
-        self.conn, child = context.Pipe()
-        self.process = context.Process(target=_write_in_child, args=(child, files_args), name="mcap-writer",
-                                       daemon=True)
-        self.process.start()
-        child.close()
+        self.process = subprocess.Popen([sys.executable, "-c", "from scara_hil.log.writer import write_in_child; "
+                                         "write_in_child()"], stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+        self.out = Connection(os.dup(self.process.stdin.fileno()), readable=False)
+        self.back = Connection(os.dup(self.process.stdout.fileno()), writable=False)
+        self.process.stdin.close()
+        self.process.stdout.close()
         self.error = None
+        self.out.send(files_args)
         if self._receive(timeout=60) != ("ready",):
-            raise LogError(f"the log's writer process did not start (exit code {self.process.exitcode})")
+            self.process.kill()
+            raise LogError(f"the log's writer process did not start (exit status {self.process.wait()})")
 
     def write(self, batch: list, until: float | None) -> str | None:
         if batch and not self.error:
             try:
-                self.conn.send_bytes(pickle.dumps([schemas.pack(record) for record in batch], protocol=5))
+                self.out.send_bytes(pickle.dumps([schemas.pack(record) for record in batch], protocol=5))
             except OSError:
-                self.error = f"the log's writer process ended (exit code {self.process.exitcode})"
-        if not self.error and self.conn.poll():
+                self.error = f"the log's writer process ended (exit status {self.process.poll()})"
+        if not self.error and self.back.poll():
             self._receive()
         return self.error
 
     def close(self) -> tuple[dict, str | None]:
         counts = {"messages": 0, "trials": 0, "moves": []}
         try:
-            self.conn.send_bytes(b"")
+            self.out.send_bytes(b"")
             while (reply := self._receive(timeout=120)) is not None:
                 if reply[0] == "done":
                     counts = reply[1]
                     break
         except OSError:
             pass
-        self.process.join(timeout=30)
-        self.conn.close()
+        self.out.close()
+        try:
+            self.process.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait()
+        self.back.close()
         return counts, self.error
 
     def _receive(self, timeout: float | None = None):
-        if timeout is not None and not self.conn.poll(timeout):
+        if timeout is not None and not self.back.poll(timeout):
             return None
         try:
-            reply = self.conn.recv()
-        except EOFError:
-            self.error = self.error or f"the log's writer process ended (exit code {self.process.exitcode})"
+            reply = self.back.recv()
+        except (EOFError, OSError):
+            self.error = self.error or f"the log's writer process ended (exit status {self.process.poll()})"
             return None
         if reply[0] == "error":
             self.error = self.error or reply[1]
         return reply
 
 
-def _write_in_child(conn, files_args: dict) -> None:
-    """The writer process: batches in, files out, until the host says stop or is gone; then
-    the files are finished with everything that came, so a dead host loses nothing it sent."""
+def write_in_child() -> None:
+    """The writer process: batches in on stdin, files out, until the host says stop or is gone;
+    then the files are finished with everything that came, so a dead host loses nothing it sent."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)        # Ctrl-C is the host's: it stops the run, then us
-    files = TrialFiles(**files_args)
+    incoming, conn = Connection(os.dup(0), writable=False), Connection(os.dup(1), readable=False)
+    os.dup2(2, 1)                                       # a stray print must not land in the replies
+    files = TrialFiles(**incoming.recv())
     conn.send(("ready",))
     error = None
     while True:
         try:
-            blob = conn.recv_bytes()
+            blob = incoming.recv_bytes()
         except (EOFError, OSError):
             break
         if not blob:
