@@ -108,14 +108,39 @@ def test_a_killed_sweep_resumes_without_redoing_a_finished_point(study_config, t
         time.sleep(0.05)
     os.killpg(first.pid, signal.SIGKILL)            # the sweep and its workers, mid-study
     first.wait()
-    finished = [json.loads(line)["point"] for line in journal.read_text().splitlines()]
+    finished = [row["point"] for row in journal_rows(journal)]
     assert 6 <= len(finished) < 24, "the sweep was not killed halfway"
     second = subprocess.run(args, capture_output=True, text=True, timeout=300)
     assert second.returncode == 0, second.stderr
     assert f"24 points ({len(finished)} finished before, {24 - len(finished)} run, 0 failed)" in second.stdout
-    points = [json.loads(line)["point"] for line in journal.read_text().splitlines()]
+    points = [row["point"] for row in journal_rows(journal)]
     assert len(points) == 24 == len(set(points))     # none redone, none lost
     assert len(rows(out)) == 24
+
+
+def journal_rows(path) -> list[dict]:
+    """The journal's complete lines (a kill mid-write may leave the last one cut: it is redone)."""
+    rows = []
+    for line in path.read_text().splitlines():
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            pass
+    return rows
+
+
+def test_a_line_cut_by_a_kill_is_dropped_and_its_point_done_again(study_config, tmp_path, capsys):
+    out = tmp_path / "study"
+    grid_args = ["--grid", "controller.beta=0.05,0.1,0.2", "--workers", "1", "--chunk", "1"]
+    assert sweep(study_config, out, *grid_args) == 0
+    journal = out / "points.jsonl"
+    lines = journal.read_text().splitlines()
+    journal.write_text("\n".join(lines[:2]) + "\n" + lines[2][:40])      # the last write cut short
+    capsys.readouterr()
+    assert sweep(study_config, out, *grid_args) == 0
+    assert "3 points (2 finished before, 1 run, 0 failed)" in capsys.readouterr().out
+    assert [json.loads(line)["point"] for line in journal.read_text().splitlines()] == \
+        [json.loads(line)["point"] for line in lines]
 
 
 def free_port() -> int:

@@ -19,11 +19,13 @@ class Results:
         self.path = self.folder / POINTS
         self.rows: dict[str, dict] = {}
         if self.path.exists():
-            for line in self.path.read_text().splitlines():
-                try:
-                    row = json.loads(line)
-                except json.JSONDecodeError:
-                    continue            # a line cut by the kill: that point is done again
+            text = self.path.read_text()
+            if text and not text.endswith("\n"):      # a line cut by a kill: dropped, its point done again
+                text = text[:text.rfind("\n") + 1]
+                with open(self.path, "r+") as f:
+                    f.truncate(len(text.encode()))
+            for line in text.splitlines():
+                row = json.loads(line)
                 self.rows[row["point"]] = row
 
     def done(self, point: str, retry_failed: bool = False) -> bool:
