@@ -19,6 +19,7 @@ from ..can.cyclic import CyclicExchange
 from ..config import Experiment
 from ..control import Controller
 from ..drive import cob_id
+from ..analysis.timing import TrialTiming
 from ..loop import realtime
 from ..loop.clock import ReleaseClock
 from ..rig import open_rig
@@ -161,16 +162,18 @@ def floor(experiment: Experiment, rate: float, seconds: int) -> dict:
             woke = time.perf_counter()
             latency[k] = woke - release
             clock.advance()
-    # as the loop's figures: wake-ups after a sleep (one a period late or more is followed at once,
-    # without a sleep, by the ones its stall covered: loop/clock.py)
-    slept = np.r_[True, latency[:-1] < period].reshape(seconds, per_second)
-    chunks = latency.reshape(seconds, per_second) * 1e6
-    out = {"p50_us": float(np.median([np.percentile(c[m], 50) for c, m in zip(chunks, slept)])),
-           "p99_us": float(np.median([np.percentile(c[m], 99) for c, m in zip(chunks, slept)])),
-           "max_us": float(chunks.max()),
-           # what a loop doing nothing would count as overruns: woken a whole period late or more,
-           # and not less so than the wake-up before (those are catching up on a stall: loop/clock.py)
-           "late_share": float(((latency >= period) & (latency >= np.r_[-np.inf, latency[:-1]])).mean())}
+    # each second as the loop's trials are counted (analysis/timing.py: wake-up latency of the
+    # cycles that slept; an overrun is a wake-up a period late that is not catching up on one)
+    summaries = []
+    for chunk in latency.reshape(seconds, per_second):
+        timing = TrialTiming(per_second, period)
+        for late in chunk:
+            timing.record(late, period, (0.0, 0.0, 0.0, 0.0), period - late)
+        summaries.append(timing.summary())
+    out = {"p50_us": _median(t["latency_us"]["p50"] for t in summaries),
+           "p99_us": _median(t["latency_us"]["p99"] for t in summaries),
+           "max_us": max(t["latency_us"]["max"] for t in summaries),
+           "late_share": sum(t["overruns"] for t in summaries) / len(latency)}
     cyclic = cyclictest(rate, seconds, experiment.safety.rt_priority)
     if cyclic:
         out["cyclictest"] = cyclic
