@@ -43,13 +43,21 @@ class EmulatorProcess:
             ready, _, _ = select.select([self.proc.stdout], [], [], max(left, 0.0))
             line = self.proc.stdout.readline() if ready else ""
             if not line:
-                why = "exited" if self.proc.poll() is not None else f"not ready after {START_TIMEOUT_S:g} s"
+                # end of its output: it is exiting, though perhaps not reaped yet (poll() alone raced)
+                why = self._exited() if ready else f"not ready after {START_TIMEOUT_S:g} s"
                 self.stop()
                 errors = self.errors()
                 self._errors.close()
                 raise EmulatorProcessError(f"firmware-sim {why}: {errors or 'no error output'}")
             self.ready_line = line.strip()
         return self
+
+    def _exited(self) -> str:
+        try:
+            self.proc.wait(timeout=5)
+            return "exited"
+        except subprocess.TimeoutExpired:
+            return "closed its output"
 
     @property
     def pid(self) -> int:
