@@ -2,6 +2,7 @@
 configured controller against PD; resumable, on all local cores or on a Ray cluster."""
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
@@ -66,23 +67,23 @@ def sweep(config: Path, points: list[dict], out: Path, *, rig: str | None = None
     (results.folder / STUDY).write_text(json.dumps({"config": str(config), "rig": rig, "points": points,
                                                     "context": context}, indent=1))
     where = ray or "local"
-    if ray:
-        workers = executors.cluster_cpus(ray)
-    workers = workers or _cpu_count()
-    size = chunk or _chunk_size(len(todo), workers)
-    work = executors.chunks(todo, size)
-    run = executors.on_ray(str(config), work, rig, ray) if ray else executors.local(str(config), work, rig, workers)
-    bar = tqdm(total=len(todo), desc=f"sweep ({where}, {workers} workers)", unit="point", disable=not progress,
-               smoothing=0.1)
-    started = time.perf_counter()
-    failed = 0
-    for rows in run:
-        results.add(rows)
-        failed += sum(row["status"] != "ok" for row in rows)
-        bar.update(len(rows))
-        bar.set_postfix(failed=failed)
-    seconds = time.perf_counter() - started
-    bar.close()
+    with contextlib.ExitStack() as stack:
+        if ray:
+            workers = stack.enter_context(executors.ray_cluster(ray))
+        workers = workers or _cpu_count()
+        work = executors.chunks(todo, chunk or _chunk_size(len(todo), workers))
+        run = executors.on_ray(str(config), work, rig) if ray else executors.local(str(config), work, rig, workers)
+        bar = tqdm(total=len(todo), desc=f"sweep ({where}, {workers} workers)", unit="point",
+                   disable=not progress, smoothing=0.1)
+        started = time.perf_counter()
+        failed = 0
+        for rows in run:
+            results.add(rows)
+            failed += sum(row["status"] != "ok" for row in rows)
+            bar.update(len(rows))
+            bar.set_postfix(failed=failed)
+        seconds = time.perf_counter() - started
+        bar.close()
     rows = results.table(ids)
     tables = results.write_table(rows)
     written = report.write(results.folder, rows, list(points[0]), rig)

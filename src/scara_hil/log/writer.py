@@ -214,7 +214,7 @@ class RunLog:
         self._until: float | None = None     # the writer yields the GIL back before this
         self._stop = False
         self._thread: threading.Thread | None = None
-        self._sink: _ThreadSink | _ProcessSink | None = None
+        self._sink: _FileSink | _ProcessSink | None = None
         self._reported_drops = 0
 
     def open(self, min_free_bytes: int = 64 << 20) -> RunLog:
@@ -234,7 +234,7 @@ class RunLog:
         if free < min_free_bytes:
             raise LogError(f"only {free >> 20} MiB free in {self.folder}; the run's logs need at least "
                            f"{min_free_bytes >> 20} MiB")
-        self._sink = (_ThreadSink(TrialFiles(**self._files_args, live=self.live)) if self.in_thread
+        self._sink = (_FileSink(TrialFiles(**self._files_args, live=self.live)) if self.in_thread
                       else _ProcessSink(self._files_args))
         self._stop = False
         self._thread = threading.Thread(target=self._work, name="mcap-writer", daemon=True)
@@ -314,8 +314,9 @@ class RunLog:
                                     {"total": self.dropped})]
 
 
-class _ThreadSink:
-    """The writer thread writes the files itself (a live run: the server is in this process)."""
+class _FileSink:
+    """Batches into the files, the first failure kept: the writer process's, or the writer
+    thread's itself in a live run (the server is in this process)."""
 
     def __init__(self, files: TrialFiles):
         self.files, self.error = files, None
@@ -407,9 +408,8 @@ def write_in_child() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)        # Ctrl-C is the host's: it stops the run, then us
     incoming, conn = Connection(os.dup(0), writable=False), Connection(os.dup(1), readable=False)
     os.dup2(2, 1)                                       # a stray print must not land in the replies
-    files = TrialFiles(**incoming.recv())
+    sink = _FileSink(TrialFiles(**incoming.recv()))
     conn.send(("ready",))
-    error = None
     while True:
         try:
             blob = incoming.recv_bytes()
@@ -417,22 +417,13 @@ def write_in_child() -> None:
             break
         if not blob:
             break
-        if error is None:
-            try:
-                for item in pickle.loads(blob):
-                    files.write(schemas.unpack(item))
-                if files.flush_due():
-                    files.flush()
-            except OSError as exc:
-                error = files.failure(exc)
-                _tell(conn, ("error", error))
-    if error is None:
-        try:
-            files.finish()
-        except OSError as exc:
-            error = files.failure(exc)
-            _tell(conn, ("error", error))
-    _tell(conn, ("done", files.counts()))
+        if sink.error is None and sink.write([schemas.unpack(item) for item in pickle.loads(blob)], None):
+            _tell(conn, ("error", sink.error))
+    told = sink.error
+    counts, error = sink.close()
+    if error and error != told:                         # finishing the files failed
+        _tell(conn, ("error", error))
+    _tell(conn, ("done", counts))
 
 
 def _tell(conn, message) -> None:

@@ -8,6 +8,7 @@ checkout), as they are on a local cluster.
 """
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
 from collections.abc import Iterator
@@ -46,27 +47,26 @@ def local(config: str, work: list[Chunk], rig: str | None, workers: int | None =
                 yield future.result()
 
 
-def on_ray(config: str, work: list[Chunk], rig: str | None, address: str) -> Iterator[list[dict]]:
-    """As Ray tasks on the cluster at `address` ("auto": the one this machine belongs to)."""
+@contextlib.contextmanager
+def ray_cluster(address: str) -> Iterator[int]:
+    """Connected to the Ray cluster at `address` ("auto": the one this machine belongs to) for
+    the block, once: its CPUs (how many points run at a time there)."""
     try:
         import ray
     except ModuleNotFoundError:
         raise SystemExit("scara-hil sweep --ray needs Ray: pip install 'scara-hil[study]'") from None
     ray.init(address=address, log_to_driver=False, logging_level="warning")
     try:
-        task = ray.remote(num_cpus=1, max_retries=2)(run_points)
-        pending = [task.remote(config, chunk, rig) for chunk in work]
-        while pending:
-            done, pending = ray.wait(pending, num_returns=1)
-            yield ray.get(done[0])
+        yield int(ray.cluster_resources().get("CPU", 1))
     finally:
         ray.shutdown()
 
 
-def cluster_cpus(address: str) -> int:
+def on_ray(config: str, work: list[Chunk], rig: str | None) -> Iterator[list[dict]]:
+    """As Ray tasks on the cluster connected to (inside ray_cluster)."""
     import ray
-    ray.init(address=address, log_to_driver=False, logging_level="warning")
-    try:
-        return int(ray.cluster_resources().get("CPU", 1))
-    finally:
-        ray.shutdown()
+    task = ray.remote(num_cpus=1, max_retries=2)(run_points)
+    pending = [task.remote(config, chunk, rig) for chunk in work]
+    while pending:
+        done, pending = ray.wait(pending, num_returns=1)
+        yield ray.get(done[0])
