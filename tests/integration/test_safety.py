@@ -1,6 +1,7 @@
 """Safety by provoking the fault: what reaches the wire and the plant when things go wrong."""
 import os
 import random
+import re
 import signal
 import subprocess
 import sys
@@ -15,7 +16,7 @@ import yaml
 
 from firmware_sim import ArmEmulator
 from scara_hil.analysis.replay import replay
-from scara_hil.config import FaultSpec
+from scara_hil.config import FaultSpec, load_experiment
 from scara_hil.control import Controller
 from scara_hil.device.can_device import CanDevice
 from scara_hil.drive.cia402 import State
@@ -201,15 +202,21 @@ def test_host_killed_mid_trial_drives_reach_zero_torque_and_the_logs_are_finishe
               f"(SYNC timeout {plant.safety.drive_sync_timeout * 1e3:g} ms, budget {budget * 1e3:.0f} ms)")
         assert elapsed < budget
         # The logs: the writer outlives the host and finishes the files with every cycle it was
-        # sent (a cycle's records go out in its slack: the last one or two may not have).
+        # sent, and says so. What the host had not yet handed over (its records go out in the
+        # cycle's slack, so how many depends on the scheduler) is lost with it.
         assert writer and wait_gone(writer, timeout=30)
         cycles_run = emu.syncs        # final: the drives' watchdogs tripped, no SYNC came since
+        told = re.search(r"log writer: the host is gone; (\d+) cycles in (\d+) trial files finished",
+                         host.stderr.read().decode())
+        assert told, "the writer did not report the files it finished"
         replayed = replay(udp_config.parent / "run")
         logged = sum(t["cycles"] for t in replayed.summary["trials"] + replayed.summary["partial_trials"])
         print(f"the logs hold {logged} of the {cycles_run} cycles before the kill "
-              f"(lost {cycles_run - logged}), every file finished")
+              f"(lost in the host {cycles_run - logged}), every file finished")
         assert not list((udp_config.parent / "run").glob("*.part"))
-        assert cycles_run - 3 <= logged <= cycles_run
+        files = replayed.summary["trials"] + replayed.summary["partial_trials"]
+        assert (logged, len(files)) == (int(told[1]), int(told[2]))
+        assert cycles_run - load_experiment(udp_config).samples_per_trial < logged <= cycles_run
     finally:
         host.kill()
         host.wait()

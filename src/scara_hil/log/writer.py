@@ -111,6 +111,7 @@ class TrialFiles:
         self.trials = 0                                 # trial files opened
         self.moves: list[str] = []                      # approach / park files opened
         self.messages = 0
+        self.trial_cycles = 0                           # cycles written to trial files
         self.next_flush = time.monotonic() + flush_interval
 
     def write(self, record) -> None:
@@ -126,6 +127,7 @@ class TrialFiles:
                 self.trial = wanted
                 self.current = self._open_trial(wanted)
             target = self.current
+            self.trial_cycles += type(record) is schemas.CycleRecord
         for topic, log_time, data in self.encode(record):
             target.write(topic, log_time, data)
             self.messages += 1
@@ -151,7 +153,8 @@ class TrialFiles:
         return f"writing {where} failed: {exc.strerror or exc}"
 
     def counts(self) -> dict:
-        return {"messages": self.messages, "trials": self.trials, "moves": self.moves}
+        return {"messages": self.messages, "trials": self.trials, "moves": self.moves,
+                "trial_cycles": self.trial_cycles}
 
     def _open_move(self, name: str) -> TrialFile:
         self.moves.append(name)
@@ -410,10 +413,12 @@ def write_in_child() -> None:
     os.dup2(2, 1)                                       # a stray print must not land in the replies
     sink = _FileSink(TrialFiles(**incoming.recv()))
     conn.send(("ready",))
+    host_gone = False
     while True:
         try:
             blob = incoming.recv_bytes()
         except (EOFError, OSError):
+            host_gone = True
             break
         if not blob:
             break
@@ -423,6 +428,10 @@ def write_in_child() -> None:
     counts, error = sink.close()
     if error and error != told:                         # finishing the files failed
         _tell(conn, ("error", error))
+    if host_gone:       # no one to tell but the operator: what the files hold
+        print(f"scara-hil log writer: the host is gone; {counts['trial_cycles']} cycles in "
+              f"{counts['trials']} trial files finished in {sink.files.folder}"
+              + (f" ({error})" if error else ""), file=sys.stderr, flush=True)
     _tell(conn, ("done", counts))
 
 
