@@ -20,6 +20,7 @@ def test_simulate_writes_summary_and_plots(paper, tmp_path, capsys):
     # the fix against chatter, as it ran: the CAN rig model, ε chosen for its delay, the Q-filter
     assert summary["rig_model"] == "can" and 0.1 < summary["boundary_layer"] < 0.11
     assert summary["learning_filter_hz"] == 60.0 and summary["hf_cutoff_hz"] == 20.0
+    assert summary["learning_decay"] == {"after_trials": 25, "floor": 0.1}
     assert [t["index"] for t in summary["trials"]] == [1, 2, 3]
     trial = summary["trials"][0]
     assert set(trial) >= {"index", "rms_error_rad", "max_error_rad", "max_abs_z", "peak_torque_nm",

@@ -49,6 +49,17 @@ def test_lambda_out_of_range(write_config):
     refused(write_config({"controller.lambda": 0.2}), "controller.lambda", "α", "remark 4")
 
 
+@pytest.mark.parametrize("key, value, message", [
+    ("learning_decay_after", -1, "must be at least 0"),
+    ("learning_decay_after", 2.5, "must be an integer"),
+    ("learning_decay_floor", 0.0, "must be positive"),
+    ("learning_decay_floor", 1.5, "must be at most 1"),
+])
+def test_falling_gains_out_of_range(write_config, key, value, message):
+    with pytest.raises(ConfigError, match=f"controller.{key}: .*{message}"):
+        load_experiment(write_config({f"controller.{key}": value}))
+
+
 def test_lbar_not_positive_definite_for_proposition_1(write_config):
     # 2λ/β D outweighs I + L when β is tiny: L̄ = I + L − (2λ/β) D fails.
     refused(write_config({"controller.lambda": 0.05, "controller.beta": 0.001}), "controller.L",

@@ -161,3 +161,40 @@ def test_step_is_pure_given_its_memory(paper):
     for k in range(5):
         oa, ob = a.step(k, **STATE), b.step(k, **STATE)
         np.testing.assert_array_equal(oa.total, ob.total)
+
+
+@pytest.mark.parametrize("kind", ["learning", "adaptive"])
+@pytest.mark.parametrize("trial, share", [(1, 1.0), (25, 1.0), (26, 25 / 26), (100, 0.25), (250, 0.1), (2000, 0.1)])
+def test_falling_gains_scale_every_rule_by_after_over_n_down_to_the_floor(paper, kind, trial, share):
+    """learning_decay_after 25, floor 0.1: in trial n the increments of eqs. (8), (9), (10) are
+    max(0.1, 25/n) of the paper's; the forgetting term α (·) is untouched."""
+    exp = variant(paper, learning_lead=0, learning_decay_after=25, learning_decay_floor=0.1).with_controller(kind)
+    g = gains_for(exp)
+    ctrl = Controller(exp)
+    j = 6
+    k = (trial - 1) * exp.samples_per_trial + j
+    ctrl.memory.d0_hat[j] = 0.2
+    before_tau, before_theta = ctrl.memory.tau_o[j].copy(), ctrl.memory.theta_hat[j].copy()
+    ctrl.step(k, **STATE)
+    z = z_of(STATE, exp.controller.a)
+    np.testing.assert_allclose(ctrl.memory.tau_o[j], before_tau + share * g.beta_bar_L @ z)
+    assert ctrl.memory.d0_hat[j] == pytest.approx(0.2 + share * g.beta_bar * np.linalg.norm(z))
+    if kind == "adaptive":
+        ye = ScaraModel(exp.robot.theta()).error_regressor(STATE["q"], STATE["qd"], STATE["q_des"],
+                                                           STATE["qd_des"], STATE["qdd_des"], exp.controller.a)
+        expected = np.clip(before_theta + share * g.beta_bar_S_inv @ ye.T @ z, g.theta_lower, g.theta_upper)
+        np.testing.assert_allclose(ctrl.memory.theta_hat[j], expected)
+
+
+def test_falling_gains_are_off_with_forgetting_and_for_pd(paper):
+    """With λ > 0 a falling gain would let α < 1 drain the memories (their fixed point is the
+    gain over 1 − α): the paper's constant gains then, whatever the configuration says."""
+    decaying = variant(paper, learning_decay_after=25)
+    assert gains_for(decaying).decay_after == 25
+    assert gains_for(decaying.with_controller(lam=0.02)).decay_after == 0
+    assert gains_for(decaying.with_controller("pd")).decay_after == 0
+    forgetting = variant(decaying, lam=0.02, learning_lead=0)
+    ctrl, g = Controller(forgetting), gains_for(forgetting)
+    before = ctrl.memory.tau_o[3].copy()
+    ctrl.step(99 * decaying.samples_per_trial + 3, **STATE)
+    np.testing.assert_allclose(ctrl.memory.tau_o[3], g.alpha * before + g.beta_bar_L @ z_of(STATE, paper.controller.a))

@@ -10,7 +10,7 @@ from scara_hil.config import ConfigError
 from scara_hil.control.controller import gains_for, q_filter
 from scara_hil.control.sampled_loop import boundary_layer_floor, gain_limit
 from scara_hil.sim import simulate
-from scara_hil.sim.engine import HF_TAU, MAX_Z
+from scara_hil.sim.engine import HF_TAU, MAX_Z, RMS_E
 from scara_hil.sim.spectrum import first_hf_bin, high_frequency_rms
 
 
@@ -84,3 +84,28 @@ def test_lambda_as_typed_stays_inside_the_envelope_on_both_joints(paper, alpha):
     z = metrics[:, MAX_Z:MAX_Z + 2]
     envelope = z[0] * np.exp(-lam * np.arange(len(z)))[:, None]
     assert np.all(z <= envelope * (1 + 1e-9))
+
+
+def _late_and_ratio(exp, trials=200):
+    """(mean of the last 20 trials, that over the mean of trials 21-40): rows error, HF; columns joints."""
+    metrics = simulate(replace(exp, trials=trials), record=False, rig="can").metrics
+    figures = np.stack([metrics[:, RMS_E:RMS_E + 2], metrics[:, HF_TAU:HF_TAU + 2]])
+    late = figures[:, -20:].mean(axis=1)
+    return late, late / figures[:, 20:40].mean(axis=1)
+
+
+def test_falling_gains_stop_the_200_trial_creep_of_constant_ones(paper):
+    """Issue 10's long run on the CAN model: with the paper's constant gains d̂0 climbs and the
+    memories keep what does not repeat, so joint 2's torque above 20 Hz creeps up on every seed
+    of d2; the configured falling gains end lower on joint 2's error and HF torque on every seed,
+    and the configured run (seed 1) ends no higher than trials 21-40 on any figure or joint."""
+    assert paper.controller.learning_decay_after > 0
+    constant = replace(paper, controller=replace(paper.controller, learning_decay_after=0))
+    for seed in range(1, 9):
+        falling_late, falling_ratio = _late_and_ratio(replace(paper, disturbance=replace(paper.disturbance, seed=seed)))
+        constant_late, constant_ratio = _late_and_ratio(
+            replace(constant, disturbance=replace(constant.disturbance, seed=seed)))
+        assert constant_ratio[1, 1] > 1.01, seed                   # the creep
+        assert np.all(falling_late[:, 1] < constant_late[:, 1]), seed
+        if seed == paper.disturbance.seed:
+            assert np.all(falling_ratio <= 1.0), falling_ratio

@@ -46,7 +46,9 @@ def test_replaying_a_runs_logs_gives_the_runs_own_figures(paced_run):
         for key in SUMMARY_KEYS:
             assert ours[key] == theirs[key], key
     assert {k for k in run["trials"][0]} >= {"index", *SUMMARY_KEYS}
-    assert replayed["controller"] == run["controller"] and replayed["lambda"] == run["lambda"]
+    for key in ("controller", "lambda", "boundary_layer", "learning_filter_hz", "learning_decay"):
+        assert replayed[key] == run[key], key          # the settings it ran with, from the logs alone
+    assert run["learning_decay"] == {"after_trials": 25, "floor": 0.1}
 
 
 def test_a_run_leaves_finished_files_and_no_part(paced_run):

@@ -20,7 +20,7 @@ from . import plots
 from .metrics import trial_metrics
 from ..sim.engine import N_METRICS
 from ..sim.spectrum import first_hf_bin
-from .summary import make_summary, metrics_array, trial_rows, write_summary
+from .summary import decay_settings, make_summary, metrics_array, trial_rows, write_summary
 
 DEFAULT_HF_CUTOFF_HZ = 20.0      # logs written before the figure existed carry no cutoff
 
@@ -67,13 +67,14 @@ def replay(path: Path, *, progress: bool = False) -> Replay:
             notes.append(f"trial {log.trial}: {log.cycles} of {log.samples_per_trial} cycles "
                          f"(a partial trial: not among the trials' figures)")
     period = float(metadata["trajectory_period"])
+    gains = json.loads(metadata.get("gains", "{}"))
     metrics = metrics_array(complete_metrics)
     summary = make_summary(metadata["controller"], float(metadata["lambda"]), period, metrics,
                            rig=metadata["rig"], config=metadata["config"], run_id=metadata["run_id"],
                            git_revision=metadata["git_revision"], replayed_from=str(path),
                            robot_time_s=len(metrics) * period, hf_cutoff_hz=hf_cutoff(metadata),
-                           boundary_layer=json.loads(metadata["gains"]).get("epsilon") if "gains" in metadata else None,
-                           learning_filter_hz=float(metadata.get("learning_filter_hz", 0.0)))
+                           boundary_layer=gains.get("epsilon"), learning_filter_hz=float(metadata.get("learning_filter_hz", 0.0)),
+                           learning_decay=decay_settings(gains.get("decay_after", 0), gains.get("decay_floor", 1.0)))
     for row, figures in zip(summary["trials"], rows):
         row.update(figures)
     summary["partial_trials"] = partial

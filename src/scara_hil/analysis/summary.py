@@ -44,6 +44,11 @@ def make_summary(controller: str, lam: float, period: float, metrics: np.ndarray
             **extra, "trials": trial_rows(metrics)}
 
 
+def decay_settings(after: int, floor: float) -> dict | None:
+    """The falling learning gains as a summary says them (None: the paper's constant gains)."""
+    return {"after_trials": int(after), "floor": float(floor)} if after > 0 else None
+
+
 def write_summary(path: Path, summary: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".json.part")

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ..analysis import plots
-from ..analysis.summary import TRIAL_ROWS, make_summary, metrics_from_rows, read_trial_rows, trial_rows, write_summary
+from ..analysis.summary import TRIAL_ROWS, decay_settings, make_summary, metrics_from_rows, read_trial_rows, trial_rows, write_summary
 from ..config import config_files
 from ..control.controller import gains_for
 from ..config import Experiment
@@ -71,6 +71,7 @@ def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace:
     summary = make_summary(spec.name, spec.lam, experiment.trajectory.period, metrics,
                            config=experiment.source, rig=rig_name, boundary_layer=gains.epsilon,
                            learning_filter_hz=spec.learning_filter_hz,
+                           learning_decay=decay_settings(gains.decay_after, gains.decay_floor),
                            hf_cutoff_hz=experiment.hf_cutoff_hz,
                            wall_time_s=elapsed, robot_time_s=len(metrics) * experiment.trajectory.period,
                            paced=pace, stopped_by=result.stopped_by, realtime=result.realtime,

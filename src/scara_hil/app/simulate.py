@@ -8,9 +8,10 @@ import numpy as np
 from tqdm import tqdm
 
 from ..config import Experiment
+from ..control.controller import learning_decay
 from ..sim import simulate
 from ..analysis import claims, plots
-from ..analysis.summary import make_summary, metrics_array, write_summary
+from ..analysis.summary import decay_settings, make_summary, metrics_array, write_summary
 from ..device.direct import DirectDevice
 from ..loop.run import run_trials
 
@@ -50,6 +51,7 @@ def run_one(experiment: Experiment, out: Path, *, progress: bool, label: str | N
     trials = len(result.metrics)
     summary = make_summary(spec.kind, spec.lam, experiment.trajectory.period, result.metrics,
                            boundary_layer=result.boundary_layer, learning_filter_hz=spec.learning_filter_hz,
+                           learning_decay=decay_settings(*learning_decay(spec)),
                            config=experiment.source,
                            rig=f"simulation ({result.rig_model} model)", rig_model=result.rig_model,
                            hf_cutoff_hz=experiment.hf_cutoff_hz, wall_time_s=elapsed,

@@ -56,6 +56,18 @@ controller:
   # wandering at 2e-4 rad); with it the torque stays at the Coulomb floor and the error at
   # 7e-5 (benchmarks/study_torque_vibration.py). 0: the paper's rules as printed.
   learning_filter_hz: 60
+  # Falling learning gains: from trial 26 on, the rules (8)-(10) learn with 25/n of their gains
+  # (n the trial), never less than 10 %. At the floor 95 % of joint 2's error does not repeat
+  # (d2 and the friction reversals it jitters), and each period the rules write β̄ L z of it
+  # into the memories for good: with constant gains they wander and d̂0 climbs to its bound, so
+  # the error and the torque above 20 Hz drift up over hundreds of trials. A falling gain
+  # averages it out (stochastic approximation, as in stochastic ILC); the floor keeps the
+  # learning able to follow a change. Over CAN, trials 181-200 against 21-40: joint 2's HF
+  # torque 0.99 (constant gains 1.03), its error 0.94 (1.00), lower than constant gains' on
+  # all 8 seeds of d2 (README, "Falling learning gains"). Off when λ > 0 (α < 1 bounds the
+  # memories already). 0: the paper's constant gains.
+  learning_decay_after: 25
+  learning_decay_floor: 0.1
   S: [20, 20, 200, 20, 20, 200, 20, 200, 20, 200]   # eq. (10): θ̂ learns with β̄ S⁻¹ Y_eᵀ z
   bounds:                    # the projection (·)⁺
     feedforward: [400.0, 200.0]   # |τ_o| ≤, N·m

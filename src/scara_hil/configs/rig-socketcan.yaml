@@ -37,6 +37,8 @@ controller:
   lambda: 0.0
   boundary_layer: auto         # the smallest ε this rig's delay allows (see configs/paper.yaml)
   learning_filter_hz: 60       # Q-filter of the learned torque between trials (see configs/paper.yaml)
+  learning_decay_after: 25     # then the learning gains fall as 25/n, to 10 % (see configs/paper.yaml)
+  learning_decay_floor: 0.1
   S: [20, 20, 200, 20, 20, 200, 20, 200, 20, 200]
   bounds: {feedforward: [400.0, 200.0], d0: 1.0, theta: [0.25, 4.0]}
 

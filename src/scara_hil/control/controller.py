@@ -44,8 +44,18 @@ def gains_for(experiment: ControlProblem, input_delay: int = 0) -> Gains:
         sigma0=spec.sigma0, theta_norm=float(np.linalg.norm(np.maximum(abs(lower), abs(upper)))),
         epsilon=float(epsilon), tau_o_bound=np.array(spec.feedforward_bound, dtype=float),
         d0_bound=spec.d0_bound, theta_lower=lower, theta_upper=upper,
+        decay_after=learning_decay(spec)[0], decay_floor=learning_decay(spec)[1],
         q_filter=q_filter(experiment.samples_per_trial, experiment.sample_period, spec.learning_filter_hz),
     )
+
+
+def learning_decay(spec) -> tuple[int, float]:
+    """(after, floor) of the falling learning gains as the step runs them: only with α = 1.
+    With λ > 0 the forgetting factor already bounds the memories, and a falling gain would
+    let them forget what they learned (their fixed point is the gain over 1 − α)."""
+    if spec.kind == "pd" or spec.lam > 0 or spec.learning_decay_after <= 0:
+        return 0, 1.0
+    return spec.learning_decay_after, spec.learning_decay_floor
 
 
 def q_filter(m: int, sample_period: float, cutoff_hz: float) -> np.ndarray:

@@ -33,6 +33,8 @@ Gains = namedtuple("Gains", [
     "d0_bound",        # 0 ≤ d̂0⁺ ≤ bound
     "theta_lower",     # (10,) θ̂⁺ box
     "theta_upper",     # (10,)
+    "decay_after",     # trials at the full learning gains; after that they fall as after/n (0: never)
+    "decay_floor",     # ... down to this share of them
     "q_filter",        # (M, M) zero-phase low-pass of the τ_o memory between trials (circulant), or (0, 0)
 ])
 
@@ -57,23 +59,36 @@ def _clip(x, lower, upper):
 
 
 @njit(cache=True)
-def _learn_into(g, j, z, ye, tau_o, d0_hat, theta_hat):
-    """Slot j ← one step of eqs. (8), (9) and, when adaptive, (10); memories keep projected values."""
+def _learn_into(g, j, z, ye, tau_o, d0_hat, theta_hat, share):
+    """Slot j ← one step of eqs. (8), (9) and, when adaptive, (10), each increment times share
+    (learning_share); memories keep projected values."""
     for i in range(2):
-        step = g.beta_bar_L[i, 0] * z[0] + g.beta_bar_L[i, 1] * z[1]
+        step = share * (g.beta_bar_L[i, 0] * z[0] + g.beta_bar_L[i, 1] * z[1])
         tau_o[j, i] = _clip(g.alpha * tau_o[j, i] + step, -g.tau_o_bound[i], g.tau_o_bound[i])
     norm_z = np.sqrt(z[0] * z[0] + z[1] * z[1])
-    d0_hat[j] = _clip(g.alpha * d0_hat[j] + g.beta_bar * norm_z, 0.0, g.d0_bound)
+    d0_hat[j] = _clip(g.alpha * d0_hat[j] + share * g.beta_bar * norm_z, 0.0, g.d0_bound)
     if g.mode == ADAPTIVE:
         n = theta_hat.shape[1]
         gradient = np.empty(n)                       # Y_eᵀ z
         for c in range(n):
-            gradient[c] = ye[0, c] * z[0] + ye[1, c] * z[1]
+            gradient[c] = share * (ye[0, c] * z[0] + ye[1, c] * z[1])
         for r in range(n):
             step = 0.0
             for c in range(n):
                 step += g.beta_bar_S_inv[r, c] * gradient[c]
             theta_hat[j, r] = _clip(g.alpha * theta_hat[j, r] + step, g.theta_lower[r], g.theta_upper[r])
+
+
+@njit(cache=True)
+def learning_share(g, trial):
+    """The share of the learning gains a trial (1, 2, ...) learns with: 1, then after/trial
+    past decay_after, down to decay_floor. A constant gain writes a share of every trial's
+    non-repeating error into the memories for good; a falling one averages it out
+    (stochastic approximation, as in Saab's stochastic ILC), and the floor keeps the
+    learning able to follow a change of the arm."""
+    if g.decay_after <= 0 or trial <= g.decay_after:
+        return 1.0
+    return max(g.decay_floor, g.decay_after / trial)
 
 
 @njit(cache=True)
@@ -115,19 +130,20 @@ def controller_step(g, k, q, qd, q_des, qd_des, qdd_des, tau_o, d0_hat, theta_ha
     j = k % m
     if j == 0 and k > 0 and g.q_filter.shape[0] == m:
         _filter_memory(g.q_filter, tau_o)     # between trials: the learned torque keeps no vibration
+    share = learning_share(g, k // m + 1)
     nb = ye_buffer.shape[0]          # lead + 1 regressors kept
     ye = ye_buffer[k % nb]
     error_regressor_into(ye, q, qd, q_des, qd_des, qdd_des, g.a)
     if g.lead > 0:
         if k >= g.lead:
-            _learn_into(g, (k - g.lead) % m, z, ye_buffer[(k - g.lead) % nb], tau_o, d0_hat, theta_hat)
+            _learn_into(g, (k - g.lead) % m, z, ye_buffer[(k - g.lead) % nb], tau_o, d0_hat, theta_hat, share)
     elif g.current_error:
-        _learn_into(g, j, z, ye, tau_o, d0_hat, theta_hat)
+        _learn_into(g, j, z, ye, tau_o, d0_hat, theta_hat, share)
     # The values applied now: slot j, plus this sample's z in the current-error form (lead 1).
     tau_o_now, d0_now, theta_now = tau_o[j], d0_hat[j], theta_hat[j]
     if g.current_error and g.lead > 0:
         tau_o_now, d0_now, theta_now = tau_o[j:j + 1].copy(), d0_hat[j:j + 1].copy(), theta_hat[j:j + 1].copy()
-        _learn_into(g, 0, z, ye, tau_o_now, d0_now, theta_now)
+        _learn_into(g, 0, z, ye, tau_o_now, d0_now, theta_now, share)
         tau_o_now, d0_now, theta_now = tau_o_now[0], d0_now[0], theta_now[0]
     s = vector_sign(z, g.epsilon)
     # γ ramps in after the first period: (1 − e^{−λ(t−δ)}), taken as 0 for t < δ.
@@ -145,5 +161,5 @@ def controller_step(g, k, q, qd, q_des, qd_des, qdd_des, tau_o, d0_hat, theta_ha
         out[TAU_O, i] = tau_o_now[i]
         out[TAU_TOTAL, i] = out[TAU_FB, i] + ce + tau_o_now[i]
     if g.lead == 0 and not g.current_error:
-        _learn_into(g, j, z, ye, tau_o, d0_hat, theta_hat)
+        _learn_into(g, j, z, ye, tau_o, d0_hat, theta_hat, share)
     return z

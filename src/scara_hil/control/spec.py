@@ -35,6 +35,8 @@ class ControllerSpec:
     learning_lead: int | None    # slot j learns from z(j + lead); None: 1 + the rig's command delay
     boundary_layer: float | None  # ε of sat(z/ε); 0 = the paper's sgn; None = auto (control/sampled_loop.py)
     learning_filter_hz: float    # Q-filter: τ_o memory low-passed between trials above this; 0 = none
+    learning_decay_after: int    # trials at the paper's learning gains, then after/n of them (0: always)
+    learning_decay_floor: float  # ... never below this share
     feedforward_bound: np.ndarray  # (2,) |τ_o| ≤ bound
     d0_bound: float              # 0 ≤ d̂0 ≤ d0_bound
     theta_range: tuple[float, float]  # θ̂ within these multiples of the nominal θ
