@@ -4,6 +4,7 @@ and the same table from a real local Ray cluster as from the local cores."""
 import csv
 import json
 import os
+import pickle
 import secrets
 import signal
 import socket
@@ -15,10 +16,12 @@ from pathlib import Path
 import pytest
 
 from scara_hil.cli import main
-from scara_hil.config import load_experiment
+from scara_hil.config import ConfigError, load_experiment
+from scara_hil.config.reader import read_configuration
 from scara_hil.sim import simulate
 from scara_hil.sim.engine import RMS_E
-from scara_hil.study import grid
+from scara_hil.study import executors, grid
+from tests.conftest import PAPER, ROOT
 
 
 def test_grid_values_lists_ranges_factors_and_refusals():
@@ -47,6 +50,11 @@ def study_config(write_config):
 
 def sweep(config, out, *extra):
     return main(["sweep", str(config), "--out", str(out), "--no-progress", *extra])
+
+
+def without_seconds(table: list[dict]) -> list[dict]:
+    """A table's rows but for the one figure that depends on the machine."""
+    return [{k: v for k, v in row.items() if k != "seconds"} for row in table]
 
 
 def rows(out) -> list[dict]:
@@ -143,6 +151,23 @@ def test_a_line_cut_by_a_kill_is_dropped_and_its_point_done_again(study_config, 
         [json.loads(line)["point"] for line in lines]
 
 
+def test_a_task_builds_its_points_from_the_configuration_as_read_not_from_its_files(tmp_path):
+    """What a Ray node gets: the configuration read on the driver, files it extends included,
+    so a node without them (no shared file system) computes the same rows."""
+    base = tmp_path / "base.yaml"
+    base.write_text(PAPER.read_text().replace("../drivers/", str(ROOT / "drivers") + "/"))
+    study = tmp_path / "study.yaml"
+    study.write_text("extends: base.yaml\ntrials: 3\ncontroller: {beta: 0.3}\n")
+    chunk = [("p1", {"disturbance.seed": 2}), ("p2", {"nominal.scale": 0.9})]
+    from_files = executors.run_points(read_configuration(study), chunk, None)
+    read = pickle.loads(pickle.dumps(read_configuration(study)))       # as it travels to a node
+    base.unlink(), study.unlink()
+    assert without_seconds(executors.run_points(read, chunk, None)) == without_seconds(from_files)
+    assert all(row["status"] == "ok" for row in from_files), from_files
+    with pytest.raises(ConfigError, match="study.yaml: cannot read"):
+        load_experiment(study)
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -169,5 +194,4 @@ def test_the_same_study_on_a_local_ray_cluster_gives_the_same_table(study_config
     finally:
         subprocess.run([str(ray), "stop", "--force"], capture_output=True, timeout=120, env=env)
     assert sweep(study_config, tmp_path / "local", *grid_args, "--workers", "2") == 0
-    figures = lambda table: [{k: v for k, v in r.items() if k != "seconds"} for r in table]   # noqa: E731
-    assert figures(rows(tmp_path / "ray")) == figures(rows(tmp_path / "local"))
+    assert without_seconds(rows(tmp_path / "ray")) == without_seconds(rows(tmp_path / "local"))

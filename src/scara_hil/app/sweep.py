@@ -13,7 +13,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from ..config import config_files, load_experiment
-from ..config.reader import load_yaml
+from ..config.reader import load_yaml, read_configuration
 from ..study import executors, grid, report
 from ..study.store import Results
 
@@ -72,7 +72,8 @@ def sweep(config: Path, points: list[dict], out: Path, *, rig: str | None = None
             workers = stack.enter_context(executors.ray_cluster(ray))
         workers = workers or _cpu_count()
         work = executors.chunks(todo, chunk or _chunk_size(len(todo), workers))
-        run = executors.on_ray(str(config), work, rig) if ray else executors.local(str(config), work, rig, workers)
+        read = read_configuration(config)
+        run = executors.on_ray(read, work, rig) if ray else executors.local(read, work, rig, workers)
         bar = tqdm(total=len(todo), desc=f"sweep ({where}, {workers} workers)", unit="point",
                    disable=not progress, smoothing=0.1)
         started = time.perf_counter()

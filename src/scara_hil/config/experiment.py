@@ -16,7 +16,7 @@ from ..model.parameters import Arm
 from ..model.trajectory import Trajectory
 from .approach import ApproachSpec, read_approach
 from .plant import BusSpec, Disturbance, Plant, SafetySpec, read_arm, read_plant
-from .reader import ConfigError, Section, load_yaml
+from .reader import ConfigError, ReadConfiguration, Section, load_yaml
 
 CONTROLLERS = ("pd", "learning", "adaptive")
 ALPHA_MIN = 0.95   # paper, remark 4: in practice 0.95 ≤ α = e^{−λδ} ≤ 1
@@ -92,7 +92,7 @@ class Experiment:
         return experiment
 
 
-def load_experiment(path: str | Path, overrides: dict | None = None, *, figure_runs: bool = True) -> Experiment:
+def load_experiment(path: str | Path | ReadConfiguration, overrides: dict | None = None, *, figure_runs: bool = True) -> Experiment:
     """A configuration file as a validated Experiment (ConfigError names the file and the key);
     overrides: dotted keys set on top of the file ({"controller.L": [40, 20]}), as a sweep does;
     figure_runs=False: `runs:` (the experiment report's list) is left unread, as only the

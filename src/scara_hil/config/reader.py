@@ -6,9 +6,11 @@ key path, so a user sees `configs/paper.yaml: controller.L: not positive definit
 """
 from __future__ import annotations
 
+import copy
 import difflib
 import math
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import yaml
@@ -26,12 +28,35 @@ class ConfigError(ValueError):
         super().__init__(f"{source}: {key}: {message}" if key else f"{source}: {message}")
 
 
-def load_yaml(path: str | Path, _depth: int = 0, overrides: dict | None = None) -> "Section":
-    """A configuration file, or a bundled one by name ("paper"); `extends: OTHER.yaml` takes
-    OTHER (relative to this file) as the base and overrides it key by key. `overrides`
-    ({"controller.beta": 0.1, ...}) set dotted keys last, as if the file said so."""
-    path = Path(path)
-    if not path.exists() and _depth == 0:
+class ReadConfiguration(NamedTuple):
+    """A configuration as read (read_configuration): its name for errors and its mapping, the
+    files it extends merged in. It pickles, so a task on another machine builds the experiment
+    from it without the files."""
+    source: str
+    data: dict
+
+
+def read_configuration(path: str | Path) -> ReadConfiguration:
+    section = load_yaml(path)
+    return ReadConfiguration(section.source, section._data)
+
+
+def load_yaml(path: str | Path | ReadConfiguration, overrides: dict | None = None) -> "Section":
+    """A configuration file, or a bundled one by name ("paper"), or one already read;
+    `extends: OTHER.yaml` takes OTHER (relative to this file) as the base and overrides it key
+    by key. `overrides` ({"controller.beta": 0.1, ...}) set dotted keys last, as if the file
+    said so."""
+    if isinstance(path, ReadConfiguration):
+        source, data = path.source, copy.deepcopy(path.data)
+    else:
+        source, data = _read_file(Path(path), 0)
+    for dotted, value in (overrides or {}).items():
+        data = _merged(data, _nested(dotted, value))
+    return Section(data, source, "")
+
+
+def _read_file(path: Path, depth: int) -> tuple[str, dict]:
+    if not path.exists() and depth == 0:
         from .bundled import bundled_config, bundled_names
         path = bundled_config(str(path)) or path
         if not path.exists():
@@ -51,13 +76,11 @@ def load_yaml(path: str | Path, _depth: int = 0, overrides: dict | None = None) 
         base = data.pop("extends")
         if not isinstance(base, str):
             raise ConfigError(str(path), "extends", "must name a configuration file")
-        if _depth > 8:
+        if depth > 8:
             raise ConfigError(str(path), "extends", "more than 8 levels (a cycle?)")
         base_path = path.parent / base
-        data = _merged(_anchored(load_yaml(base_path, _depth + 1)._data, base_path.parent), data)
-    for dotted, value in (overrides or {}).items():
-        data = _merged(data, _nested(dotted, value))
-    return Section(data, str(path), "")
+        data = _merged(_anchored(_read_file(base_path, depth + 1)[1], base_path.parent), data)
+    return str(path), data
 
 
 def _nested(dotted: str, value) -> dict:

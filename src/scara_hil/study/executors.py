@@ -1,10 +1,9 @@
 """Where a study's chunks of points run: on this machine's cores (a process pool), or as Ray
 tasks on an existing Ray cluster. Both yield each chunk's rows as it finishes, in any order.
 
-A task carries the configuration's path and each point's overrides, not a built Experiment
-(its trajectory holds closures, which do not pickle): on a cluster, the configuration and the
-files it names must be at the same path on every node (a shared file system or the same
-checkout), as they are on a local cluster.
+A task carries the configuration as read here (its mapping, the files it extends merged in)
+and each point's overrides, not a built Experiment (its trajectory holds closures, which do
+not pickle): a node needs scara-hil installed, not the configuration's files.
 """
 from __future__ import annotations
 
@@ -15,12 +14,13 @@ from collections.abc import Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
 from ..config import ConfigError, load_experiment
+from ..config.reader import ReadConfiguration
 from .evaluate import run_chunk
 
 Chunk = list[tuple[str, dict]]          # (point id, overrides)
 
 
-def run_points(config: str, chunk: Chunk, rig: str | None) -> list[dict]:
+def run_points(config: ReadConfiguration, chunk: Chunk, rig: str | None) -> list[dict]:
     """One task: build each point's experiment (a bad value fails that point) and run them."""
     built = []
     for point, overrides in chunk:
@@ -35,7 +35,7 @@ def chunks(points: Chunk, size: int) -> list[Chunk]:
     return [points[i:i + size] for i in range(0, len(points), size)]
 
 
-def local(config: str, work: list[Chunk], rig: str | None, workers: int | None = None) -> Iterator[list[dict]]:
+def local(config: ReadConfiguration, work: list[Chunk], rig: str | None, workers: int | None = None) -> Iterator[list[dict]]:
     """On this machine's cores: one process per core, forked after the compiled kernels were
     loaded here, so that no worker compiles or loads them again."""
     workers = workers or os.cpu_count() or 1
@@ -62,11 +62,12 @@ def ray_cluster(address: str) -> Iterator[int]:
         ray.shutdown()
 
 
-def on_ray(config: str, work: list[Chunk], rig: str | None) -> Iterator[list[dict]]:
+def on_ray(config: ReadConfiguration, work: list[Chunk], rig: str | None) -> Iterator[list[dict]]:
     """As Ray tasks on the cluster connected to (inside ray_cluster)."""
     import ray
     task = ray.remote(num_cpus=1, max_retries=2)(run_points)
-    pending = [task.remote(config, chunk, rig) for chunk in work]
+    shared = ray.put(config)            # sent to the cluster once, not with every task
+    pending = [task.remote(shared, chunk, rig) for chunk in work]
     while pending:
         done, pending = ray.wait(pending, num_returns=1)
         yield ray.get(done[0])
