@@ -55,6 +55,11 @@ def test_the_nominal_block_gives_back_the_identified_parameters(run, tmp_path, c
     nominal = load_experiment(variant).nominal.theta()
     result = identify(folder)
     assert result.combination @ nominal == pytest.approx(result.estimate, rel=1e-4)
+    # the fit's figure, drawn from the series the residual was computed on
+    assert out.with_suffix(".png").stat().st_size > 10_000 and "identified.png (the fit)" in printed
+    left = result.torque - result.predicted
+    np.testing.assert_allclose(np.sqrt(np.mean(left ** 2, axis=0)), result.residual_rms, rtol=1e-12)
+    assert len(result.t) == result.samples and np.all(np.diff(result.t) > 0)
 
 
 def test_a_folder_without_logs_is_refused_in_one_line(tmp_path, capsys):

@@ -43,6 +43,9 @@ class Identification:
     residual_rms: np.ndarray    # (2,) N·m
     cutoff_hz: float
     input_delay: int
+    t: np.ndarray               # (samples,) s: the cycles the fit used
+    torque: np.ndarray          # (samples, 2) N·m: the applied torque, filtered
+    predicted: np.ndarray       # (samples, 2) N·m: Y θ̂ at the estimate, filtered alike
 
     @property
     def names(self) -> list[str]:
@@ -102,7 +105,8 @@ def identify(run: Path, *, cutoff_hz: float = 20.0, input_delay: int | None = No
     covariance = residual @ residual / dof * np.linalg.inv(Wb.T @ Wb)
     scaled = Wb / np.linalg.norm(Wb, axis=0)
     return Identification(combination, independent, estimate, np.sqrt(np.diag(covariance)), float(np.linalg.cond(scaled)),
-                          len(rows), np.sqrt(np.mean(residual.reshape(-1, 2) ** 2, axis=0)), cutoff_hz, delay)
+                          len(rows), np.sqrt(np.mean(residual.reshape(-1, 2) ** 2, axis=0)), cutoff_hz, delay,
+                          t=rows * period, torque=y.reshape(-1, 2), predicted=(Wb @ estimate).reshape(-1, 2))
 
 
 def _base_parameters(W: np.ndarray, tol: float = 1e-8) -> tuple[np.ndarray, np.ndarray]:

@@ -132,6 +132,38 @@ def plot_spectrum(path: Path | None, sample_period: float, torque, tau_o, cutoff
     return _saved(fig, path)
 
 
+def plot_identification(path: Path | None, result, truth: np.ndarray | None, title: str) -> Figure:
+    """`identify`'s fit: per joint the applied torque against Y θ̂ and what is left, and each
+    base parameter's error against `truth` (the configuration's arm) with ±2 standard errors."""
+    fig = Figure(figsize=(11, 7))
+    grid = fig.add_gridspec(2, 2, height_ratios=(1.4, 1))
+    for j in range(2):
+        ax = fig.add_subplot(grid[0, j])
+        ax.plot(result.t, result.torque[:, j], lw=1, label="applied τ (filtered)")
+        ax.plot(result.t, result.predicted[:, j], lw=1, ls="--", label="Y θ̂ at the estimate")
+        ax.plot(result.t, result.torque[:, j] - result.predicted[:, j], lw=0.8, color="C3", label="residual")
+        ax.set_title(f"joint {j + 1}: residual RMS {result.residual_rms[j]:.3g} N·m")
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("N·m")
+        ax.grid(alpha=0.3)
+    fig.legend(*ax.get_legend_handles_labels(), loc="upper center", ncols=3, bbox_to_anchor=(0.5, 0.955))
+    ax = fig.add_subplot(grid[1, :])
+    x = np.arange(len(result.estimate))
+    if truth is not None:
+        ax.bar(x, 100 * (result.estimate - truth) / np.abs(truth), yerr=200 * result.std_error / np.abs(truth),
+               capsize=3, color="C0")
+        ax.set_ylabel("error against the configuration\n(%, ±2 standard errors)")
+    else:
+        ax.bar(x, 100 * result.std_error / np.abs(result.estimate), color="C0")
+        ax.set_ylabel("standard error (%)")
+    ax.axhline(0, color="k", lw=0.8)
+    ax.set_xticks(x, result.names, rotation=12, fontsize=8)
+    ax.grid(alpha=0.3, axis="y")
+    fig.suptitle(title)
+    fig.tight_layout(rect=(0, 0, 1, 0.93))
+    return _saved(fig, path)
+
+
 def _saved(fig: Figure, path: Path | None) -> Figure:
     if path is not None:
         fig.savefig(path, dpi=110)

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from ..analysis import plots
 from ..analysis.identify import identify
 from ..config import ConfigError, load_plant
 from ..log import read_trial, trial_files
@@ -40,5 +41,8 @@ def report_identification(run: Path, config: Path | None, cutoff_hz: float, out:
               f"# lengths and centres of mass kept from {config.name}: the torque does not tell them apart;\n"
               f"# scale: null removes a scale the configuration (or the one it extends) has\n")
     out.write_text(header + yaml.safe_dump(block, sort_keys=False))
-    lines.append(f"-> {out} (a nominal: block for the configuration)")
+    figure = out.with_suffix(".png")
+    plots.plot_identification(figure, result, truth, f"identified from {run.name}: condition number "
+                                                     f"{result.condition:.1f}, {result.samples} cycles")
+    lines.append(f"-> {out} (a nominal: block for the configuration), {figure.name} (the fit)")
     return "\n".join(lines)
