@@ -57,6 +57,8 @@ def test_experiment_writes_every_run_the_figures_and_a_report(tmp_path):
         assert (out / png).stat().st_size > 10_000
     report = (out / "report.md").read_text()
     assert "× below PD" in report and "envelope" in report
+    rows = {line.split(" | ")[0].strip("| "): line for line in report.splitlines() if line.startswith("| ")}
+    assert "25/n after trial 25" in rows["learning"] and "constant" in rows["alpha-0.98"]   # off when λ > 0
 
 
 def test_rig_example_configuration_is_valid():

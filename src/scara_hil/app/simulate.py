@@ -102,6 +102,13 @@ def _paper_figures(experiment: Experiment, out: Path, summaries: dict, logs: dic
                             experiment.trajectory.period)
 
 
+def _gains(decay: dict | None) -> str:
+    if decay is None:
+        return "constant"
+    after = decay["after_trials"]
+    return f"{after}/n after trial {after}, ≥ {decay['floor']:.0%}"
+
+
 def report_text(experiment: Experiment, summaries: dict[str, dict]) -> str:
     period = experiment.trajectory.period
     lines = [f"# Paper experiment: {experiment.source}", "",
@@ -109,13 +116,13 @@ def report_text(experiment: Experiment, summaries: dict[str, dict]) -> str:
              f"{experiment.trajectory.description}.", "",
              f"simulate models the {experiment.rig_model} rig; HF τ = RMS of the commanded torque above "
              f"{experiment.hf_cutoff_hz:g} Hz (τ_o: the learned feedforward's part).", "",
-             "| run | controller | λ | α | ε | RMS e trial 1 (rad) | RMS e last (rad) | max abs z last | "
-             "peak τ last (N·m) | HF τ last (N·m) | HF τ_o last (N·m) | wall time (s) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| run | controller | λ | α | ε | learning gains | RMS e trial 1 (rad) | RMS e last (rad) | "
+             "max abs z last | peak τ last (N·m) | HF τ last (N·m) | HF τ_o last (N·m) | wall time (s) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, s in summaries.items():
         first, last = s["trials"][0], s["trials"][-1]
         lines.append(f"| {name} | {s['controller']} | {s['lambda']:.4f} | {s['alpha']:.3f} | "
-                     f"{s['boundary_layer']:.3g} | "
+                     f"{s['boundary_layer']:.3g} | {_gains(s.get('learning_decay'))} | "
                      f"{_pair(first['rms_error_rad'])} | {_pair(last['rms_error_rad'])} | "
                      f"{_pair(last['max_abs_z'])} | {_pair(last['peak_torque_nm'], '.1f')} | "
                      f"{_pair(last['torque_hf_rms_nm'])} | {_pair(last['tau_o_hf_rms_nm'])} | "
