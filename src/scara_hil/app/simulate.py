@@ -102,7 +102,7 @@ def _paper_figures(experiment: Experiment, out: Path, summaries: dict, logs: dic
                             experiment.trajectory.period)
 
 
-def _gains(decay: dict | None) -> str:
+def _gains_text(decay: dict | None) -> str:
     if decay is None:
         return "constant"
     after = decay["after_trials"]
@@ -122,7 +122,7 @@ def report_text(experiment: Experiment, summaries: dict[str, dict]) -> str:
     for name, s in summaries.items():
         first, last = s["trials"][0], s["trials"][-1]
         lines.append(f"| {name} | {s['controller']} | {s['lambda']:.4f} | {s['alpha']:.3f} | "
-                     f"{s['boundary_layer']:.3g} | {_gains(s.get('learning_decay'))} | "
+                     f"{s['boundary_layer']:.3g} | {_gains_text(s.get('learning_decay'))} | "
                      f"{_pair(first['rms_error_rad'])} | {_pair(last['rms_error_rad'])} | "
                      f"{_pair(last['max_abs_z'])} | {_pair(last['peak_torque_nm'], '.1f')} | "
                      f"{_pair(last['torque_hf_rms_nm'])} | {_pair(last['tau_o_hf_rms_nm'])} | "

@@ -37,6 +37,7 @@ def gains_for(experiment: ControlProblem, input_delay: int = 0) -> Gains:
     beta_bar = alpha * spec.beta
     theta_nominal = experiment.nominal.theta()
     lower, upper = (m * theta_nominal for m in spec.theta_range)
+    decay_after, decay_floor = learning_decay(spec)
     return Gains(
         mode=MODES[spec.kind], current_error=spec.current_error, lead=lead, a=spec.a,
         Gamma=np.ascontiguousarray(spec.Gamma), alpha=alpha, lam=spec.lam, period=period,
@@ -44,7 +45,7 @@ def gains_for(experiment: ControlProblem, input_delay: int = 0) -> Gains:
         sigma0=spec.sigma0, theta_norm=float(np.linalg.norm(np.maximum(abs(lower), abs(upper)))),
         epsilon=float(epsilon), tau_o_bound=np.array(spec.feedforward_bound, dtype=float),
         d0_bound=spec.d0_bound, theta_lower=lower, theta_upper=upper,
-        decay_after=learning_decay(spec)[0], decay_floor=learning_decay(spec)[1],
+        decay_after=decay_after, decay_floor=decay_floor,
         q_filter=q_filter(experiment.samples_per_trial, experiment.sample_period, spec.learning_filter_hz),
     )
 
