@@ -31,6 +31,9 @@ from .drive import JointDrive
 from .faults import FaultSpec, Injector
 
 log = logging.getLogger("firmware_sim")
+# How long stop() may wait for each thread: it returns when they end (within a tick); the bound
+# only guards a hang. With 1 s a starved thread could outlive stop() and use a shut bus.
+THREAD_STOP_TIMEOUT_S = 30.0
 MAX_CATCH_UP = 40          # periods a realtime plant integrates at once; further behind, it resynchronises
 
 
@@ -94,10 +97,10 @@ class ArmEmulator:
         self.injector.cancel()
         for thread in (self._thread, getattr(self, "_watchdog", None)):
             if thread:
-                thread.join(1.0)
+                thread.join(THREAD_STOP_TIMEOUT_S)
         for drive in self.drives:
             drive.shutdown()
-        self.network.notifier.stop(1.0)
+        self.network.notifier.stop(THREAD_STOP_TIMEOUT_S)
 
     def __enter__(self):
         return self.start()

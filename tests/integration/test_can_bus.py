@@ -1,4 +1,5 @@
 """The host and the emulated drives over python-can's virtual bus: start-up, cycles, bad input."""
+import threading
 import time
 import uuid
 from dataclasses import replace
@@ -328,3 +329,33 @@ def test_the_realtime_plant_keeps_each_sync_in_its_own_period(paper):
     finally:
         emulator.network.notifier.stop()
         bus.shutdown()
+
+
+def test_stopping_the_emulator_waits_for_a_starved_reader_before_the_bus_is_shut(paper):
+    """On a loaded machine the notifier's thread can be held up past any short bound: stop()
+    must still return only after it ended, or the caller shuts a bus a thread is in (the
+    intermittent thread exception seen under load). Provoked: a listener blocks the reader
+    for longer than the old 1 s bound."""
+    channel = f"test-{uuid.uuid4().hex[:8]}"
+    bus, other = (can.Bus(interface="virtual", channel=channel) for _ in range(2))
+    emulator = ArmEmulator(paper, bus).start()
+    entered, release, finished = threading.Event(), threading.Event(), threading.Event()
+
+    class Starved(can.Listener):
+        def on_message_received(self, msg):
+            if msg.arbitration_id == 0x7AB:
+                entered.set()
+                release.wait()
+                finished.set()
+
+    emulator.network.notifier.add_listener(Starved())
+    try:
+        other.send(can.Message(arbitration_id=0x7AB, is_extended_id=False))
+        assert entered.wait(10)
+        threading.Timer(1.5, release.set).start()
+        emulator.stop()
+        assert finished.is_set()                  # the reader ended before stop() returned
+    finally:
+        release.set()
+        bus.shutdown()
+        other.shutdown()

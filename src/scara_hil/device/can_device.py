@@ -32,7 +32,11 @@ INT16 = 32767
 # python-can's udp_multicast hands each process its own frames back, marked as received. CANopen
 # gives every COB-ID one producer, so a frame with an ID the host produces is the host's echo.
 UNMARKED_ECHOES = ("udp_multicast",)
-NOTIFIER_POLL_S = 0.01     # how long stopping the notifier may take (it re-checks this often)
+NOTIFIER_POLL_S = 0.01     # how often the notifier re-checks whether it should stop
+# How long stopping may wait for the notifier's thread. The wait ends when the thread does
+# (within a poll); the bound only guards a hang. A short bound was a race: on a loaded machine
+# the thread could outlive it and then read the bus its owner had shut (a thread exception).
+THREAD_STOP_TIMEOUT_S = 30.0
 
 
 class _UnknownFrames(can.Listener):
@@ -115,7 +119,7 @@ class CanDevice(Device):
         if on and notifier is None:
             self.network.notifier = can.Notifier(self.bus, [self._dispatch], NOTIFIER_POLL_S)
         elif not on and notifier is not None:
-            notifier.stop(1.0)
+            notifier.stop(THREAD_STOP_TIMEOUT_S)
             self.network.notifier = None
 
     @property
