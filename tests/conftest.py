@@ -1,5 +1,6 @@
 """Shared fixtures: the paper's configuration and helpers to write variants of it."""
 import os
+import re
 from pathlib import Path
 
 import pytest
@@ -73,3 +74,23 @@ def wait_gone(pids, timeout: float) -> bool:
             return True
         time.sleep(0.01)
     return False
+
+
+WRITER_REPORT = re.compile(r"log writer: the host is gone; (\d+) cycles in (\d+) trial files finished")
+
+
+def logs_after_host_kill(folder: Path, host_stderr: str, cycles_run: int, samples_per_trial: int) -> int:
+    """A SIGKILLed host's logs once its writer is gone: every file finished, holding exactly the
+    cycles the writer says it finished. What the host had not handed over yet (its records go
+    out in each cycle's slack, so how many depends on the scheduler) is lost with it: less than
+    a trial. Returns the cycles logged."""
+    from scara_hil.analysis.replay import replay
+    told = WRITER_REPORT.search(host_stderr)
+    assert told, f"the writer did not report the files it finished: {host_stderr[-2000:]}"
+    summary = replay(folder).summary
+    files = summary["trials"] + summary["partial_trials"]
+    logged = sum(t["cycles"] for t in files)
+    assert not list(folder.glob("*.part"))
+    assert (logged, len(files)) == (int(told[1]), int(told[2]))
+    assert cycles_run - samples_per_trial < logged <= cycles_run
+    return logged

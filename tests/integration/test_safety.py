@@ -1,7 +1,6 @@
 """Safety by provoking the fault: what reaches the wire and the plant when things go wrong."""
 import os
 import random
-import re
 import signal
 import subprocess
 import sys
@@ -15,13 +14,12 @@ import pytest
 import yaml
 
 from firmware_sim import ArmEmulator
-from scara_hil.analysis.replay import replay
 from scara_hil.config import FaultSpec, load_experiment
 from scara_hil.control import Controller
 from scara_hil.device.can_device import CanDevice
 from scara_hil.drive.cia402 import State
 from scara_hil.loop.run import run_trials
-from tests.conftest import PAPER, ROOT, children_of, wait_gone
+from tests.conftest import PAPER, ROOT, children_of, logs_after_host_kill, wait_gone
 
 
 class Sniffer(can.Listener):
@@ -206,17 +204,10 @@ def test_host_killed_mid_trial_drives_reach_zero_torque_and_the_logs_are_finishe
         # cycle's slack, so how many depends on the scheduler) is lost with it.
         assert writer and wait_gone(writer, timeout=30)
         cycles_run = emu.syncs        # final: the drives' watchdogs tripped, no SYNC came since
-        told = re.search(r"log writer: the host is gone; (\d+) cycles in (\d+) trial files finished",
-                         host.stderr.read().decode())
-        assert told, "the writer did not report the files it finished"
-        replayed = replay(udp_config.parent / "run")
-        logged = sum(t["cycles"] for t in replayed.summary["trials"] + replayed.summary["partial_trials"])
+        logged = logs_after_host_kill(udp_config.parent / "run", host.stderr.read().decode(), cycles_run,
+                                      load_experiment(udp_config).samples_per_trial)
         print(f"the logs hold {logged} of the {cycles_run} cycles before the kill "
               f"(lost in the host {cycles_run - logged}), every file finished")
-        assert not list((udp_config.parent / "run").glob("*.part"))
-        files = replayed.summary["trials"] + replayed.summary["partial_trials"]
-        assert (logged, len(files)) == (int(told[1]), int(told[2]))
-        assert cycles_run - load_experiment(udp_config).samples_per_trial < logged <= cycles_run
     finally:
         host.kill()
         host.wait()

@@ -18,7 +18,7 @@ from firmware_sim import ArmEmulator
 from scara_hil.analysis.replay import replay
 from scara_hil.config import load_experiment, load_plant
 from scara_hil.log import read_trial, trial_files
-from tests.conftest import ROOT, children_of, wait_gone
+from tests.conftest import ROOT, children_of, logs_after_host_kill, wait_gone
 
 CONFIG = ROOT / "configs" / "ci-vcan.yaml"
 CHANNEL = os.environ.get("SCARA_HIL_VCAN", "vcan0")
@@ -166,9 +166,7 @@ def test_host_killed_the_drives_stop_on_their_own(tmp_path, capsys):
         assert elapsed < plant.safety.drive_sync_timeout + 0.5
         # the writer outlives the host: it finishes the files with every cycle it was sent
         assert writer and wait_gone(writer, timeout=60)
-        replayed = replay(tmp_path / "run")
-        logged = sum(t["cycles"] for t in replayed.summary["trials"] + replayed.summary["partial_trials"])
-        assert not list((tmp_path / "run").glob("*.part")) and emu.syncs - 3 <= logged <= emu.syncs
+        logs_after_host_kill(tmp_path / "run", run.stderr.read(), emu.syncs, load_experiment(CONFIG).samples_per_trial)
     finally:
         stop(run, signal.SIGKILL)
         emu.stop()
