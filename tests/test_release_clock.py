@@ -43,3 +43,19 @@ def test_an_overrun_is_caught_up_so_the_index_keeps_the_wall_clocks_time(paper):
     assert np.median(lags[STALLS[0] + 20:STALLS[1]]) < 0.5
     assert np.median(lags[STALLS[1] + 20:]) < 0.5
     assert result.trials[0].timing["overruns"] >= len(STALLS)
+
+
+def test_an_unpaced_run_times_each_cycle_from_when_it_was_ready(paper):
+    """Unpaced, the loop runs ahead of the rig's time: measured against the grid k·T its
+    wake-ups came ever earlier (−97 s by trial 200 of a 200-trial run) and its slack grew
+    without bound. Each release is the cycle's own start instead: no latency to speak of, and
+    slack is what the period would leave after the cycle's work."""
+    exp = replace(paper, trials=3)
+    result = run_trials(exp, DirectDevice(exp), 3, pace=False)
+    assert result.fault is None
+    for trial in result.trials:
+        timing = trial.timing
+        assert 0 <= timing["latency_us"]["min"] and timing["latency_us"]["max"] < 1e6 * exp.sample_period
+        work = np.array([timing["work_us"]["p50"], timing["work_us"]["max"]])
+        slack = np.array([timing["slack_us"]["p50"], timing["slack_us"]["min"]])
+        assert np.all(slack <= 1e6 * exp.sample_period) and np.all(slack + work <= 1e6 * exp.sample_period + 1)

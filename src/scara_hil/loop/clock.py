@@ -11,11 +11,13 @@ import time
 
 
 class ReleaseClock:
-    """sleeps: wait for each release (False: the rig paces the loop, a bus-sent SYNC, or nothing
-    does, and the grid only measures)."""
+    """sleeps: wait for each release (False: the rig paces the loop, a bus-sent SYNC, and the
+    grid only measures). on_grid=False: nothing paces the loop (an unpaced run, faster than
+    the rig's time), so each cycle's release is when it is ready, and its figures say whether
+    its work would fit a period; the grid's would run ever further ahead of the wall clock."""
 
-    def __init__(self, period: float, *, sleeps: bool):
-        self.period, self.sleeps = period, sleeps
+    def __init__(self, period: float, *, sleeps: bool, on_grid: bool = True):
+        self.period, self.sleeps, self.on_grid = period, sleeps and on_grid, on_grid
         self.origin = 0.0
         self.slot = 0
 
@@ -26,6 +28,8 @@ class ReleaseClock:
     def wait(self) -> float:
         """Sleep until this cycle's release (if the clock sleeps and it is still ahead); returns
         the release time."""
+        if not self.on_grid:
+            return time.perf_counter()
         release = self.origin + self.slot * self.period
         if self.sleeps:
             delay = release - time.perf_counter()
