@@ -33,6 +33,16 @@ def start_emulator(*extra):
     return proc
 
 
+def written(folder: Path, pattern: str) -> bool:
+    """Whether the host has written a file like `pattern` in its run folder yet. Starting, it
+    makes the folder to probe it and removes it again until the run writes: Path.glob raises
+    (Python 3.11) when the folder goes between its check and its scan."""
+    try:
+        return any(folder.glob(pattern))
+    except FileNotFoundError:
+        return False
+
+
 def host(out, *extra, **popen):
     return subprocess.Popen([sys.executable, "-m", "scara_hil.cli", "run", str(CONFIG), "--no-progress",
                              "--no-pacing", "--out", str(out), *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
@@ -178,7 +188,7 @@ def test_emulator_killed_the_host_stops_safely_with_its_logs_readable(tmp_path):
     run = host(tmp_path / "run", "--trials", "50")
     try:
         deadline = time.monotonic() + 300
-        while not list((tmp_path / "run").glob("trial_0002.mcap*")) and time.monotonic() < deadline:
+        while not written(tmp_path / "run", "trial_0002.mcap*") and time.monotonic() < deadline:
             assert run.poll() is None, run.stderr.read()
             time.sleep(0.05)
         emulator.kill()
@@ -248,7 +258,7 @@ def test_a_bus_off_error_frame_on_the_kernel_bus_stops_the_run_safely(tmp_path):
     run = host(tmp_path / "run", "--trials", "50")
     try:
         deadline = time.monotonic() + 300
-        while not list((tmp_path / "run").glob("trial_0001.mcap*")) and time.monotonic() < deadline:
+        while not written(tmp_path / "run", "trial_0001.mcap*") and time.monotonic() < deadline:
             assert run.poll() is None, run.stderr.read()
             time.sleep(0.05)
         with can.Bus(interface="socketcan", channel=CHANNEL) as other:
