@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from scara_hil.analysis.claims import long_run_growth
 from scara_hil.config import load_experiment
 from scara_hil.sim import simulate
-from scara_hil.sim.engine import HF_TAU, RMS_E
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "paper.yaml"
 COLUMNS = ("error j1", "error j2", "HF j1", "HF j2")
@@ -26,10 +26,8 @@ COLUMNS = ("error j1", "error j2", "HF j1", "HF j2")
 
 def late_and_ratio(exp, trials, rig):
     """(last 20 trials' mean, its ratio to trials 21-40's), each error j1, j2, HF j1, j2."""
-    metrics = simulate(exp, trials, record=False, rig=rig).metrics
-    figures = np.hstack([metrics[:, RMS_E:RMS_E + 2], metrics[:, HF_TAU:HF_TAU + 2]])
-    late = figures[-20:].mean(axis=0)
-    return late, late / figures[20:40].mean(axis=0)
+    late, ratio = long_run_growth(simulate(exp, trials, record=False, rig=rig).metrics)
+    return late.ravel(), ratio.ravel()
 
 
 def main():

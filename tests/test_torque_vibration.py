@@ -10,7 +10,8 @@ from scara_hil.config import ConfigError
 from scara_hil.control.controller import gains_for, q_filter
 from scara_hil.control.sampled_loop import boundary_layer_floor, gain_limit
 from scara_hil.sim import simulate
-from scara_hil.sim.engine import HF_TAU, MAX_Z, RMS_E
+from scara_hil.analysis.claims import long_run_growth
+from scara_hil.sim.engine import HF_TAU, MAX_Z
 from scara_hil.sim.spectrum import first_hf_bin, high_frequency_rms
 
 
@@ -87,11 +88,7 @@ def test_lambda_as_typed_stays_inside_the_envelope_on_both_joints(paper, alpha):
 
 
 def _late_and_ratio(exp, trials=200):
-    """(mean of the last 20 trials, that over the mean of trials 21-40): rows error, HF; columns joints."""
-    metrics = simulate(replace(exp, trials=trials), record=False, rig="can").metrics
-    figures = np.stack([metrics[:, RMS_E:RMS_E + 2], metrics[:, HF_TAU:HF_TAU + 2]])
-    late = figures[:, -20:].mean(axis=1)
-    return late, late / figures[:, 20:40].mean(axis=1)
+    return long_run_growth(simulate(replace(exp, trials=trials), record=False, rig="can").metrics)
 
 
 def test_falling_gains_stop_the_200_trial_creep_of_constant_ones(paper):

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..sim.engine import HF_TAU, RMS_E
 from .summary import max_z_by_trial, rms_by_trial
 
 
@@ -41,3 +42,12 @@ def envelope_margin(summary: dict, period: float) -> float:
     k = np.arange(len(z))
     envelope = z[0] * np.exp(-summary["lambda"] * period * k)
     return float(np.min(envelope[1:] / z[1:]))
+
+
+def long_run_growth(metrics: np.ndarray, late: int = 20, early: slice = slice(20, 40)) -> tuple[np.ndarray, np.ndarray]:
+    """Issue 10's "no growth after trial 25" on a run's metrics (sim.engine's rows): the mean of
+    the last `late` trials and its ratio to trials 21-40's; rows RMS error and HF torque,
+    columns joints (a ratio ≤ 1: no growth)."""
+    figures = np.stack([metrics[:, RMS_E:RMS_E + 2], metrics[:, HF_TAU:HF_TAU + 2]])
+    level = figures[:, -late:].mean(axis=1)
+    return level, level / figures[:, early].mean(axis=1)

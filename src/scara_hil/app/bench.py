@@ -155,7 +155,7 @@ def floor(experiment: Experiment, rate: float, seconds: int) -> dict:
     period, per_second = 1.0 / rate, int(rate)
     latency = np.zeros(per_second * seconds)
     with realtime.tuned_process(experiment.safety):
-        clock = ReleaseClock(period, sleeps=True)
+        clock = ReleaseClock(period, paced_by="clock")
         clock.start()
         for k in range(len(latency)):
             release = clock.wait()

@@ -11,13 +11,19 @@ import time
 
 
 class ReleaseClock:
-    """sleeps: wait for each release (False: the rig paces the loop, a bus-sent SYNC, and the
-    grid only measures). on_grid=False: nothing paces the loop (an unpaced run, faster than
-    the rig's time), so each cycle's release is when it is ready, and its figures say whether
-    its work would fit a period; the grid's would run ever further ahead of the wall clock."""
+    """Who paces the loop:
+    "clock": this clock, sleeping until each release on the grid;
+    "bus": the rig (a bus-sent SYNC), and the grid only measures;
+    "none": nothing (an unpaced run, faster than the rig's time): each cycle's release is when
+    it is ready, so its figures say whether its work would fit a period; the grid would run
+    ever further ahead of the wall clock."""
 
-    def __init__(self, period: float, *, sleeps: bool, on_grid: bool = True):
-        self.period, self.sleeps, self.on_grid = period, sleeps and on_grid, on_grid
+    PACERS = ("clock", "bus", "none")
+
+    def __init__(self, period: float, *, paced_by: str):
+        if paced_by not in self.PACERS:
+            raise ValueError(f"paced_by must be one of {self.PACERS}, got {paced_by!r}")
+        self.period, self.paced_by = period, paced_by
         self.origin = 0.0
         self.slot = 0
 
@@ -28,10 +34,10 @@ class ReleaseClock:
     def wait(self) -> float:
         """Sleep until this cycle's release (if the clock sleeps and it is still ahead); returns
         the release time."""
-        if not self.on_grid:
+        if self.paced_by == "none":
             return time.perf_counter()
         release = self.origin + self.slot * self.period
-        if self.sleeps:
+        if self.paced_by == "clock":
             delay = release - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)

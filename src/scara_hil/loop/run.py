@@ -135,8 +135,7 @@ class _Cycles:
         self.soft = SoftLimits(safety.soft_position, safety.soft_velocity, safety.max_tracking_error)
         self.overruns = MissPolicy("overrun", safety.overrun_consecutive, safety.overrun_max, safety.window)
         self.stale = MissPolicy("stale", safety.stale_consecutive, safety.stale_max, safety.window)
-        self.clock = ReleaseClock(self.period, sleeps=pace and not device.paced_by_bus,
-                                  on_grid=pace or device.paced_by_bus)
+        self.clock = ReleaseClock(self.period, paced_by="bus" if device.paced_by_bus else "clock" if pace else "none")
         self.buffer = TrialBuffer(self.m)
 
     def start(self) -> None:
