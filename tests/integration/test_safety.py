@@ -16,7 +16,9 @@ import yaml
 from firmware_sim import ArmEmulator
 from scara_hil.config import FaultSpec, load_experiment
 from scara_hil.control import Controller
+from scara_hil.device import DeviceFault
 from scara_hil.device.can_device import CanDevice
+from scara_hil.device.direct import DirectDevice
 from scara_hil.drive.cia402 import State
 from scara_hil.loop.run import run_trials
 from tests.conftest import PAPER, ROOT, children_of, logs_after_host_kill, wait_gone
@@ -239,6 +241,33 @@ def test_sigterm_takes_the_same_safe_path_and_exits_nonzero(udp_config):
         host.kill()
         emu.stop()
         bus.shutdown()
+
+
+class SignalledInsideALibrary(DirectDevice):
+    """SIGTERM delivered at cycle `at` while the loop is inside library code that wraps any
+    error as its own: python-can's udp_multicast makes whatever its msgpack unpacking raises a
+    CanOperationError, and the device makes that a bus fault (seen: a SIGTERMed run stopped as
+    "bus: could not unpack received message", or ran on to its end)."""
+
+    def __init__(self, plant, at: int):
+        super().__init__(plant)
+        self.at, self.cycles = at, 0
+
+    def exchange(self, tau):
+        self.cycles += 1
+        if self.cycles == self.at:
+            try:
+                signal.raise_signal(signal.SIGTERM)           # the handler runs here, inside the try
+            except Exception as exc:
+                raise DeviceFault(f"the bus refused a frame: {exc!r}", "bus") from exc
+        return super().exchange(tau)
+
+
+def test_sigterm_inside_a_library_that_wraps_errors_still_stops_as_sigterm(paper):
+    result = run_trials(replace(paper, trials=2), SignalledInsideALibrary(paper, at=300), 2)
+    assert result.fault is not None and result.fault.kind == "sigterm", result.fault
+    assert result.cycles == 299                     # the cycle it landed in did not complete
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL     # the run's handler is gone with it
 
 
 def test_recovery_resets_the_fault_and_holds_the_position_without_a_torque_jump(bench):

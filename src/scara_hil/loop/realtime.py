@@ -13,7 +13,6 @@ import sys
 import threading
 from collections.abc import Iterator
 
-from ..safety.faults import Fault
 
 MCL_CURRENT, MCL_FUTURE = 1, 2
 # Other threads (bus dispatch, emulator, log writer) hand the GIL back within this, not after
@@ -28,7 +27,7 @@ PR_SET_TIMERSLACK, PR_GET_TIMERSLACK = 29, 30
 @contextlib.contextmanager
 def tuned_process(safety) -> Iterator[dict]:
     """For the run's duration: safety's real-time set-up (yields what was granted), the short
-    switch interval, SIGTERM raising Fault in the loop's thread (so it takes the safe path)."""
+    switch interval, SIGTERM raising Terminated in the main thread (the loop makes it a Fault: the safe path)."""
     granted = setup(safety.rt_priority, safety.rt_cpu, safety.rt_lock_memory)
     restore_signal = _fault_on_sigterm()
     interval = sys.getswitchinterval()
@@ -68,12 +67,20 @@ def collector_frozen(enabled: bool) -> Iterator[None]:
         release_collector()
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread wherever it is; the loop makes it Fault("sigterm").
+    A BaseException, as KeyboardInterrupt is: raised inside a library, an `except Exception`
+    there must not turn the stop into that library's error (python-can's udp_multicast wraps
+    whatever its unpacking raises as a CanOperationError: the run then stopped as a bus error,
+    or, where a bus error is tolerated, not at all)."""
+
+
 def _fault_on_sigterm():
     if threading.current_thread() is not threading.main_thread():
         return lambda: None
 
     def handler(signum, frame):
-        raise Fault("sigterm", "SIGTERM received")
+        raise Terminated()
     previous = signal.signal(signal.SIGTERM, handler)
     return lambda: signal.signal(signal.SIGTERM, previous)
 

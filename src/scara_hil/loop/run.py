@@ -96,6 +96,8 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
             result.fault = fault
         except KeyboardInterrupt:
             result.fault = Fault("interrupt", "Ctrl-C")
+        except realtime.Terminated:
+            result.fault = Fault("sigterm", "SIGTERM received")
         except DeviceFault as exc:
             result.fault = Fault(exc.kind, str(exc))
         finally:
