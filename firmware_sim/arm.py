@@ -41,14 +41,18 @@ class ArmEmulator:
     def __init__(self, plant: Plant, bus: can.BusABC, *, clock: str | None = None,
                  product_codes: tuple[int | None, int | None] = (None, None),
                  supported_modes: tuple[int, ...] = (10,), boot: tuple[bool, bool] = (True, True),
-                 faults: list[FaultSpec] = (), wall_clock=time.perf_counter):
+                 faults: list[FaultSpec] = (), wall_clock=time.perf_counter, lockstep: bool = False):
+        """lockstep: no thread reads the bus; answer() does, called by the host's LockstepBus
+        after each frame it sends (the drives in the host's process, answering in its thread)."""
         self.plant = plant
         self.now = wall_clock               # what the realtime plant follows (a test's own clock)
         self.clock = clock or plant.bus.emulator.clock
         self.network = canopen.Network(bus)
         self.injector = Injector(list(faults), self.network.send_message)
         self.network.send_message = self.injector.send
-        self.network.notifier = can.Notifier(bus, self.network.listeners, 0.1)
+        self.bus = bus
+        self._answering = threading.RLock()
+        self.network.notifier = None if lockstep else can.Notifier(bus, self.network.listeners, 0.1)
         emulated = plant.bus.emulator
         self.drives = [JointDrive(profile.node_id, profile.description, self.network, emulated.rated_torque[j],
                                   emulated.encoder_counts[j], product_code=product, supported_modes=supported_modes,
@@ -100,7 +104,15 @@ class ArmEmulator:
                 thread.join(THREAD_STOP_TIMEOUT_S)
         for drive in self.drives:
             drive.shutdown()
-        self.network.notifier.stop(THREAD_STOP_TIMEOUT_S)
+        if self.network.notifier is not None:
+            self.network.notifier.stop(THREAD_STOP_TIMEOUT_S)
+
+    def answer(self) -> None:
+        """Read and answer every frame received so far, in the caller's thread (lockstep)."""
+        with self._answering:
+            while (msg := self.bus.recv(0.0)) is not None:
+                for listener in self.network.listeners:
+                    listener.on_message_received(msg)
 
     def __enter__(self):
         return self.start()
@@ -152,7 +164,8 @@ class ArmEmulator:
         for f in self.injector.active("encoder_glitch"):
             glitch[f.joint - 1] += f.counts
             self.injector.injected["encoder_glitch"] += 1
-        since_sync = max(0.0, time.time() - timestamp)    # the SYNC's bus timestamp: when it was sent
+        # the SYNC's bus timestamp: when it was sent; in lockstep the answer is the SYNC's instant
+        since_sync = 0.0 if self.network.notifier is None else max(0.0, time.time() - timestamp)
         frames = [frame for i, drive in enumerate(self.drives)
                   for frame in drive.tpdo_frames(drive.scaling.position_to_wire(q[i]) + glitch[i],
                                                  drive.scaling.velocity_to_wire(qd[i]), since_sync)]

@@ -423,8 +423,9 @@ def test_disable_of_a_drive_not_enabled_only_disables_voltage_and_checks_it(driv
 
 def test_a_flooded_bus_ends_the_cycle_stale_on_time(network, clock, drives):
     """Someone floods the bus with a frame nobody listens for (0x7E5, each taking its 47 µs of
-    wire time) and drive 2 is silent: the cycle still ends at its feedback timeout, stale, and
-    between cycles the loop dispatches a bounded number of frames instead of reading forever."""
+    wire time) and drive 2 is silent: the cycle still ends at its feedback timeout (and the
+    few frames it reads after it, in case its own thread was late), stale, and between cycles
+    the loop dispatches a bounded number of frames instead of reading forever."""
     class Flood(ScriptedBus):
         def recv(self, timeout=None):
             self.read += 1
@@ -438,6 +439,39 @@ def test_a_flooded_bus_ends_the_cycle_stale_on_time(network, clock, drives):
     started = clock.now
     fb = exchange.cycle([0, 0])
     assert fb.stale and fb.q[0] == math.pi / 2 and np.isnan(fb.q[1])
-    assert clock.now - started == pytest.approx(cyclic.DRAIN_MAX * 47e-6 + 0.001, abs=50e-6)
-    assert bus.read == cyclic.DRAIN_MAX + math.ceil(0.001 / 47e-6)
+    after = cyclic.QUEUED_AFTER_DEADLINE
+    assert clock.now - started == pytest.approx((cyclic.DRAIN_MAX + after) * 47e-6 + 0.001, abs=50e-6)
+    assert bus.read == cyclic.DRAIN_MAX + math.ceil(0.001 / 47e-6) + after
+    bus.shutdown()
+
+
+def test_feedback_queued_while_the_host_was_preempted_past_its_timeout_is_fresh(network, clock, drives):
+    """The drives answer the SYNC at once, but the host's thread loses the CPU for 2 ms (twice
+    its feedback timeout) before it reads them: the TPDOs were on the bus in time, so the
+    cycle is complete, not stale with its own feedback counted late at the next cycle."""
+    class Preempted(ScriptedBus):
+        def send(self, msg, timeout=None):
+            notify, queue = self.network.notify, self.queue
+            self.network.notify = lambda can_id, data, t: queue.append(
+                can.Message(arbitration_id=can_id, data=data, timestamp=t, is_extended_id=False))
+            try:
+                super().send(msg, timeout)
+            finally:
+                self.network.notify = notify
+
+        def recv(self, timeout=None):
+            if self.queue:
+                self.clock.sleep(0.002)
+                return self.queue.pop(0)
+            return super().recv(timeout)
+
+    bus = Preempted(network, clock)
+    bus.queue = []
+    exchange = CyclicExchange(network, bus, drives, timeout=0.001)
+    bus.expect(rpdo1(1, 0x0F, 0), rpdo1(2, 0x0F, 0), SYNC, *all_feedback())
+    fb = exchange.cycle([0, 0])
+    bus.assert_done()
+    assert not fb.stale
+    np.testing.assert_allclose(fb.q, [math.pi / 2, -math.pi / 2], rtol=1e-12)
+    counters(exchange, frames_sent=3, frames_received=4)
     bus.shutdown()

@@ -11,6 +11,7 @@ from dataclasses import replace
 
 import can
 
+from .can.lockstep import LockstepBus
 from .device import DeviceFault
 from .device.can_device import CanDevice
 from .device.direct import DirectDevice
@@ -45,6 +46,27 @@ def drives_running(experiment: Experiment) -> Iterator[Experiment]:
         yield replace(experiment, bus=replace(spec, options=options, emulator=emulator))
 
 
+@contextlib.contextmanager
+def drives_in_lockstep(plant: Experiment, *, echo_own_frames: bool = False, boot: bool = True, **emulator_options) -> Iterator[tuple[can.BusABC, "ArmEmulator"]]:
+    """The emulated drives in this process on plant.bus.channel (virtual), answering every frame
+    in the sender's thread (can/lockstep.py): yields (the host's bus, the emulator), both shut
+    after the block. boot=False: the caller starts the emulator (e.g. once its frame tap listens)."""
+    from firmware_sim import ArmEmulator
+
+    emulator_bus = can.Bus(interface="virtual", channel=plant.bus.channel)
+    emulator = ArmEmulator(plant, emulator_bus, faults=plant.bus.emulator.faults, lockstep=True, **emulator_options)
+    host_bus = LockstepBus(can.Bus(interface="virtual", channel=plant.bus.channel,
+                                   receive_own_messages=echo_own_frames), emulator.answer)
+    try:
+        if boot:
+            emulator.start()
+        yield host_bus, emulator
+    finally:
+        emulator.stop()
+        host_bus.shutdown()
+        emulator_bus.shutdown()
+
+
 def _free_udp_port() -> int:
     with socket.socket(socket.AF_INET6 if socket.has_ipv6 else socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("", 0))
@@ -61,19 +83,10 @@ def open_rig(experiment: Experiment, rig: str, trials: int, *, echo_own_frames: 
         return
     spec = experiment.bus
     if spec.interface == "virtual":
-        from firmware_sim import ArmEmulator
-
         channel = f"{spec.channel}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
         plant = replace(experiment, bus=replace(spec, channel=channel))
-        emulator_bus = can.Bus(interface="virtual", channel=channel)
-        host_bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=echo_own_frames)
-        emulator = ArmEmulator(plant, emulator_bus, faults=spec.emulator.faults).start()
-        try:
+        with drives_in_lockstep(plant, echo_own_frames=echo_own_frames) as (host_bus, emulator):
             yield CanDevice(plant, host_bus, echoes_own_frames=echo_own_frames), emulator
-        finally:
-            emulator.stop()
-            emulator_bus.shutdown()
-            host_bus.shutdown()
     elif spec.emulator.spawn:
         with drives_running(experiment) as running, open_rig(running, rig, trials, echo_own_frames=echo_own_frames) as opened:
             yield opened

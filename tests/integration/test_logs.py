@@ -11,7 +11,6 @@ import can
 import numpy as np
 import pytest
 
-from firmware_sim import ArmEmulator
 from scara_hil.analysis.replay import replay
 from scara_hil.analysis.summary import read_summary, trial_rows
 from scara_hil.control.controller import gains_for
@@ -21,6 +20,7 @@ from scara_hil.log.export import write_candump, write_csv
 from scara_hil.log.resend import resend
 from scara_hil.app.run import run_and_report
 from scara_hil.loop.run import run_trials
+from scara_hil.rig import drives_in_lockstep
 from scara_hil.sim import simulate
 from tests.conftest import PAPER
 
@@ -68,20 +68,18 @@ def logged_rig(paper, tmp_path):
     """The emulator, the host and a third bus that hears everything, on one virtual channel."""
     channel = f"logs-{uuid.uuid4().hex[:8]}"
     exp = replace(paper, trials=2, bus=replace(paper.bus, channel=channel, boot_timeout=0.3, feedback_timeout=0.1))
-    emulator_bus, sniffer = (can.Bus(interface="virtual", channel=channel) for _ in range(2))
-    host_bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=True)
-    device = CanDevice(exp, host_bus, echoes_own_frames=True)
-    metadata = run_metadata(exp, "logs", "test", gains_for(exp, device.input_delay))
-    with RunLog(tmp_path / "run", exp.samples_per_trial, metadata) as log:
+    sniffer = can.Bus(interface="virtual", channel=channel)
+    metadata = run_metadata(exp, "logs", "test", gains_for(exp, CanDevice.input_delay))
+    with RunLog(tmp_path / "run", exp.samples_per_trial, metadata) as log, \
+            drives_in_lockstep(exp, echo_own_frames=True, boot=False) as (host_bus, emulator):
+        device = CanDevice(exp, host_bus, echoes_own_frames=True)
         device.record_frames(FrameTap(log))
-        emu = ArmEmulator(exp, emulator_bus).start()      # after the tap: its boot-up is logged too
+        emulator.start()          # after the tap: its boot-up is logged too
         result = run_trials(exp, device, 2, pace=False, log=log)
     heard = []
     while (msg := sniffer.recv(0)) is not None:
         heard.append(msg)
-    emu.stop()
-    for bus in (emulator_bus, sniffer, host_bus):
-        bus.shutdown()
+    sniffer.shutdown()
     assert result.fault is None
     yield exp, tmp_path / "run", heard
 

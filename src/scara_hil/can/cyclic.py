@@ -27,6 +27,7 @@ from ..drive.cia402 import State
 from .drive_client import DriveClient
 
 DRAIN_MAX = 256         # frames dispatched between two cycles at most (a cycle brings ~10)
+QUEUED_AFTER_DEADLINE = 16   # frames a cycle still reads once its feedback timeout has passed
 TX_RETRY_S = 0.0005     # how long a full tx queue may hold a cycle's commands back
 
 
@@ -111,15 +112,21 @@ class CyclicExchange:
 
     def _receive(self, seconds: float) -> bool:
         """Read and dispatch frames until every TPDO of the cycle is in or `seconds` have
-        passed, however busy the bus; True if complete."""
+        passed, however busy the bus (then what was queued by then still counts: a thread
+        preempted past its deadline is not a drive that answered late); True if complete."""
         deadline = time.perf_counter() + seconds
+        queued = QUEUED_AFTER_DEADLINE
         while len(self._arrived) < self._expected:
             left = deadline - time.perf_counter()
-            if left <= 0:
-                break
-            msg = self.bus.recv(left)
+            if left <= 0:       # the bus had them in time if this thread was preempted past it
+                queued -= 1
+                if queued < 0:
+                    break
+            msg = self.bus.recv(max(left, 0.0))
             if msg is not None:
                 self.dispatch(msg)
+            elif left <= 0:
+                break
         return len(self._arrived) == self._expected
 
     def cycle(self, torque_wire: list[int], controlword: int | list[int] = cia402.ENABLE_OPERATION) -> Feedback:
