@@ -13,7 +13,7 @@ import can
 
 from scara_hil.config import ConfigError, load_plant
 from scara_hil.config.faults import KINDS, FaultSpec, FaultSpecError
-from scara_hil.loop.realtime import TIMER_SLACK_NS, timer_slack
+from scara_hil.loop.realtime import TIMER_SLACK_NS, setup, timer_slack
 
 from .arm import ArmEmulator
 
@@ -24,6 +24,9 @@ def main(argv=None) -> int:
     parser.add_argument("--interface", help="python-can interface (default: the configuration's)")
     parser.add_argument("--channel", help="python-can channel (default: the configuration's)")
     parser.add_argument("--clock", choices=("sync", "realtime"))
+    parser.add_argument("--priority", type=int, metavar="P",
+                        help="SCHED_FIFO priority of the drives' threads (default: the configuration's "
+                             "safety.realtime.priority - 1; 0: none)")
     parser.add_argument("--period", type=float, metavar="S", help="sample period (default: the configuration's)")
     parser.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
                         help="python-can Bus keyword argument, e.g. port=43113 (repeatable; replaces bus.options)")
@@ -63,8 +66,14 @@ def main(argv=None) -> int:
     if args.until_stdin_closes:
         threading.Thread(target=lambda: (sys.stdin.read(), done.set()), name="stdin", daemon=True).start()
     timer_slack(TIMER_SLACK_NS)       # inherited by the drives' threads: the realtime plant's ticks on time
+    # SCHED_FIFO (inherited by every thread started from here: the bus's reader, the plant, the
+    # watchdog): the host's cycle waits on this process's answer to each SYNC
+    priority = max(plant.safety.rt_priority - 1, 0) if args.priority is None else args.priority
+    granted = setup(priority, None, plant.safety.rt_lock_memory and priority > 0)
     emulator = ArmEmulator(plant, bus, clock=args.clock, faults=faults).start()
-    print(f"firmware-sim: drives {list(plant.bus.nodes)} on {interface}:{channel}, clock {emulator.clock}",
+    fifo = granted.get("sched_fifo")
+    rt = (f"SCHED_FIFO {priority}" + ("" if fifo["granted"] else f" not granted ({fifo['why']})")) if fifo else "no SCHED_FIFO"
+    print(f"firmware-sim: drives {list(plant.bus.nodes)} on {interface}:{channel}, clock {emulator.clock}, {rt}",
           flush=True)
     done.wait()
     emulator.stop()

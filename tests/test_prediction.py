@@ -38,6 +38,15 @@ def test_acceleration_comes_only_from_consecutive_measurements():
     np.testing.assert_allclose(predictor.acceleration, [1.0, -1.0])
 
 
-def test_nothing_measured_yet_predicts_rest():
-    q, qd = StatePredictor(T).predict()
-    assert not q.any() and not qd.any()
+def test_nothing_measured_or_read_predicts_nothing_not_the_origin():
+    assert StatePredictor(T).predict() is None
+
+
+def test_a_first_stale_cycle_predicts_from_the_state_read_before_arming():
+    predictor = StatePredictor(T)
+    predictor.start_from(np.array([0.3, -0.4]), np.zeros(2))
+    q, qd = predictor.predict()
+    np.testing.assert_array_equal(q, [0.3, -0.4])      # at rest: no acceleration is carried in
+    np.testing.assert_array_equal(qd, [0.0, 0.0])
+    predictor.measured(np.array([0.3, -0.4]), np.array([0.1, 0.0]))
+    np.testing.assert_allclose(predictor.acceleration, [0.0, 0.0])  # not a difference with a read state

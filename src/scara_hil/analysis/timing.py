@@ -13,8 +13,10 @@ BUCKET_EDGES_US = 2.0 ** (np.arange(0, 81) / 4.0)
 
 
 class TrialTiming:
-    def __init__(self, cycles: int, period: float):
-        self.period = period
+    def __init__(self, cycles: int, period: float, *, deadlines: bool = True):
+        """deadlines: False for an unpaced run, which has none: its slack says whether the work
+        would fit a period, and no cycle is an overrun."""
+        self.period, self.deadlines = period, deadlines
         self.n = 0
         self.latency = np.zeros(cycles)       # wake-up − release, s
         self.interval = np.zeros(cycles)      # wake-up − previous wake-up, s
@@ -35,11 +37,11 @@ class TrialTiming:
         self.latency[i], self.interval[i], self.slack[i] = latency, interval, slack
         self.phases[i] = phases
         self.n += 1
-        overrun = bool(slack < 0 and slack <= self._previous_slack)
+        overrun = bool(self.deadlines and slack < 0 and slack <= self._previous_slack)
         self.overrun[i] = overrun
         self.slept[i] = self._previous_slack >= 0
         self._previous_slack = slack
-        if slack < 0:
+        if slack < 0 and self.deadlines:
             self.catching_up += not overrun
             self.late += int(-slack // self.period)
         return overrun

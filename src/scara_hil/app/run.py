@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import sys
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -62,7 +63,8 @@ def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace:
             rows_file.write(json.dumps(_trial_line(kept, record)) + "\n")
             rows_file.flush()
         result = run_trials(experiment, device, experiment.trials, pace=pace, progress=progress,
-                            log=run_log, on_trial=keep_row, park=park)
+                            log=run_log, on_trial=keep_row, park=park,
+                            say=lambda line: print(f"scara-hil run: {line}", file=sys.stderr, flush=True))
         identities = device.identities()
         events = list(device.events())
     elapsed = time.perf_counter() - started

@@ -105,6 +105,13 @@ def read_plant(root: Section) -> dict:
                 start_at_rest=start_at_rest, rig_model=rig_model, hf_cutoff_hz=hf_cutoff, bus=bus, safety=safety)
 
 
+# SCHED_FIFO 40 for the loop by default (its other threads and the emulator one below, the log
+# writer ten below: loop/realtime.py), under the kernel's threaded interrupts (50), which
+# cyclictest's 80 is not: the run must not starve the machine's own I/O. Where the OS does not
+# grant it the run says so and goes on.
+DEFAULT_PRIORITY = 40
+
+
 def _read_safety(section: Section) -> SafetySpec:
     overrun = section.section("overrun", default={})
     stale = section.section("stale", default={})
@@ -128,9 +135,9 @@ def _read_safety(section: Section) -> SafetySpec:
         host_node_id=section.integer("host_node_id", 0x7F, minimum=1),
         drive_sync_timeout=section.number("drive_sync_timeout", 0.02, positive=True),
         max_error_frames=section.integer("max_error_frames", 0, minimum=0),
-        rt_priority=rt.integer("priority", 0, minimum=0),
+        rt_priority=rt.integer("priority", DEFAULT_PRIORITY, minimum=0),
         rt_cpu=rt.integer("cpu", None, minimum=0) if rt.has("cpu") else None,
-        rt_lock_memory=rt.boolean("lock_memory", False),
+        rt_lock_memory=rt.boolean("lock_memory", True),
         rt_gc_freeze=rt.boolean("gc_freeze", True),
     )
     for sub in (overrun, stale, soft, rt):

@@ -96,13 +96,11 @@ bus:                         # `scara-hil run`: the joint drives over CAN (CANop
     encoder_counts: [1048576, 1048576]   # increments per revolution (0x608F), 2^20
 
 safety:                      # what ends a run in the safe state (zero torque, quick stop, disable)
-  # On the virtual bus the emulated drives share this process (and its GIL) with the loop, and
-  # single stalls of a few ms happen on a shared machine: an overrun skips the releases it
-  # covered; only a run of them, or too many in a trial, is a fault. On the emulator's sync
-  # clock a late cycle costs the plant nothing; this 2-core VM gives 1-41 overruns a trial
-  # (18 runs of 6 trials, main and this code alike), so 80 keeps the demo from stopping on
-  # noise. A lab rig holds itself to its own (configs/rig-socketcan.yaml: 10).
-  overrun: {consecutive: 8, max_in_window: 80}   # cycles whose work ran past the next release
+  # The in-process drives answer each SYNC in the loop's own thread (can/lockstep.py), so a
+  # stale cycle here is a fault of the rig, never of the scheduler; with every thread of the
+  # run on SCHED_FIFO (realtime, below) this 2-core VM gave 0-1 overruns a trial idle and 0-3
+  # beside two CPU hogs (benchmarks/under_load.py, README "Timing"): 40 is ten times that.
+  overrun: {consecutive: 8, max_in_window: 40}   # cycles whose work ran past the next release
   stale: {consecutive: 4, max_in_window: 40}     # cycles without complete, timely feedback
   window: 400                # cycles of the "in window" counts (one trial)
   soft_limits:               # inside the mechanical stops: crossing is a fault
@@ -118,7 +116,10 @@ safety:                      # what ends a run in the safe state (zero torque, q
   # and more on this shared machine (without SCHED_FIFO); a rig with
   # real drives uses 0.02 (configs/rig-socketcan.yaml).
   drive_sync_timeout: 0.25
-  realtime: {priority: 0, lock_memory: false, gc_freeze: true}   # priority > 0: SCHED_FIFO
+  # SCHED_FIFO for the loop (and its threads and the emulator's just below it, the log writer
+  # 10 below), memory locked: where the OS does not grant it, run says so before arming.
+  # priority 0: the ordinary scheduler.
+  realtime: {priority: 40, lock_memory: true, gc_freeze: true}
 
 simulation:
   integration_substeps: 4    # RK4 steps per control period

@@ -134,8 +134,10 @@ class CanDevice(Device):
             tap.tap_sends(self.bus)
 
     def arm(self) -> None:
-        """Each drive up its CiA 402 state machine to Operation Enabled (a fault reset first)."""
+        """Read where the arm is (SDO), then each drive up its CiA 402 state machine to
+        Operation Enabled (a fault reset first)."""
         with _sealed("enabling the drives"):
+            self.read_state()               # where a stale first cycle predicts from
             for drive in self.drives:
                 drive.enable()
         self.armed = True
@@ -145,6 +147,7 @@ class CanDevice(Device):
         """Each drive's position and velocity actual values by SDO (no SYNC, nothing enabled)."""
         with _sealed("reading where the arm is"):
             q, qd = np.array([d.read_joint_state() for d in self.drives]).T
+        self._predictor.start_from(q, qd)
         return JointState(q, qd, np.zeros(2), time.time(), False)
 
     def events(self) -> list[dict]:
@@ -176,7 +179,10 @@ class CanDevice(Device):
                 raise DeviceFault(f"{d.name()} left operation enabled: now '{st.value if st else 'unknown'}' "
                                   f"(its own watchdog or a local stop)")
         if fb.stale:     # predicted from the last measurements: a held state would read as an error
-            q, qd = self._predictor.predict()
+            predicted = self._predictor.predict()
+            if predicted is None:
+                raise DeviceFault("no feedback in the first cycle and no state read before it")
+            q, qd = predicted
             self.last_state = JointState(q, qd, self.last_state.tau, fb.timestamp, True)
         else:
             self._predictor.measured(fb.q, fb.qd)

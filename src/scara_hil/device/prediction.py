@@ -17,16 +17,23 @@ class StatePredictor:
         self.acceleration = np.zeros(2)  # from the last two consecutive measurements
         self._measured_last = False
 
+    def start_from(self, q: np.ndarray, qd: np.ndarray) -> None:
+        """The state read before arming (SDO): a first cycle without feedback predicts from it,
+        never from an origin the arm is not at (its feedback would command the torque limits)."""
+        self.q, self.qd = np.array(q, float), np.array(qd, float)
+        self.acceleration, self._measured_last = np.zeros(2), False
+
     def measured(self, q: np.ndarray, qd: np.ndarray) -> None:
         """A cycle with complete feedback."""
         if self._measured_last:
             self.acceleration = (qd - self.qd) / self.dt
         self.q, self.qd, self._measured_last = q, qd, True
 
-    def predict(self) -> tuple[np.ndarray, np.ndarray]:
-        """A cycle without feedback: one period on from the newest state at constant acceleration."""
+    def predict(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """A cycle without feedback: one period on from the newest state at constant acceleration;
+        None before any state (nothing to predict from)."""
         if self.q is None:
-            return np.zeros(2), np.zeros(2)
+            return None
         dt, a = self.dt, self.acceleration
         self.q, self.qd = self.q + self.qd * dt + 0.5 * a * dt * dt, self.qd + a * dt
         self._measured_last = False

@@ -33,6 +33,7 @@ from . import schemas
 
 log = logging.getLogger("scara_hil.log")
 PROFILE = "scara-hil"
+WRITER_START_HANG_S = 600.0     # the writer process not ready after this long: hung, not slow
 
 
 class LogError(RuntimeError):
@@ -244,6 +245,11 @@ class RunLog:
         self._thread.start()
         return self
 
+    @property
+    def process_id(self) -> int | None:
+        """The writer process's pid (None: the log is written by a thread of this process)."""
+        return self._sink.process.pid if isinstance(self._sink, _ProcessSink) else None
+
     def put(self, record) -> None:
         """Hand a record to the writer; never blocks (a full queue drops and counts)."""
         if len(self._pending) < self.queue_size:
@@ -359,7 +365,16 @@ class _ProcessSink:
         self.process.stdout.close()
         self.error = None
         self.out.send(files_args)
-        if self._receive(timeout=60) != ("ready",):
+        # A slow machine makes a slow start, not a failure: the child's imports took over a
+        # minute in CI's emulated-CPU VM beside other work. It is waited for while it lives;
+        # the bound only guards a hang.
+        started = time.monotonic()
+        while ((reply := self._receive(timeout=1.0)) is None and self.error is None
+               and self.process.poll() is None):
+            if time.monotonic() - started > WRITER_START_HANG_S:
+                self.process.kill()
+                raise LogError(f"the log's writer process did not start in {WRITER_START_HANG_S:.0f} s")
+        if reply != ("ready",):
             self.process.kill()
             raise LogError(f"the log's writer process did not start (exit status {self.process.wait()})")
 

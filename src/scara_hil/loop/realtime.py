@@ -22,24 +22,117 @@ GIL_SWITCH_INTERVAL = 0.0001
 # wake-ups; the loop's thread asks for 1 ns: its releases are what it is for.
 TIMER_SLACK_NS = 1
 PR_SET_TIMERSLACK, PR_GET_TIMERSLACK = 29, 30
+LOG_WRITER_BELOW = 10     # the log's writer process: this far below the loop's priority
 
 
 @contextlib.contextmanager
-def tuned_process(safety) -> Iterator[dict]:
-    """For the run's duration: safety's real-time set-up (yields what was granted), the short
-    switch interval, SIGTERM raising Terminated in the main thread (the loop makes it a Fault: the safe path)."""
-    granted = setup(safety.rt_priority, safety.rt_cpu, safety.rt_lock_memory)
+def tuned_process(safety) -> Iterator["Realtime"]:
+    """For the run's duration: safety's real-time set-up for the calling (loop) thread, then
+    for whatever else the cycle waits on (Realtime.cover), the short switch interval, SIGTERM
+    raising Terminated in the main thread (the loop makes it a Fault: the safe path). All of it
+    undone at the end: a test or notebook runs on in an ordinary process."""
+    rt = Realtime(safety.rt_priority, safety.rt_cpu, safety.rt_lock_memory)
     restore_signal = _fault_on_sigterm()
     interval = sys.getswitchinterval()
     sys.setswitchinterval(GIL_SWITCH_INTERVAL)
     slack = timer_slack(TIMER_SLACK_NS)
     try:
-        yield granted
+        yield rt
     finally:
         if slack is not None:
             timer_slack(slack)
         sys.setswitchinterval(interval)
         restore_signal()
+        rt.undo()
+
+
+class Realtime:
+    """SCHED_FIFO for everything a cycle waits on, where the OS grants it, reported per thread
+    and process. With the GIL the loop needs every thread of its interpreter on time, not only
+    its own: a normal-priority thread that holds the GIL when a busy machine preempts it holds
+    the loop up until the scheduler runs it again. So the loop thread gets `priority`, every
+    other thread of the process (emulated drives, heartbeats, the bus, the trial figures) and
+    the emulator's child process `priority − 1`, and the log's writer process, which only has
+    to keep up, LOG_WRITER_BELOW lower: above ordinary load, below the cycle."""
+
+    def __init__(self, priority: int = 0, cpu: int | None = None, lock_memory: bool = False):
+        self.priority = priority
+        self.report = setup(priority, cpu, lock_memory)
+        self.report.update(threads={}, processes={})
+        self._locked = lock_memory and self.report["mlockall"]["granted"]
+        self._fifo: set[tuple[int, int]] = set()     # (pid, tid) set here, released by undo()
+        if priority:
+            self.report["threads"][_thread_name(threading.get_native_id())] = self._grant(
+                os.getpid(), threading.get_native_id(), priority)
+
+    @property
+    def granted(self) -> bool:
+        return bool(self.priority) and self.report.get("sched_fifo", {}).get("granted", False)
+
+    def cover(self, processes: dict[str, int | None] = {}) -> None:   # noqa: B006 (read only)
+        """Every other thread of this process at priority − 1, `processes` (name → pid: the
+        emulator's child at priority − 1, "log writer" LOG_WRITER_BELOW lower), each of their
+        threads; call it once the threads exist (after arming), again for ones started since."""
+        if not self.priority:
+            return
+        me, own = os.getpid(), threading.get_native_id()
+        for tid in _tasks(me):
+            if tid != own:
+                self.report["threads"][_thread_name(tid)] = self._grant(me, tid, self.priority - 1)
+        for name, pid in processes.items():
+            if pid is None:
+                continue
+            priority = max(1, self.priority - (LOG_WRITER_BELOW if name == "log writer" else 1))
+            grants = [self._grant(pid, tid, priority) for tid in _tasks(pid)]
+            self.report["processes"][f"{name} (pid {pid})"] = grants[0] if grants and all(
+                g == grants[0] for g in grants) else {"priority": priority, "granted": False,
+                                                      "why": "some threads refused" if grants else "gone"}
+
+    def _grant(self, pid: int, tid: int, priority: int) -> dict:
+        try:
+            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(max(1, priority)))
+        except OSError as exc:
+            return {"priority": priority, "granted": False, "why": exc.strerror or str(exc)}
+        self._fifo.add((pid, tid))
+        return {"priority": priority, "granted": True}
+
+    def missing(self) -> str | None:
+        """What was asked and not granted, in a few words (None: all granted or nothing asked)."""
+        refused = [name for name, grant in [("SCHED_FIFO", self.report.get("sched_fifo")),
+                                            ("mlockall", self.report.get("mlockall"))]
+                   if grant and not grant["granted"]]
+        refused += [name for name, grant in {**self.report["threads"], **self.report["processes"]}.items()
+                    if not grant["granted"] and "gone" not in grant.get("why", "")]
+        return ", ".join(refused) or None
+
+    def undo(self) -> None:
+        """Back to SCHED_OTHER (threads that outlive the run: tqdm's monitor, a notebook's own) and
+        the memory unlocked."""
+        for _, tid in self._fifo:
+            with contextlib.suppress(OSError):
+                os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+        self._fifo.clear()
+        if self._locked:
+            ctypes.CDLL(None).munlockall()
+            self._locked = False
+
+
+def _tasks(pid: int) -> list[int]:
+    try:
+        return sorted(int(tid) for tid in os.listdir(f"/proc/{pid}/task"))
+    except OSError:
+        return []
+
+
+def _thread_name(tid: int) -> str:
+    for thread in threading.enumerate():
+        if thread.native_id == tid:
+            return thread.name
+    try:
+        with open(f"/proc/self/task/{tid}/comm") as f:
+            return f"{f.read().strip()} (tid {tid})"
+    except OSError:
+        return f"tid {tid}"
 
 
 def timer_slack(ns: int) -> int | None:

@@ -27,13 +27,15 @@ from ..log import RunLog
 from ..log.writer import APPROACH_CYCLES
 from ..log.schemas import CycleRecord, TimingRecord
 from ..safety.faults import Fault
-from ..safety.limits import MissPolicy, SoftLimits, TorqueGuard
+from ..safety.limits import MissPolicy, SoftLimits, StaleCommandHold, TorqueGuard
 from ..sim.spectrum import first_hf_bin
 from . import realtime
 from .approach import Move, MoveController, move_gains, on_goal, plan_approach, plan_park
 from .clock import ReleaseClock
 from .trials import TrialBuffer, TrialFigures, TrialRecord
 
+# faults a busy machine causes as often as a rig does: their message says how busy it was
+TIMING_FAULTS = ("overrun", "stale", "heartbeat")
 WRITER_MARGIN_S = 100e-6    # the log writer hands the GIL back this long before the next release
 
 
@@ -53,7 +55,8 @@ class RunResult:
 
 def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: bool = True,
                progress: bool = False, controller: Controller | None = None, log: RunLog | None = None,
-               on_trial: Callable[[TrialRecord], None] | None = None, park: bool = False) -> RunResult:
+               on_trial: Callable[[TrialRecord], None] | None = None, park: bool = False,
+               say: Callable[[str], None] | None = None) -> RunResult:
     """Open and arm `device`, run `trials` periods of the experiment through it, and always end
     disarmed and closed, whatever happens; a fault ends the run early (RunResult.fault). A
     refused start raises DeviceFault from open(): no drive was enabled, there is nothing to stop.
@@ -61,7 +64,8 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
     pace: hold the sample period (False: as fast as the rig answers, no overrun policy);
     log: every cycle, its timing and the run's events go to the trial logs (never blocking);
     on_trial: gets each finished trial's figures (default: kept in RunResult.trials);
-    park: after the last trial, move to approach.park (as approach.park_after does).
+    park: after the last trial, move to approach.park (as approach.park_after does);
+    say: gets one line before arming if real-time scheduling was asked and not granted.
     Before trial 1 an approach brings the arm from where it is to the trajectory's start
     (loop/approach.py), unless it is there already or approach.enabled is false."""
     m = experiment.samples_per_trial
@@ -70,9 +74,13 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
     result = RunResult()
     events = _EventLog(device, log)
     cycles = _Cycles(experiment, device, controller, pace, log, events)
-    with realtime.tuned_process(experiment.safety) as granted:
-        result.realtime = granted
+    with realtime.tuned_process(experiment.safety) as rt:
+        result.realtime = rt.report
         device.open()       # refused (DeviceFault): nothing was enabled, the device closed itself
+        rt.cover({"firmware-sim": experiment.bus.emulator.process_id if experiment.bus else None,
+                  "log writer": log.process_id if log is not None else None})
+        if say is not None and (missing := rt.missing()):
+            say(realtime_refused(missing, pace))
         figures = TrialFigures(on_trial or result.trials.append, first_hf_bin(experiment.hf_cutoff_hz, m,
                                                                               experiment.sample_period))
         bar = tqdm(total=trials, desc=f"run {experiment.controller.kind} ({device.name})", unit="trial",
@@ -85,7 +93,8 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
             parking = plan_park(experiment) if park or experiment.approach.park_after else None
             with realtime.collector_frozen(experiment.safety.rt_gc_freeze):
                 device.arm()
-                events.note("armed", f"{device.name} armed; realtime {granted or 'not asked'}")
+                rt.cover()          # threads the drives' enabling started (none expected: cheap)
+                events.note("armed", f"{device.name} armed; realtime {rt.report or 'not asked'}")
                 cycles.start()
                 if approach is not None:
                     result.approach = cycles.move(approach, APPROACH_CYCLES + 1 - approach.cycles)
@@ -101,6 +110,8 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
         except DeviceFault as exc:
             result.fault = Fault(exc.kind, str(exc))
         finally:
+            if result.fault is not None and result.fault.kind in TIMING_FAULTS:
+                result.fault = Fault(result.fault.kind, f"{result.fault.reason}: {machine_context(rt, pace)}")
             bar.close()
             try:
                 device.disarm()
@@ -109,6 +120,23 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
                 events.closing(result.fault)       # after the safe sequence: nothing may delay it
     figures.close()
     return result
+
+
+def machine_context(rt: realtime.Realtime, paced: bool) -> str:
+    """What a timing fault says of the machine, and what to do about it."""
+    where = f"on {os.cpu_count()} CPUs at load {os.getloadavg()[0]:.1f}"
+    if not rt.granted:
+        return (f"the loop runs without real-time priority {where}; grant it (README \"Timing\")"
+                + (" or use --no-pacing on the emulated rig" if paced else ""))
+    return (f"the loop runs at SCHED_FIFO {rt.priority} {where}; something above it or the rig "
+            f"itself held it (README \"Timing\")" + (", or use --no-pacing on the emulated rig" if paced else ""))
+
+
+def realtime_refused(missing: str, paced: bool) -> str:
+    """The line a run says before arming when the OS refused what the cycle needs on time."""
+    what = "the paced loop may overrun on a busy machine" if paced else "a busy machine may starve the drives' heartbeats"
+    return (f"real-time set-up not granted: {missing}; {what} (load {os.getloadavg()[0]:.1f} on "
+            f"{os.cpu_count()} CPUs). Run as root or grant CAP_SYS_NICE and RLIMIT_RTPRIO (README \"Timing\")")
 
 
 def _warm_up(experiment: Experiment, device: Device, m: int) -> None:
@@ -146,11 +174,12 @@ class _Cycles:
         self.epoch_ns = time.time_ns() - int(start * 1e9)     # perf_counter → wall clock, for log times
         self.woke_last = start
         self.tau = np.zeros(2)
+        self.hold = StaleCommandHold()
 
     def run(self, trials: int, result: RunResult, figures: TrialFigures, bar: tqdm) -> None:
         m, table = self.m, self.table
         before = self.device.counters()
-        timing, spare_timing = TrialTiming(m, self.period), TrialTiming(m, self.period)
+        timing, spare_timing = self._timing(m), self._timing(m)
         for k in range(trials * m):
             j = k % m
             state, out, saturated = self._cycle(k, table[j], self.controller, j, timing)
@@ -164,7 +193,7 @@ class _Cycles:
                 counters = {key: after[key] - before.get(key, 0) for key in after}
                 counters["rss_kib"] = _rss_kib()
                 figures.put(self.buffer.take(), counters, timing)
-                before, timing, spare_timing = after, spare_timing, TrialTiming(m, self.period)
+                before, timing, spare_timing = after, spare_timing, self._timing(m)
                 bar.update()
                 if self.experiment.safety.rt_gc_freeze:      # in this cycle's slack
                     realtime.collect_garbage()
@@ -173,7 +202,7 @@ class _Cycles:
         """A Move through the same cycle (limits, watchdogs, log) as a trial; its figures."""
         kp, kd = move_gains(self.experiment, self.device.input_delay)
         controller = MoveController(move, kp, kd, self.experiment.controller.a, first_cycle)
-        timing = TrialTiming(move.cycles, self.period)
+        timing = self._timing(move.cycles)
         if self.log is not None:
             self.log.cycle = first_cycle          # the note goes into the move's own file
         self.events.note(move.name, move.describe())
@@ -198,6 +227,9 @@ class _Cycles:
                                     f"{self.experiment.approach.velocity_tolerance:g} rad/s)")
         return figures
 
+    def _timing(self, cycles: int) -> TrialTiming:
+        return TrialTiming(cycles, self.period, deadlines=self.pace)
+
     def _cycle(self, k: int, desired, controller, j: int, timing: TrialTiming):
         """Wait for the release, exchange the last command for the state, compute the next one."""
         self.release = self.clock.wait()
@@ -207,7 +239,8 @@ class _Cycles:
         state = self.device.exchange(self.tau)                         # RPDOs ─► SYNC ─► TPDOs
         self.t_exchange = time.perf_counter()
         out = controller.step(k, state.q, state.qd, *desired)
-        self.tau, saturated = self.guard(out.total)                    # τ_{k+1}, within the limits
+        tau, saturated = self.guard(out.total)                         # τ_{k+1}, within the limits
+        self.tau = self.hold(tau, state.stale)                         # stale: the last fresh one
         self.t_control = time.perf_counter()
         return state, out, saturated
 

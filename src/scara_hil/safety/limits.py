@@ -70,3 +70,19 @@ class MissPolicy:
         if self.max_in_window and self.in_window > self.max_in_window:
             raise Fault(self.kind, f"{self.in_window} {self.kind} cycles in the last {len(self.history)} "
                                    f"(policy: at most {self.max_in_window})")
+
+
+class StaleCommandHold:
+    """A cycle without fresh feedback sends what the last fresh cycle commanded (zero before
+    the first): its own command would come from a predicted state, and a prediction must never
+    move the arm further than a measurement did. Drives hold their last target the same way
+    when an RPDO is missing."""
+
+    def __init__(self, joints: int = 2):
+        self.held = np.zeros(joints)
+
+    def __call__(self, tau: np.ndarray, stale: bool) -> np.ndarray:
+        if stale:
+            return self.held.copy()
+        self.held = tau.copy()
+        return tau
