@@ -1,6 +1,7 @@
 """Shared fixtures: the paper's configuration and helpers to write variants of it."""
 import os
 import re
+import threading
 from pathlib import Path
 
 import pytest
@@ -94,3 +95,18 @@ def logs_after_host_kill(folder: Path, host_stderr: str, cycles_run: int, sample
     assert (logged, len(files)) == (int(told[1]), int(told[2]))
     assert cycles_run - samples_per_trial < logged <= cycles_run
     return logged
+
+
+def fifo_granted() -> bool:
+    """This user may put a thread on SCHED_FIFO (root, CAP_SYS_NICE or RLIMIT_RTPRIO)."""
+    def probe(out):
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+            out.append(True)
+        except OSError:
+            out.append(False)
+    out = []
+    t = threading.Thread(target=probe, args=(out,))
+    t.start()
+    t.join()
+    return out[0]

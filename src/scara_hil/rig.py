@@ -67,6 +67,17 @@ def drives_in_lockstep(plant: Experiment, *, echo_own_frames: bool = False, boot
         emulator_bus.shutdown()
 
 
+@contextlib.contextmanager
+def _closed(device: CanDevice) -> Iterator[CanDevice]:
+    """The device closed (its bus reader joined) before its bus is shut, whatever ended the
+    block: a run refused before its trials (a log that cannot start) left the reader running,
+    and it printed a traceback reading the shut bus."""
+    try:
+        yield device
+    finally:
+        device.close()
+
+
 def _free_udp_port() -> int:
     with socket.socket(socket.AF_INET6 if socket.has_ipv6 else socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("", 0))
@@ -85,8 +96,9 @@ def open_rig(experiment: Experiment, rig: str, trials: int, *, echo_own_frames: 
     if spec.interface == "virtual":
         channel = f"{spec.channel}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
         plant = replace(experiment, bus=replace(spec, channel=channel))
-        with drives_in_lockstep(plant, echo_own_frames=echo_own_frames) as (host_bus, emulator):
-            yield CanDevice(plant, host_bus, echoes_own_frames=echo_own_frames), emulator
+        with drives_in_lockstep(plant, echo_own_frames=echo_own_frames) as (host_bus, emulator), \
+                _closed(CanDevice(plant, host_bus, echoes_own_frames=echo_own_frames)) as device:
+            yield device, emulator
     elif spec.emulator.spawn:
         with drives_running(experiment) as running, open_rig(running, rig, trials, echo_own_frames=echo_own_frames) as opened:
             yield opened
@@ -97,6 +109,7 @@ def open_rig(experiment: Experiment, rig: str, trials: int, *, echo_own_frames: 
             kwargs["receive_own_messages"] = True
         bus = can.Bus(interface=spec.interface, channel=spec.channel, **kwargs, **spec.options)
         try:
-            yield CanDevice(experiment, bus, echoes_own_frames=echo), None
+            with _closed(CanDevice(experiment, bus, echoes_own_frames=echo)) as device:
+                yield device, None
         finally:
             bus.shutdown()

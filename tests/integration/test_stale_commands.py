@@ -5,6 +5,8 @@ The drives answer in lockstep (rig.drives_in_lockstep) and drop their TPDOs at c
 hears the wire: each RPDO1 the host sends is read back per exchange (the SYNC it precedes),
 in N·m, and the plant's joint velocities are recorded at every step it integrates.
 """
+import subprocess
+import sys
 import uuid
 from dataclasses import replace
 
@@ -16,7 +18,8 @@ from scara_hil.config import FaultSpec
 from scara_hil.device.can_device import CanDevice
 from scara_hil.drive import cia402, cob_id
 from scara_hil.loop.run import run_trials
-from scara_hil.rig import drives_in_lockstep
+from scara_hil.rig import drives_in_lockstep, open_rig
+from tests.conftest import fifo_granted
 
 TPDOS = [cob_id.pdo("tpdo", n, node) for n in (1, 2) for node in (1, 2)]
 OFF_THE_TRAJECTORY = [0.3, -0.4]       # rad: where the arm rests; the trajectory starts at (0, 0)
@@ -101,3 +104,23 @@ def test_more_stale_cycles_than_the_policy_allows_stop_the_approach_safely(paper
     np.testing.assert_array_equal(commands, np.zeros_like(commands))
     assert words[-2:] == [cia402.QUICK_STOP] * 2                      # then quick stop, both drives
     assert np.all(peak < 0.1)
+
+
+@pytest.mark.skipif(not fifo_granted(), reason="SCHED_FIFO not granted to this user (CI runs as root)")
+def test_a_paced_run_beside_two_cpu_hogs_holds_its_period(paper):
+    """The paper's paced run through the emulated drives while two busy processes take both
+    CPUs: with the real-time set-up it completes with no stale cycle (the drives answer in
+    lockstep) and overruns well inside the policy (40 a trial), the figures of an idle run."""
+    exp = replace(paper, trials=3)
+    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
+    try:
+        with open_rig(exp, "can", exp.trials) as (device, _):
+            result = run_trials(exp, device, exp.trials, pace=True)
+    finally:
+        for hog in hogs:
+            hog.kill()
+            hog.wait()
+    assert result.fault is None, result.fault
+    assert result.realtime["sched_fifo"]["granted"]
+    assert [t.stale_cycles for t in result.trials] == [0, 0, 0]
+    assert max(t.overruns for t in result.trials) <= exp.safety.overrun_max // 4

@@ -200,7 +200,8 @@ def cyclictest(rate: float, seconds: int, priority: int = 0) -> dict | None:
     us = np.array(sorted(counts))
     cumulative = np.cumsum([counts[u] for u in us]) / sum(counts.values())
     at = lambda q: float(us[np.searchsorted(cumulative, q)])
-    return {"p50_us": at(0.5), "p99_us": at(0.99), "max_us": float(us[-1]), "samples": int(sum(counts.values()))}
+    return {"p50_us": at(0.5), "p99_us": at(0.99), "p99.9_us": at(0.999), "max_us": float(us[-1]),
+            "samples": int(sum(counts.values()))}
 
 
 def bus_load(experiment: Experiment, rate: float) -> float:

@@ -10,6 +10,7 @@ import json
 import os
 import resource
 import subprocess
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,14 +43,37 @@ def diagnose(experiment: Experiment) -> list[Check]:
     if all(c.ok for c in checks):
         checks += drive_checks(experiment)
     safety = experiment.safety
-    granted = realtime.setup(safety.rt_priority, safety.rt_cpu, safety.rt_lock_memory)
-    refused = {k: v.get("why", "") for k, v in granted.items() if not v["granted"]}
-    checks.append(Check("real-time set-up", not refused,
-                        "none asked" if not granted else
-                        f"refused: {refused} (run as root or raise RLIMIT_RTPRIO / RLIMIT_MEMLOCK)" if refused else
-                        f"granted: {', '.join(granted)}"))
+    checks.append(realtime_check(safety))
     checks.append(timing_check(safety))
     return checks
+
+
+def realtime_check(safety) -> Check:
+    """What `run` will ask for each thread and process of the cycle, tried here on a thread of
+    this process and undone. Refused is said with the fix, not a failure: the run goes on, as
+    it does on a machine where it is not granted (it says so before arming)."""
+    p = safety.rt_priority
+    if not p:
+        return Check("real-time set-up", True, "none asked (safety.realtime.priority: 0)")
+    plan = (f"SCHED_FIFO {p} for the loop, {p - 1} for its other threads and firmware-sim, "
+            f"{max(1, p - realtime.LOG_WRITER_BELOW)} for the log writer" + (", mlockall" if safety.rt_lock_memory else ""))
+    tried: dict = {}
+    probe = threading.Thread(target=lambda: tried.update(_try_realtime(safety)), name="doctor-realtime")
+    probe.start()
+    probe.join()
+    refused = {k: v.get("why", "") for k, v in tried.items() if not v["granted"]}
+    if refused:
+        return Check("real-time set-up", True, f"NOT granted: {refused}; {plan} was asked. Run as root or grant "
+                                               f"CAP_SYS_NICE, RLIMIT_RTPRIO and RLIMIT_MEMLOCK (README \"Timing\")")
+    return Check("real-time set-up", True, f"granted: {plan}")
+
+
+def _try_realtime(safety) -> dict:
+    rt = realtime.Realtime(safety.rt_priority, None, safety.rt_lock_memory)
+    try:
+        return {k: v for k, v in rt.report.items() if k in ("sched_fifo", "mlockall")}
+    finally:
+        rt.undo()
 
 
 def timing_check(safety) -> Check:

@@ -26,12 +26,14 @@ LOG_WRITER_BELOW = 10     # the log's writer process: this far below the loop's 
 
 
 @contextlib.contextmanager
-def tuned_process(safety) -> Iterator["Realtime"]:
+def tuned_process(safety, paced: bool = True) -> Iterator["Realtime"]:
     """For the run's duration: safety's real-time set-up for the calling (loop) thread, then
     for whatever else the cycle waits on (Realtime.cover), the short switch interval, SIGTERM
     raising Terminated in the main thread (the loop makes it a Fault: the safe path). All of it
-    undone at the end: a test or notebook runs on in an ordinary process."""
-    rt = Realtime(safety.rt_priority, safety.rt_cpu, safety.rt_lock_memory)
+    undone at the end: a test or notebook runs on in an ordinary process. An unpaced loop has
+    no deadline and uses a whole CPU: it keeps the ordinary scheduler (a SCHED_FIFO thread
+    that never sleeps starves the machine), the threads it does not wait for are covered."""
+    rt = Realtime(safety.rt_priority, safety.rt_cpu, safety.rt_lock_memory, loop_thread=paced)
     restore_signal = _fault_on_sigterm()
     interval = sys.getswitchinterval()
     sys.setswitchinterval(GIL_SWITCH_INTERVAL)
@@ -55,18 +57,20 @@ class Realtime:
     the emulator's child process `priority − 1`, and the log's writer process, which only has
     to keep up, LOG_WRITER_BELOW lower: above ordinary load, below the cycle."""
 
-    def __init__(self, priority: int = 0, cpu: int | None = None, lock_memory: bool = False):
+    def __init__(self, priority: int = 0, cpu: int | None = None, lock_memory: bool = False, *,
+                 loop_thread: bool = True):
         self.priority = priority
-        self.report = setup(priority, cpu, lock_memory)
+        self.report = setup(priority if loop_thread else 0, cpu, lock_memory)
         self.report.update(threads={}, processes={})
         self._locked = lock_memory and self.report["mlockall"]["granted"]
         self._fifo: set[tuple[int, int]] = set()     # (pid, tid) set here, released by undo()
-        if priority:
-            self.report["threads"][_thread_name(threading.get_native_id())] = self._grant(
-                os.getpid(), threading.get_native_id(), priority)
+        if priority and loop_thread:
+            self._fifo.add((os.getpid(), threading.get_native_id()))
+            self.report["threads"]["MainThread (loop)"] = self.report["sched_fifo"]
 
     @property
     def granted(self) -> bool:
+        """The loop thread runs at SCHED_FIFO."""
         return bool(self.priority) and self.report.get("sched_fifo", {}).get("granted", False)
 
     def cover(self, processes: dict[str, int | None] = {}) -> None:   # noqa: B006 (read only)

@@ -74,7 +74,7 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
     result = RunResult()
     events = _EventLog(device, log)
     cycles = _Cycles(experiment, device, controller, pace, log, events)
-    with realtime.tuned_process(experiment.safety) as rt:
+    with realtime.tuned_process(experiment.safety, paced=pace) as rt:
         result.realtime = rt.report
         device.open()       # refused (DeviceFault): nothing was enabled, the device closed itself
         rt.cover({"firmware-sim": experiment.bus.emulator.process_id if experiment.bus else None,
