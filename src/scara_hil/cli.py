@@ -423,6 +423,7 @@ def cmd_bench(args) -> int:
     import json
 
     from .app.bench import bench
+    from .loop.realtime import describe_realtime
 
     progress = None if args.json else (lambda text: print(f"bench: {text} …", file=sys.stderr, flush=True))
     f = bench(_load(args), args.seconds, tuple(args.rates), progress)
@@ -452,7 +453,7 @@ def cmd_bench(args) -> int:
           + ", ".join(f"{f['floor'][rate]['late_share']:.2%} of cycles at {rate} Hz" for rate in args.rates))
     print(f"logging: p99 {f['log_overhead_p99']:.2f}× at {args.rates[0]} Hz (drives in their own process; median of "
           f"{len(f['log_pairs'][args.rates[0]])} pairs of runs without and with the log)")
-    print(f"real-time set-up: {f['own_process'][args.rates[0]]['realtime'] or 'none asked'}")
+    print(f"real-time set-up: {describe_realtime(f['own_process'][args.rates[0]]['realtime'])}")
     return 0
 
 
@@ -483,6 +484,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("scara-hil: interrupted", file=sys.stderr)
         return 130
+
 
 
 if __name__ == "__main__":

@@ -121,6 +121,20 @@ class Realtime:
             self._locked = False
 
 
+def describe_realtime(report: dict) -> str:
+    """A run's real-time report in one line: what was granted to how many threads and processes."""
+    fifo = report.get("sched_fifo")
+    if not fifo:
+        return "none asked"
+    grants = [*report.get("threads", {}).values(), *report.get("processes", {}).values()]
+    refused = sum(not g["granted"] for g in grants) + (not fifo["granted"])
+    return (f"SCHED_FIFO {fifo['asked']} asked: loop {'granted' if fifo['granted'] else 'refused'}, "
+            f"{len(report.get('threads', {}))} threads and {len(report.get('processes', {}))} processes covered"
+            + (f", {refused} refused" if refused else "")
+            + (f"; mlockall {'granted' if report['mlockall']['granted'] else 'refused'}" if "mlockall" in report else ""))
+
+
+
 def _tasks(pid: int) -> list[int]:
     try:
         return sorted(int(tid) for tid in os.listdir(f"/proc/{pid}/task"))

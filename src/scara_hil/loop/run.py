@@ -93,8 +93,8 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
             parking = plan_park(experiment) if park or experiment.approach.park_after else None
             with realtime.collector_frozen(experiment.safety.rt_gc_freeze):
                 device.arm()
-                rt.cover()          # threads the drives' enabling started (none expected: cheap)
-                events.note("armed", f"{device.name} armed; realtime {rt.report or 'not asked'}")
+                rt.cover()          # the threads started since (trial figures, progress bar)
+                events.note("armed", f"{device.name} armed; realtime: {realtime.describe_realtime(rt.report)}")
                 cycles.start()
                 if approach is not None:
                     result.approach = cycles.move(approach, APPROACH_CYCLES + 1 - approach.cycles)
