@@ -98,8 +98,9 @@ bus:                         # `scara-hil run`: the joint drives over CAN (CANop
 safety:                      # what ends a run in the safe state (zero torque, quick stop, disable)
   # The in-process drives answer each SYNC in the loop's own thread (can/lockstep.py), so a
   # stale cycle here is a fault of the rig, never of the scheduler; with every thread of the
-  # run on SCHED_FIFO (realtime, below) this 2-core VM gave 0-1 overruns a trial idle and 0-3
-  # beside two CPU hogs (benchmarks/under_load.py, README "Timing"): 40 is ten times that.
+  # run on SCHED_FIFO (realtime, below) this 2-core VM gave a median of 0-1 overruns a trial
+  # and at most 9, idle or beside two CPU hogs (30 runs of 25 trials, paper, rig-process,
+  # rig-geared: benchmarks/under_load.py, README "Timing"): 40 is four times the worst trial.
   overrun: {consecutive: 8, max_in_window: 40}   # cycles whose work ran past the next release
   stale: {consecutive: 4, max_in_window: 40}     # cycles without complete, timely feedback
   window: 400                # cycles of the "in window" counts (one trial)
