@@ -32,7 +32,8 @@ def tuned_process(safety, paced: bool = True) -> Iterator["Realtime"]:
     raising Terminated in the main thread (the loop makes it a Fault: the safe path). All of it
     undone at the end: a test or notebook runs on in an ordinary process. An unpaced loop has
     no deadline and uses a whole CPU: it keeps the ordinary scheduler (a SCHED_FIFO thread
-    that never sleeps starves the machine), the threads it does not wait for are covered."""
+    that never sleeps starves the machine), and so do the child processes (run_trials covers
+    them only when paced); its other threads (heartbeats) are covered."""
     rt = Realtime(safety.rt_priority, safety.rt_cpu, safety.rt_lock_memory, loop_thread=paced)
     restore_signal = _fault_on_sigterm()
     interval = sys.getswitchinterval()

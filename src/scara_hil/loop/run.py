@@ -77,8 +77,11 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
     with realtime.tuned_process(experiment.safety, paced=pace) as rt:
         result.realtime = rt.report
         device.open()       # refused (DeviceFault): nothing was enabled, the device closed itself
-        rt.cover({"firmware-sim": experiment.bus.emulator.process_id if experiment.bus else None,
-                  "log writer": log.process_id if log is not None else None})
+        if pace:            # unpaced, the children's work only has to be done, not on time
+            rt.cover({"firmware-sim": experiment.bus.emulator.process_id if experiment.bus else None,
+                      "log writer": log.process_id if log is not None else None})
+        else:
+            rt.cover()
         if say is not None and (missing := rt.missing()):
             say(realtime_refused(missing, pace))
         figures = TrialFigures(on_trial or result.trials.append, first_hf_bin(experiment.hf_cutoff_hz, m,
