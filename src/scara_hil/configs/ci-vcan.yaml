@@ -24,7 +24,8 @@ safety:
   host_heartbeat_ms: 50
   host_heartbeat_timeout: 1.0
   drive_sync_timeout: 1.0
-  # No real-time scheduling in the micro-VM: its CPUs are emulated (TCG, ~50x slower), so a
-  # periodic thread's work takes about its period, and on SCHED_FIFO the drives' watchdog and
-  # heartbeat threads took whole vCPUs from the host's unpaced loop (the learning run crawled).
+  # No real-time scheduling in the micro-VM: its CPUs are emulated (TCG, ~50x slower), there
+  # is no real time to hold, and a periodic thread on SCHED_FIFO whose work takes about its
+  # period (the drives' watchdog, the heartbeats) would take a whole vCPU from the host's
+  # unpaced loop.
   realtime: {priority: 0, lock_memory: false}
