@@ -64,9 +64,9 @@ class Realtime:
         self.report = setup(priority if loop_thread else 0, cpu, lock_memory)
         self.report.update(threads={}, processes={})
         self._locked = lock_memory and self.report["mlockall"]["granted"]
-        self._fifo: set[tuple[int, int]] = set()     # (pid, tid) set here, released by undo()
+        self._fifo: set[int] = set()         # thread ids put on SCHED_FIFO here, released by undo()
         if priority and loop_thread:
-            self._fifo.add((os.getpid(), threading.get_native_id()))
+            self._fifo.add(threading.get_native_id())
             self.report["threads"]["MainThread (loop)"] = self.report["sched_fifo"]
 
     @property
@@ -74,7 +74,7 @@ class Realtime:
         """The loop thread runs at SCHED_FIFO."""
         return bool(self.priority) and self.report.get("sched_fifo", {}).get("granted", False)
 
-    def cover(self, processes: dict[str, int | None] = {}) -> None:   # noqa: B006 (read only)
+    def cover(self, processes: dict[str, int | None] | None = None) -> None:
         """Every other thread of this process at priority − 1, `processes` (name → pid: the
         emulator's child at priority − 1, "log writer" LOG_WRITER_BELOW lower), each of their
         threads; call it once the threads exist (after arming), again for ones started since."""
@@ -83,22 +83,22 @@ class Realtime:
         me, own = os.getpid(), threading.get_native_id()
         for tid in _tasks(me):
             if tid != own:
-                self.report["threads"][_thread_name(tid)] = self._grant(me, tid, self.priority - 1)
-        for name, pid in processes.items():
+                self.report["threads"][_thread_name(tid)] = self._grant(tid, self.priority - 1)
+        for name, pid in (processes or {}).items():
             if pid is None:
                 continue
             priority = max(1, self.priority - (LOG_WRITER_BELOW if name == "log writer" else 1))
-            grants = [self._grant(pid, tid, priority) for tid in _tasks(pid)]
+            grants = [self._grant(tid, priority) for tid in _tasks(pid)]
             self.report["processes"][f"{name} (pid {pid})"] = grants[0] if grants and all(
                 g == grants[0] for g in grants) else {"priority": priority, "granted": False,
                                                       "why": "some threads refused" if grants else "gone"}
 
-    def _grant(self, pid: int, tid: int, priority: int) -> dict:
+    def _grant(self, tid: int, priority: int) -> dict:
         try:
             os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(max(1, priority)))
         except OSError as exc:
             return {"priority": priority, "granted": False, "why": exc.strerror or str(exc)}
-        self._fifo.add((pid, tid))
+        self._fifo.add(tid)
         return {"priority": priority, "granted": True}
 
     def missing(self) -> str | None:
@@ -113,7 +113,7 @@ class Realtime:
     def undo(self) -> None:
         """Back to SCHED_OTHER (threads that outlive the run: tqdm's monitor, a notebook's own) and
         the memory unlocked."""
-        for _, tid in self._fifo:
+        for tid in self._fifo:
             with contextlib.suppress(OSError):
                 os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
         self._fifo.clear()
