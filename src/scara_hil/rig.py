@@ -11,6 +11,7 @@ from dataclasses import replace
 
 import can
 
+from .can.in_process import InProcessBus
 from .can.lockstep import LockstepBus
 from .device import DeviceFault
 from .device.can_device import CanDevice
@@ -53,10 +54,9 @@ def drives_in_lockstep(plant: Experiment, *, echo_own_frames: bool = False, boot
     after the block. boot=False: the caller starts the emulator (e.g. once its frame tap listens)."""
     from firmware_sim import ArmEmulator
 
-    emulator_bus = can.Bus(interface="virtual", channel=plant.bus.channel)
+    emulator_bus = InProcessBus(plant.bus.channel)
     emulator = ArmEmulator(plant, emulator_bus, faults=plant.bus.emulator.faults, lockstep=True, **emulator_options)
-    host_bus = LockstepBus(can.Bus(interface="virtual", channel=plant.bus.channel,
-                                   receive_own_messages=echo_own_frames), emulator.answer)
+    host_bus = LockstepBus(InProcessBus(plant.bus.channel, receive_own_messages=echo_own_frames), emulator.answer)
     try:
         if boot:
             emulator.start()

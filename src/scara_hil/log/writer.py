@@ -34,6 +34,7 @@ from . import schemas
 log = logging.getLogger("scara_hil.log")
 PROFILE = "scara-hil"
 WRITER_START_HANG_S = 600.0     # the writer process not ready after this long: hung, not slow
+UNPACED_WAKE_EVERY = 32         # cycles of an unpaced loop between wake-ups of the writer thread
 
 
 class LogError(RuntimeError):
@@ -210,13 +211,17 @@ class RunLog:
         self.trials = 0                      # trial files opened, known once closed
         self.moves: list[str] = []           # approach / park files opened, known once closed
         self.messages = 0                    # messages written, known once closed
-        # A deque's append and popleft are atomic: a put takes no lock and wakes no thread. The
-        # loop wakes the writer once per cycle (end_cycle), so that it works while the loop
-        # sleeps, not while it computes; otherwise it drains every drain_interval.
+        # A deque's append and popleft are atomic: a put takes no lock and wakes no thread. A
+        # paced loop wakes the writer once per cycle (end_cycle), so that it works while the loop
+        # sleeps, not while it computes; otherwise it drains every drain_interval. An unpaced loop
+        # never sleeps: a wake per cycle handed the GIL to and fro each cycle and cost the loop
+        # ~2.5x its cycle, so it wakes the writer every UNPACED_WAKE_EVERY cycles (a failing
+        # disk still stops the run within a few dozen cycles).
         self._pending: deque = deque()
         self._drop_lock = threading.Lock()
         self._wake = threading.Event()
         self._until: float | None = None     # the writer yields the GIL back before this
+        self._unpaced_cycles = 0
         self._stop = False
         self._thread: threading.Thread | None = None
         self._sink: _FileSink | _ProcessSink | None = None
@@ -261,10 +266,13 @@ class RunLog:
 
     def end_cycle(self, record, until: float | None = None) -> None:
         """Put the cycle's last record and wake the writer: the loop is about to sleep, until
-        `until` (time.perf_counter; None: no deadline, the writer drains everything)."""
+        `until` (time.perf_counter). None: an unpaced loop, which does not sleep; the writer
+        drains everything, woken every UNPACED_WAKE_EVERY such cycles."""
         self.put(record)
         self._until = until
-        self._wake.set()
+        self._unpaced_cycles = 0 if until is not None else self._unpaced_cycles + 1
+        if until is not None or self._unpaced_cycles % UNPACED_WAKE_EVERY == 0:
+            self._wake.set()
 
     def event(self, kind: str, message: str, /, **fields) -> None:
         self.put(schemas.EventRecord(self.cycle, time.time_ns(), kind, message, fields))
