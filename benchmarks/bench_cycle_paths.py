@@ -11,7 +11,10 @@ between two processes.
      its `rpdo` / `tpdo` (no SDO: the maps are local), per cycle `rpdo[1]["..."].raw = ...`,
      `rpdo[1].transmit()`, `network.sync.transmit()`, TPDOs through canopen's own `on_message`
      into the maps' variables, read back with `.raw` and scaled the same way.
-2. Transport: the cycle's frame pattern (two RPDOs and SYNC out, four TPDOs back) between two
+2. The whole cycle with the drives in lockstep (the emulator answering in the host's thread,
+   as an unpaced run has it, the frame log's echo on), over scara-hil's InProcessBus and over
+   python-can's VirtualBus, interleaved, median of R × N cycles, and their ratio.
+3. Transport: the cycle's frame pattern (two RPDOs and SYNC out, four TPDOs back) between two
    processes, per cycle, median of R × N cycles, over scara-hil's `local` interface and over
    python-can's udp_multicast, and their ratio.
 """
@@ -30,6 +33,7 @@ import numpy as np
 from scara_hil.app.bench import _LoopbackDrives, loopback_exchange
 from scara_hil.config import load_experiment
 from scara_hil.drive import cia402, cob_id
+from scara_hil import rig
 from scara_hil.rig import open_rig
 
 TPDO_VALUES = {"Statusword": 0x27, "Position actual value": 1000, "Velocity actual value": 1000,
@@ -149,6 +153,27 @@ def transport(interface: str, cycles: int) -> float:
     return statistics.median(times) * 1e6
 
 
+def lockstep(paper, cycles: int, plain: bool) -> float:
+    """µs per whole cycle, drives in lockstep: on InProcessBus, or on python-can's VirtualBus (plain)."""
+    lean = rig.InProcessBus
+    if plain:
+        rig.InProcessBus = lambda channel, **kwargs: can.Bus(interface="virtual", channel=channel, **kwargs)
+    try:
+        with open_rig(paper, "can", 1, echo_own_frames=True) as (device, _):
+            device.open()
+            device.arm()
+            times = []
+            for _ in range(cycles):
+                start = time.perf_counter()
+                device.exchange(np.array([12.0, 1.5]))
+                times.append(time.perf_counter() - start)
+            device.disarm()
+            device.close()
+    finally:
+        rig.InProcessBus = lean
+    return statistics.median(times) * 1e6
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cycles", type=int, default=4000)
@@ -165,6 +190,13 @@ def main():
     a, b = statistics.median(mine), statistics.median(theirs)
     print(f"host cost of one cycle (2 RPDOs + SYNC out, 4 TPDOs decoded to SI), no waiting, median of "
           f"{args.repeats} × {args.cycles}: ours {a:.1f} µs, canopen's PDO path {b:.1f} µs: ratio {b / a:.2f}")
+    lean, plain = [], []
+    for _ in range(args.repeats):
+        lean.append(lockstep(paper, args.cycles // 2, plain=False))
+        plain.append(lockstep(paper, args.cycles // 2, plain=True))
+    a, b = statistics.median(lean), statistics.median(plain)
+    print(f"whole cycle, drives in lockstep in this thread, median of {args.repeats} × {args.cycles // 2}: "
+          f"InProcessBus {a:.0f} µs, python-can's VirtualBus {b:.0f} µs: ratio {b / a:.2f}")
     local, multicast = [], []
     for _ in range(args.repeats):
         local.append(transport("local", args.cycles // 4))

@@ -5,7 +5,8 @@ Message's __deepcopy__ and its bytearray: ~7 µs) and hands it over through a qu
 Condition per put and get: ~2 µs the pair). A lockstep cycle moves seven frames, about ten
 copies with the frame log's echo, so an unpaced run spent most of its exchange there. Here each
 receiver gets a new Message with its own copy of the data (Message.__copy__ shares it), through
-a queue.SimpleQueue (C, no Condition): ~1.5 µs in all (benchmarks/bench_cycle_paths.py).
+a queue.SimpleQueue (C, no Condition): ~1.5 µs in all, and the lockstep cycle takes half
+the time (benchmarks/bench_cycle_paths.py).
 Everything else is VirtualBus's: the channel registry, so plain virtual buses on the same
 channel still see every frame and are seen; their own sends still deep-copy.
 """
