@@ -72,3 +72,31 @@ def test_a_child_process_uses_its_parents_kernel_cache_not_a_folder_inside_it():
     child = subprocess.run([sys.executable, "-c", "import os, scara_hil; print(os.environ['NUMBA_CACHE_DIR'])"],
                            capture_output=True, text=True, check=True, env=dict(os.environ))
     assert child.stdout.strip() == os.environ["NUMBA_CACHE_DIR"]
+
+
+KERNEL_CALL = """
+import numpy as np
+from scara_hil.model import kernels
+kernels.inverse_dynamics(np.ones(10), np.zeros(2), np.ones(2), np.ones(2))
+stats = kernels.inverse_dynamics.stats
+print(sum(stats.cache_hits.values()), sum(stats.cache_misses.values()))
+"""
+
+
+def test_a_second_copy_of_the_package_loads_the_kernels_the_first_compiled(tmp_path):
+    """A new clone, virtualenv or reinstall has the same sources at another path (or with
+    another mtime): its kernels come from the cache, not from a compile of their own."""
+    import os
+    import shutil
+
+    cache = tmp_path / "cache"
+    hits = []
+    for copy in ("first", "second"):
+        shutil.copytree(ROOT / "src" / "scara_hil", tmp_path / copy / "scara_hil",
+                        ignore=shutil.ignore_patterns("__pycache__"))
+        env = {**os.environ, "PYTHONPATH": str(tmp_path / copy), "NUMBA_CACHE_DIR": str(cache)}
+        child = subprocess.run([sys.executable, "-c", KERNEL_CALL], capture_output=True, text=True, env=env,
+                               cwd=tmp_path, timeout=300)
+        assert child.returncode == 0, child.stderr
+        hits.append(tuple(map(int, child.stdout.split())))
+    assert hits == [(0, 1), (1, 0)]          # compiled once, then loaded

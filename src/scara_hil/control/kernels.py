@@ -7,7 +7,7 @@ Each learning memory holds one value per sample of the period (index j = k mod M
 from collections import namedtuple
 
 import numpy as np
-from numba import njit
+from .._numba_cache import njit
 
 from ..model.kernels import error_regressor_into
 
@@ -40,6 +40,15 @@ Gains = namedtuple("Gains", [
 
 # Rows of the components array returned by a step.
 TAU_FB, TAU_CE, TAU_O, TAU_TOTAL = 0, 1, 2, 3
+
+
+@njit(cache=True)
+def copy_into(dst, src):
+    """dst[:] = src, for 1-D arrays, by a loop. numba 0.68 compiles each array-into-slice
+    assignment with a formatted shape-mismatch error (str, join, f-strings): with a dozen of
+    them that was ~10 s of a cold compile's ~25."""
+    for i in range(src.shape[0]):
+        dst[i] = src[i]
 
 
 @njit(cache=True)
@@ -101,7 +110,8 @@ def _filter_memory(q, memory):
             for c in range(q.shape[1]):          # q's row r is contiguous
                 acc += q[r, c] * memory[c, i]
             filtered[r, i] = acc
-    memory[:] = filtered
+    for r in range(memory.shape[0]):
+        copy_into(memory[r], filtered[r])
 
 
 @njit(cache=True)
@@ -120,11 +130,12 @@ def controller_step(g, k, q, qd, q_des, qd_des, qdd_des, tau_o, d0_hat, theta_ha
     """
     e = q_des - q
     z = (qd_des - qd) + g.a * e
-    out[TAU_FB] = g.Gamma @ z
+    for i in range(2):
+        out[TAU_FB, i] = g.Gamma[i, 0] * z[0] + g.Gamma[i, 1] * z[1]
     if g.mode == PD:
         out[TAU_CE] = 0.0
         out[TAU_O] = 0.0
-        out[TAU_TOTAL] = out[TAU_FB]
+        copy_into(out[TAU_TOTAL], out[TAU_FB])
         return z
     m = tau_o.shape[0]
     j = k % m

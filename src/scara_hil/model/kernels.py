@@ -8,7 +8,7 @@ a numpy call costs a microsecond.
 θ = (m1 lc1², m2 l1², m2 lc2², m2 l1 lc2, I1, I2, k1, k2, p1, p2)   (paper, section 4)
 """
 import numpy as np
-from numba import njit
+from .._numba_cache import njit
 
 N_THETA = 10
 
@@ -51,8 +51,11 @@ def friction(theta, qd):
 
 @njit(cache=True)
 def inverse_dynamics(theta, q, qd, qdd):
-    """τ = D(q) q̈ + B(q, q̇) q̇ + g(q̇)."""
-    return inertia(theta, q) @ qdd + coriolis(theta, q, qd) @ qd + friction(theta, qd)
+    """τ = D(q) q̈ + B(q, q̇) q̇ + g(q̇), the products by hand (a matmul compiles for seconds)."""
+    d, b, out = inertia(theta, q), coriolis(theta, q, qd), friction(theta, qd)
+    for i in range(2):
+        out[i] += d[i, 0] * qdd[0] + d[i, 1] * qdd[1] + b[i, 0] * qd[0] + b[i, 1] * qd[1]
+    return out
 
 
 @njit(cache=True)

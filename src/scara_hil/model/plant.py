@@ -4,7 +4,7 @@ D(q) q̈ + B(q, q̇) q̇ + g(q̇) + d1(t) + d2 = τ (eq. 1). Between two control
 held; d1 is taken at each RK4 stage time. The step is checked against scipy's solve_ivp.
 """
 import numpy as np
-from numba import njit
+from .._numba_cache import njit
 
 from .kernels import acceleration
 

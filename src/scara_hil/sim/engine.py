@@ -12,9 +12,10 @@ from collections import namedtuple
 from itertools import accumulate
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
 
-from ..control.kernels import TAU_O, TAU_TOTAL, controller_step
+from .._numba_cache import njit
+from ..control.kernels import TAU_O, TAU_TOTAL, controller_step, copy_into
 from ..model.plant import advance
 from .spectrum import high_frequency_rms
 
@@ -76,17 +77,18 @@ def run_samples(g, rig, theta_true, torque_limit, table, d1_table, d2, dt, subst
             row[PEAK_TAU + i] = max(row[PEAK_TAU + i], abs(tau[i]))
         if saturated:
             row[SATURATED] += 1
-        trial_tau[j] = tau
-        trial_tau_o[j] = comps[TAU_O]
-        pending[k % pending.shape[0]] = tau
+        copy_into(trial_tau[j], tau)
+        copy_into(trial_tau_o[j], comps[TAU_O])
+        copy_into(pending[k % pending.shape[0]], tau)
         applied = _quantized(pending[(k - rig.delay) % pending.shape[0]], rig.torque_step) \
             if k >= rig.delay else np.zeros(2)
         if record:
             log_q[k, 0], log_q[k, 1] = q
             log_q[k, 2], log_q[k, 3] = qd
-            log_z[k] = z
-            log_tau[k, :4] = comps
-            log_tau[k, 4] = tau
+            copy_into(log_z[k], z)
+            for c in range(4):
+                copy_into(log_tau[k, c], comps[c])
+            copy_into(log_tau[k, 4], tau)
             log_sat[k] = saturated
         q, qd = advance(theta_true, q, qd, applied - d2[k], d1_table[j], dt, substeps)
         if (k + 1) % m == 0:
@@ -94,8 +96,8 @@ def run_samples(g, rig, theta_true, torque_limit, table, d1_table, d2, dt, subst
                 row[RMS_E + i] = np.sqrt(row[RMS_E + i] / m)
                 row[HF_TAU + i] = high_frequency_rms(trial_tau[:, i].copy(), hf_bin)
                 row[HF_TAU_O + i] = high_frequency_rms(trial_tau_o[:, i].copy(), hf_bin)
-    state[:2] = q
-    state[2:] = qd
+    copy_into(state[:2], q)
+    copy_into(state[2:], qd)
 
 
 @njit(cache=True, parallel=True)

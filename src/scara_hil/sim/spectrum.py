@@ -9,7 +9,7 @@ beside a 50 N·m torque).
 import math
 
 import numpy as np
-from numba import njit
+from .._numba_cache import njit
 
 
 def first_hf_bin(cutoff_hz: float, samples: int, sample_period: float) -> int:
