@@ -28,7 +28,7 @@ def plot_trial(path: Path | None, t, error, torque, title: str) -> Figure:
         for ax in axes[:, j]:
             ax.grid(alpha=0.3)
     fig.suptitle(title)
-    fig.tight_layout()
+    _margins(fig, hspace=0.12)
     return _saved(fig, path)
 
 
@@ -52,7 +52,7 @@ def plot_tracking(path: Path | None, trials: dict[str, tuple], title: str) -> Fi
         ax.set_xlabel("time in trial (s)")
     axes[0, 0].legend(fontsize=8)
     fig.suptitle(title)
-    fig.tight_layout()
+    _margins(fig, hspace=0.3)
     return _saved(fig, path)
 
 
@@ -87,7 +87,7 @@ def _plot_by_trial(path: Path | None, lines: dict[str, np.ndarray], ylabel: str,
         axes[j].grid(alpha=0.3, which="both")
     axes[0].legend(fontsize=8)
     fig.suptitle(title)
-    fig.tight_layout()
+    _margins(fig, left=1.05, wspace=0.38)          # log-scale tick labels (9 × 10⁻¹) are wide
     return _saved(fig, path)
 
 
@@ -227,6 +227,16 @@ def _draw_job(index: int) -> None:
 
 def _draw(plot, path: Path, *args) -> None:
     plot(path, *args)            # the Figure stays in the worker: only the file is wanted
+
+
+def _margins(fig: Figure, top: float = 0.75, bottom: float = 0.55, left: float = 0.8, right: float = 0.2,
+             wspace: float = 0.28, hspace: float = 0.35) -> None:
+    """Fixed margins in inches (a title line and a suptitle on top, tick labels and an axis label
+    at the left and bottom) for the figures every command draws: tight_layout drew the whole
+    figure once more to measure it, ~0.35 s of each figure's ~0.75 s."""
+    width, height = fig.get_size_inches()
+    fig.subplots_adjust(left=left / width, right=1 - right / width, bottom=bottom / height, top=1 - top / height,
+                        wspace=wspace, hspace=hspace)
 
 
 def _saved(fig: Figure, path: Path | None) -> Figure:
