@@ -172,8 +172,14 @@ def _load(args):
 
 
 def cmd_simulate(args) -> int:
+    from .analysis.drawing import Drawing
+    with Drawing().start() as drawing:     # forked first: its workers import matplotlib while this one loads
+        return _simulate(args, drawing)
+
+
+def _simulate(args, drawing) -> int:
     from .app.output import output_folder
-    from .app.simulate import run_one
+    from .app.simulate import run_custom, run_one
     from .config import ConfigError
 
     experiment = _load(args).with_controller(args.controller, args.lam, args.boundary_layer)
@@ -183,11 +189,11 @@ def cmd_simulate(args) -> int:
         raise ConfigError(str(args.config), "trials", f"--plot-trial {bad[0]} is outside 1..{experiment.trials}")
     out = output_folder(args.out, Path("logs/simulate") / spec.name.rpartition(":")[2], args.overwrite)
     if spec.custom is not None:
-        from .app.simulate import run_custom
-        summary = run_custom(experiment, out, progress=not args.no_progress)
+        summary = run_custom(experiment, out, progress=not args.no_progress, drawing=drawing)
     else:
         summary, _ = run_one(experiment, out, progress=not args.no_progress, plot_trials=tuple(args.plot_trial),
-                             rig=args.rig_model)
+                             rig=args.rig_model, drawing=drawing)
+        drawing.draw()
     last = summary["trials"][-1]
     print(f"{spec.name}, λ = {spec.lam:g}, {summary['rig_model']} rig model: {len(summary['trials'])} trials "
           f"({summary['robot_time_s']:g} s of robot time) simulated in {summary['wall_time_s']:.3f} s "
@@ -319,6 +325,9 @@ def _run(args, experiment) -> int:
 
 
 def cmd_replay(args) -> int:
+    from .analysis.drawing import Drawing
+    # forked before the heavy imports: its workers import matplotlib while the trials are read
+    drawing = Drawing().start() if args.report and not args.compare else None
     from .analysis import replay as R
     from .app.output import output_folder
     from .log import run_paths
@@ -353,7 +362,7 @@ def cmd_replay(args) -> int:
                   f"git {summary['git_revision'][:12]}")
             print("\n".join(R.table(summary)))
             if args.report:
-                R.write_report(result, args.report, summary["controller"])
+                R.write_report(result, args.report, summary["controller"], drawing)
                 print(f"wrote {args.report}/summary.json and plots")
         paths = run_paths(args.path)
         if args.csv:

@@ -32,9 +32,6 @@ def plot_trial(path: Path | None, t, error, torque, title: str) -> Figure:
     return _saved(fig, path)
 
 
-TRACKING_PLOT = "position_tracking.png"     # the figure a control engineer looks at first
-
-
 def plot_tracking(path: Path | None, trials: dict[str, tuple], title: str) -> Figure:
     """Reference against measured joint position over whole trials: one row per trial (label →
     (t, q_d, q), positions in rad, shape (n, 2)), one column per joint, drawn in degrees."""
@@ -186,47 +183,6 @@ def plot_identification(path: Path | None, result, truth: np.ndarray | None, tit
     fig.suptitle(title)
     fig.tight_layout(rect=(0, 0, 1, 0.93))
     return _saved(fig, path)
-
-
-class Drawing:
-    """Figures a command writes, drawn together when it has computed them all: each takes ~0.3 s
-    of one CPU (layout and rasterising), so they are shared between processes forked from this
-    one, one per CPU (where fork exists; here one after the other otherwise)."""
-
-    def __init__(self):
-        self.jobs: list[tuple] = []
-
-    def add(self, plot, path: Path, *args) -> None:
-        self.jobs.append((plot, path, *args))
-
-    def draw(self) -> None:
-        import multiprocessing
-        import os
-
-        jobs, self.jobs = self.jobs, []
-        workers = min(len(jobs), os.cpu_count() or 1)
-        if workers < 2 or "fork" not in multiprocessing.get_all_start_methods():
-            for job in jobs:
-                _draw(*job)
-            return
-        global _JOBS
-        _JOBS = jobs                 # the forked workers inherit them: nothing is pickled but an index
-        try:
-            with multiprocessing.get_context("fork").Pool(workers) as pool:
-                pool.map(_draw_job, range(len(jobs)), chunksize=1)
-        finally:
-            _JOBS = []
-
-
-_JOBS: list[tuple] = []
-
-
-def _draw_job(index: int) -> None:
-    _draw(*_JOBS[index])
-
-
-def _draw(plot, path: Path, *args) -> None:
-    plot(path, *args)            # the Figure stays in the worker: only the file is wanted
 
 
 def _margins(fig: Figure, top: float = 0.75, bottom: float = 0.55, left: float = 0.8, right: float = 0.2,

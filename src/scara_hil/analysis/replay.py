@@ -21,9 +21,9 @@ from ..log import LogError, TrialLog, read_trial, run_paths
 from ..log.reader import segment_of
 from ..log.writer import MOVES
 from .timing import TrialTiming
-from . import plots
+from .drawing import TRACKING_PLOT, Drawing
 from .metrics import trial_metrics
-from ..sim.engine import N_METRICS
+from ..sim.columns import N_METRICS
 from ..sim.spectrum import first_hf_bin
 from .summary import decay_settings, make_summary, metrics_array, trial_rows, write_summary
 
@@ -132,33 +132,37 @@ def hf_cutoff(metadata: dict) -> float:
     return float(metadata.get("hf_cutoff_hz", DEFAULT_HF_CUTOFF_HZ))
 
 
-def write_report(result: Replay, out: Path, label: str) -> None:
+def write_report(result: Replay, out: Path, label: str, drawing: Drawing | None = None) -> None:
     """summary.json and the plots: reference against measured position over the first and last
     trial (position_tracking.png), error and torque over them, the last
     trial's torque spectrum, RMS error, max |z| and HF torque by trial, and the loop's latency
-    tail by trial."""
+    tail by trial. drawing: one started early (its workers import matplotlib meanwhile)."""
     out.mkdir(parents=True, exist_ok=True)
     write_summary(out / "summary.json", result.summary)
-    figures = plots.Drawing()
+    with drawing or Drawing() as figures:
+        _report_figures(result, out, label, figures)
+        figures.draw()
+
+
+def _report_figures(result: Replay, out: Path, label: str, figures: Drawing) -> None:
     for arrays in {id(a): a for a in (result.first, result.last) if a is not None}.values():
-        figures.add(plots.plot_trial, out / f"trial_{arrays.trial:03d}.png", arrays.t, arrays.error, arrays.torque,
+        figures.add("plot_trial", out / f"trial_{arrays.trial:03d}.png", arrays.t, arrays.error, arrays.torque,
                     f"{label}: trial {arrays.trial} (replayed)")
     shown = {f"trial {a.trial}": (a.t, a.reference, a.position) for a in (result.first, result.last) if a is not None}
     if shown:
-        figures.add(plots.plot_tracking, out / plots.TRACKING_PLOT, shown,
+        figures.add("plot_tracking", out / TRACKING_PLOT, shown,
                     f"{label}: reference and measured position (replayed)")
     last = result.last
     if last is not None:
-        figures.add(plots.plot_spectrum, out / f"spectrum_trial_{last.trial:03d}.png", last.sample_period,
+        figures.add("plot_spectrum", out / f"spectrum_trial_{last.trial:03d}.png", last.sample_period,
                     last.torque, last.tau_o, result.summary["hf_cutoff_hz"],
                     f"{label}: torque spectrum, trial {last.trial}")
     if result.summary["trials"]:
-        figures.add(plots.plot_rms, out / "rms_by_trial.png", {label: result.summary})
-        figures.add(plots.plot_hf_torque, out / "hf_torque_by_trial.png", {label: result.summary},
+        figures.add("plot_rms", out / "rms_by_trial.png", {label: result.summary})
+        figures.add("plot_hf_torque", out / "hf_torque_by_trial.png", {label: result.summary},
                     result.summary["hf_cutoff_hz"])
-        figures.add(plots.plot_envelope, out / "max_z_by_trial.png", {label: result.summary}, 1.0)
-        figures.add(plots.plot_timing, out / "timing_by_trial.png", {label: result.summary})
-    figures.draw()
+        figures.add("plot_envelope", out / "max_z_by_trial.png", {label: result.summary}, 1.0)
+        figures.add("plot_timing", out / "timing_by_trial.png", {label: result.summary})
 
 
 def compare(a: Replay, b: Replay, labels: tuple[str, str], out: Path | None) -> list[str]:
@@ -183,8 +187,10 @@ def compare(a: Replay, b: Replay, labels: tuple[str, str], out: Path | None) -> 
     if out is not None and sa["trials"] and sb["trials"]:
         out.mkdir(parents=True, exist_ok=True)
         runs = {labels[0]: sa, labels[1]: sb}
-        plots.plot_rms(out / "compare_rms_by_trial.png", runs, title="RMS error by trial: A vs B")
-        plots.plot_timing(out / "compare_timing_by_trial.png", runs)
+        with Drawing() as figures:
+            figures.add("plot_rms", out / "compare_rms_by_trial.png", runs, "RMS error by trial: A vs B")
+            figures.add("plot_timing", out / "compare_timing_by_trial.png", runs)
+            figures.draw()
         (out / "compare.txt").write_text("\n".join(lines) + "\n")
     return lines
 

@@ -14,7 +14,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ..analysis import plots
+from ..analysis.drawing import Drawing
 from ..analysis.summary import TRIAL_ROWS, decay_settings, make_summary, metrics_from_rows, read_trial_rows, trial_rows, write_summary
 from ..config import config_files
 from ..control.controller import gains_for
@@ -93,10 +93,10 @@ def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace:
         runs = {f"{spec.name} ({rig})": summary}
         if reference:
             runs[f"simulate ({_modelled(rig)} model)"] = {"trials": reference}
-        figures = plots.Drawing()
-        figures.add(plots.plot_rms, out / "rms_by_trial.png", runs)
-        figures.add(plots.plot_hf_torque, out / "hf_torque_by_trial.png", runs, experiment.hf_cutoff_hz)
-        figures.draw()
+        with Drawing() as figures:
+            figures.add("plot_rms", out / "rms_by_trial.png", runs)
+            figures.add("plot_hf_torque", out / "hf_torque_by_trial.png", runs, experiment.hf_cutoff_hz)
+            figures.draw()
     return summary
 
 

@@ -10,13 +10,14 @@ from tqdm import tqdm
 from ..config import Experiment
 from ..control.controller import learning_decay
 from ..sim import simulate
-from ..analysis import claims, plots
+from ..analysis import claims
+from ..analysis.drawing import TRACKING_PLOT, Drawing
 from ..analysis.summary import decay_settings, make_summary, metrics_array, write_summary
 from ..device.direct import DirectDevice
 from ..loop.run import run_trials
 
 
-def run_custom(experiment: Experiment, out: Path, *, progress: bool) -> dict:
+def run_custom(experiment: Experiment, out: Path, *, progress: bool, drawing: Drawing | None = None) -> dict:
     """A user's controller (controller.class) has no compiled form: it runs through the loop on
     the direct rig, unpaced, and gets the same summary.json and by-trial plots as simulate."""
     spec = experiment.controller
@@ -31,13 +32,15 @@ def run_custom(experiment: Experiment, out: Path, *, progress: bool) -> dict:
                            hf_cutoff_hz=experiment.hf_cutoff_hz, wall_time_s=elapsed,
                            robot_time_s=len(metrics) * experiment.trajectory.period, stopped_by=result.stopped_by)
     write_summary(out / "summary.json", summary)
-    plots.plot_rms(out / "rms_by_trial.png", {spec.name: summary})
-    plots.plot_hf_torque(out / "hf_torque_by_trial.png", {spec.name: summary}, experiment.hf_cutoff_hz)
+    with drawing or Drawing() as figures:
+        figures.add("plot_rms", out / "rms_by_trial.png", {spec.name: summary})
+        figures.add("plot_hf_torque", out / "hf_torque_by_trial.png", {spec.name: summary}, experiment.hf_cutoff_hz)
+        figures.draw()
     return summary
 
 
 def run_one(experiment: Experiment, out: Path, *, progress: bool, label: str | None = None,
-            plot_trials: tuple[int, ...] = (), rig: str | None = None, drawing: plots.Drawing | None = None):
+            plot_trials: tuple[int, ...] = (), rig: str | None = None, drawing: Drawing | None = None):
     """Simulate one controller, write DIR/summary.json and its plots; return (summary, log).
 
     Error-over-time plots are drawn for plot_trials, and always for the first and last trial.
@@ -59,26 +62,32 @@ def run_one(experiment: Experiment, out: Path, *, progress: bool, label: str | N
                            robot_time_s=trials * experiment.trajectory.period)
     write_summary(out / "summary.json", summary)
     m = experiment.samples_per_trial
-    figures = drawing or plots.Drawing()
+    figures = drawing or Drawing()
     for trial in sorted({1, trials, *plot_trials}):
         s = slice((trial - 1) * m, trial * m)
-        figures.add(plots.plot_trial, out / f"trial_{trial:03d}.png", result.log.t[s], result.log.error[s],
+        figures.add("plot_trial", out / f"trial_{trial:03d}.png", result.log.t[s], result.log.error[s],
                     result.log.torques[s, 4], f"{label or spec.kind}: trial {trial}")
     within = np.arange(m) * experiment.sample_period        # the plant's true q: simulation has no encoder
-    figures.add(plots.plot_tracking, out / plots.TRACKING_PLOT,
+    figures.add("plot_tracking", out / TRACKING_PLOT,
                 {f"trial {k}": (within, result.log.desired[(k - 1) * m:k * m, 0],
                                 result.log.state[(k - 1) * m:k * m, :2]) for k in sorted({1, trials})},
                 f"{label or spec.kind}: reference and measured position")
-    figures.add(plots.plot_rms, out / "rms_by_trial.png", {label or spec.kind: summary})
-    figures.add(plots.plot_hf_torque, out / "hf_torque_by_trial.png", {label or spec.kind: summary},
+    figures.add("plot_rms", out / "rms_by_trial.png", {label or spec.kind: summary})
+    figures.add("plot_hf_torque", out / "hf_torque_by_trial.png", {label or spec.kind: summary},
                 experiment.hf_cutoff_hz)
     if drawing is None:
-        figures.draw()
+        with figures:
+            figures.draw()
     return summary, result.log
 
 
 def run_experiment(experiment: Experiment, out: Path, *, progress: bool = True) -> dict[str, dict]:
-    summaries, logs, drawing = {}, {}, plots.Drawing()
+    with Drawing().start() as drawing:      # its workers import matplotlib while the runs compute
+        return _experiment(experiment, out, drawing, progress)
+
+
+def _experiment(experiment: Experiment, out: Path, drawing: Drawing, progress: bool) -> dict[str, dict]:
+    summaries, logs = {}, {}
     for run in tqdm(experiment.runs, desc="experiment", unit="run", disable=not progress):
         variant = experiment.for_run(run)
         summaries[run.name], logs[run.name] = run_one(variant, out / run.name, progress=progress,
@@ -89,14 +98,14 @@ def run_experiment(experiment: Experiment, out: Path, *, progress: bool = True) 
     return summaries
 
 
-def _paper_figures(experiment: Experiment, out: Path, summaries: dict, logs: dict, drawing: plots.Drawing) -> None:
+def _paper_figures(experiment: Experiment, out: Path, summaries: dict, logs: dict, drawing: Drawing) -> None:
     m, trials = experiment.samples_per_trial, experiment.trials
     by_kind = {s["controller"]: name for name, s in summaries.items() if s["lambda"] == 0}
 
     def trial_figure(filename, name, trial, title):
         log = logs[name]
         s = slice((trial - 1) * m, trial * m)
-        drawing.add(plots.plot_trial, out / filename, log.t[s], log.error[s], log.torques[s, 4], title)
+        drawing.add("plot_trial", out / filename, log.t[s], log.error[s], log.torques[s, 4], title)
 
     if "pd" in by_kind:
         trial_figure("figure4_pd.png", by_kind["pd"], trials, f"Figure 4: PD controller, trial {trials}")
@@ -105,10 +114,10 @@ def _paper_figures(experiment: Experiment, out: Path, summaries: dict, logs: dic
                      "Figure 5: learning controller, trial 1 (β = 0.6, λ = 0)")
         trial_figure(f"figure6_learning_trial{trials}.png", by_kind["learning"], trials,
                      f"Figure 6: learning controller, trial {trials}")
-    drawing.add(plots.plot_rms, out / "rms_by_trial.png", summaries, "RMS error by trial, every run")
+    drawing.add("plot_rms", out / "rms_by_trial.png", summaries, "RMS error by trial, every run")
     lam_runs = {n: s for n, s in summaries.items() if s["controller"] == "learning"}
     if any(s["lambda"] > 0 for s in lam_runs.values()):
-        drawing.add(plots.plot_envelope, out / "figure7_lambda.png",
+        drawing.add("plot_envelope", out / "figure7_lambda.png",
                             {f"{n} (λ = {s['lambda']:.4f})": s for n, s in lam_runs.items()},
                             experiment.trajectory.period)
 

@@ -9,7 +9,6 @@ drives (CiA 402 CST applies a target at the next SYNC: one cycle) and the wire's
 of torque, position and velocity, so that simulate predicts a run over CAN (see rig_model.py).
 """
 from collections import namedtuple
-from itertools import accumulate
 
 import numpy as np
 from numba import prange
@@ -17,14 +16,8 @@ from numba import prange
 from .._numba_cache import njit
 from ..control.kernels import TAU_O, TAU_TOTAL, controller_step, copy_into
 from ..model.plant import advance
+from .columns import HF_TAU, HF_TAU_O, MAX_E, MAX_Z, PEAK_TAU, RMS_E, SATURATED
 from .spectrum import high_frequency_rms
-
-# The per-trial figures, named here only: (name in every summary, columns) in column order;
-# a pair (joint 1, joint 2) each but the count of saturated samples.
-METRIC_COLUMNS = (("rms_error_rad", 2), ("max_error_rad", 2), ("max_abs_z", 2), ("peak_torque_nm", 2),
-                  ("saturated_samples", 1), ("torque_hf_rms_nm", 2), ("tau_o_hf_rms_nm", 2))
-RMS_E, MAX_E, MAX_Z, PEAK_TAU, SATURATED, HF_TAU, HF_TAU_O, N_METRICS = accumulate(
-    [0] + [width for _, width in METRIC_COLUMNS])
 
 RigModel = namedtuple("RigModel", [
     "delay",           # cycles a command waits before it acts (beyond the zero-order hold)

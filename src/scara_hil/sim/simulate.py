@@ -9,6 +9,7 @@ from tqdm import tqdm
 from ..control.controller import LearningMemory, gains_for
 from ..config import Experiment
 from . import engine
+from .columns import N_METRICS
 from ..model.plant import disturbance_table, random_disturbance
 from .rig_model import rig_model
 from .spectrum import first_hf_bin
@@ -93,7 +94,7 @@ def simulate(experiment: Experiment, trials: int | None = None, *, record: bool 
     pending = s.pending()
     memory = LearningMemory(experiment, s.gains)
     state = s.state0.copy()
-    metrics = np.zeros((trials, engine.N_METRICS))
+    metrics = np.zeros((trials, N_METRICS))
     n_log = s.n if record else 0
     log_state, log_z = np.zeros((n_log, 4)), np.zeros((n_log, 2))
     log_tau, log_sat = np.zeros((n_log, 5, 2)), np.zeros(n_log, dtype=np.bool_)
@@ -126,6 +127,6 @@ def simulate_batch(experiment: Experiment, thetas: np.ndarray, trials: int | Non
     ye_buffer = np.repeat(memory.ye_buffer[None], b, axis=0)
     states = np.repeat(s.state0[None], b, axis=0)
     pending = np.repeat(s.pending()[None], b, axis=0)
-    metrics = np.zeros((b, trials, engine.N_METRICS))
+    metrics = np.zeros((b, trials, N_METRICS))
     engine.run_batch(*s.kernel_args(thetas), s.n, states, pending, tau_o, d0_hat, theta_hat, ye_buffer, metrics)
     return metrics
