@@ -32,6 +32,15 @@ if TYPE_CHECKING:
 def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace: bool = True,
                    progress: bool = False, log: bool = True, doctor: dict | None = None, park: bool = False,
                    live: LiveServer | None = None) -> dict:
+    with Drawing() as figures:
+        if not pace:        # its workers import matplotlib while the drives start (a paced run: after it)
+            figures.start()
+        return _run_and_report(experiment, out, figures, rig=rig, pace=pace, progress=progress, log=log,
+                               doctor=doctor, park=park, live=live)
+
+
+def _run_and_report(experiment: Experiment, out: Path, figures: Drawing, *, rig: str, pace: bool, progress: bool,
+                    log: bool, doctor: dict | None, park: bool, live: LiveServer | None) -> dict:
     spec = experiment.controller
     out = Path(out)
     started = time.perf_counter()
@@ -93,10 +102,9 @@ def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace:
         runs = {f"{spec.name} ({rig})": summary}
         if reference:
             runs[f"simulate ({_modelled(rig)} model)"] = {"trials": reference}
-        with Drawing() as figures:
-            figures.add("plot_rms", out / "rms_by_trial.png", runs)
-            figures.add("plot_hf_torque", out / "hf_torque_by_trial.png", runs, experiment.hf_cutoff_hz)
-            figures.draw()
+        figures.add("plot_rms", out / "rms_by_trial.png", runs)
+        figures.add("plot_hf_torque", out / "hf_torque_by_trial.png", runs, experiment.hf_cutoff_hz)
+        figures.draw()
     return summary
 
 
