@@ -6,7 +6,7 @@ between two processes.
 1. Host cost per cycle, no waiting (the drives answer during the SYNC's send, as
    scara_hil.app.bench's loopback does), side by side in one run, median of R:
    - ours: CyclicExchange (precompiled layouts, roles from the drive description), decoded to
-     SI units by the drives' scaling, over scara_hil.app.bench's loopback_exchange;
+     SI units by the drives' scaling, over scara_hil.app.host_cycle's loopback_exchange;
    - canopen's PDO path: a RemoteNode per drive from the same EDS with the same PDO maps set on
      its `rpdo` / `tpdo` (no SDO: the maps are local), per cycle `rpdo[1]["..."].raw = ...`,
      `rpdo[1].transmit()`, `network.sync.transmit()`, TPDOs through canopen's own `on_message`
@@ -27,18 +27,12 @@ import statistics
 import time
 
 import can
-import canopen
 import numpy as np
 
-from scara_hil.app.bench import _LoopbackDrives, loopback_exchange
+from scara_hil.app.host_cycle import canopen_cycles, loopback_exchange
 from scara_hil.config import load_experiment
-from scara_hil.drive import cia402, cob_id
 from scara_hil import rig
 from scara_hil.rig import open_rig
-
-TPDO_VALUES = {"Statusword": 0x27, "Position actual value": 1000, "Velocity actual value": 1000,
-               "Torque actual value": 1000}
-
 
 def ours(device, cycles: int) -> float:
     """µs per cycle of the device's own exchange over drives that answer at once."""
@@ -57,66 +51,7 @@ def ours(device, cycles: int) -> float:
 
 def canopen_path(device, cycles: int) -> float:
     """µs per cycle of the same exchange written with canopen's RemoteNode PDO maps."""
-    network = canopen.Network()
-    loopback = _LoopbackDrives()
-    network.bus = loopback
-    loopback.deliver = network.notify
-    nodes, maps, scalings = [], [], []
-    for drive in device.drives:
-        node = canopen.RemoteNode(drive.node_id, str(drive.description.eds))
-        network.add_node(node)
-        rpdo = node.rpdo[1]
-        rpdo.clear()
-        for name in ("Controlword", "Target torque"):
-            rpdo.add_variable(name)
-        rpdo.cob_id, rpdo.trans_type, rpdo.enabled = cob_id.pdo("rpdo", 1, drive.node_id), 1, True
-        tpdos = []
-        for number, names in ((1, ("Statusword", "Position actual value")),
-                              (2, ("Velocity actual value", "Torque actual value"))):
-            tpdo = node.tpdo[number]
-            tpdo.clear()
-            for name in names:
-                tpdo.add_variable(name)
-            tpdo.cob_id, tpdo.trans_type, tpdo.enabled = cob_id.pdo("tpdo", number, drive.node_id), 1, True
-            tpdo.subscribe()
-            tpdos.append(tpdo)
-            loopback.answer.append((tpdo.cob_id, _pack(tpdo, TPDO_VALUES)))
-        nodes.append(node)
-        maps.append((rpdo, tpdos))
-        scalings.append(drive.scaling)
-    arrived = {"n": 0}
-
-    def on_tpdo(_map):
-        arrived["n"] += 1
-    for _, tpdos in maps:
-        for tpdo in tpdos:
-            tpdo.add_callback(on_tpdo)
-    times, wire = [], [100, -100]
-    for _ in range(cycles):
-        start = time.perf_counter()
-        arrived["n"] = 0
-        for (rpdo, _), torque in zip(maps, wire):
-            rpdo["Controlword"].raw = cia402.ENABLE_OPERATION
-            rpdo["Target torque"].raw = torque
-            rpdo.transmit()
-        network.sync.transmit()
-        q, qd, tau = np.zeros(2), np.zeros(2), np.zeros(2)
-        for j, ((_, (first, second)), scale) in enumerate(zip(maps, scalings)):
-            cia402.state_of(first["Statusword"].raw)
-            q[j] = scale.position_from_wire(first["Position actual value"].raw)
-            qd[j] = scale.velocity_from_wire(second["Velocity actual value"].raw)
-            tau[j] = scale.torque_from_wire(second["Torque actual value"].raw)
-        times.append(time.perf_counter() - start)
-    assert arrived["n"] == 4 and np.isfinite(q + qd + tau).all()
-    loopback.shutdown()
-    return statistics.median(times) * 1e6
-
-
-def _pack(pdo_map, values) -> bytes:
-    """The frame a drive would send for this map, through canopen's own encoding."""
-    for var in pdo_map:
-        var.raw = values[var.name]
-    return bytes(pdo_map.data)
+    return statistics.median(canopen_cycles(device, cycles)) * 1e6
 
 
 def transport(interface: str, cycles: int) -> float:

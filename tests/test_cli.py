@@ -206,6 +206,11 @@ def test_bench_measures_both_rigs_against_the_floor(tmp_path):
     assert proc.returncode == 0, proc.stderr
     f = json.loads(proc.stdout)
     assert 0 < f["host_cycle_us"] < f["period_us"]
+    phases = f["host_phases"]         # the loop's phases add up to its whole cycle, canopen's path beside it
+    parts = [phases[f"{name}_us"] for name in ("wire", "state", "controller", "checks", "log")]
+    assert all(p > 0 for p in parts) and phases["canopen_pdo_path_us"] > 0
+    assert 0.7 * phases["whole_us"] < sum(parts) < 1.3 * phases["whole_us"]      # medians of parts, not of sums
+    assert math.isclose(phases["whole_over_canopen"], phases["whole_us"] / phases["canopen_pdo_path_us"])
     for where in ("in_process", "own_process"):
         run = f[where]["400"]
         assert run["sustained"] == (run["fault"] is None and run["cycles"] == 400 and run["overruns"] == 0), run

@@ -489,8 +489,12 @@ def cmd_bench(args) -> int:
     if args.json:
         print(json.dumps(f, indent=1, default=str))
         return 0
+    phases = f["host_phases"]
     print(f"host work per cycle {f['host_cycle_us']:.1f} µs ({f['ratios_to_period']['host_cycle_us']:.3f} of "
-          f"{f['period_us']:.0f} µs); controller step {f['controller_step_us']:.1f} µs; medians")
+          f"{f['period_us']:.0f} µs): " + ", ".join(f"{name} {phases[name + '_us']:.1f}" for name in
+                                                   ("wire", "state", "controller", "checks", "log"))
+          + f"; canopen's PDO path for the wire alone {phases['canopen_pdo_path_us']:.1f} µs, whole / canopen "
+          f"{phases['whole_over_canopen']:.2f}; controller step {f['controller_step_us']:.1f} µs; medians")
     print("wake-up latency, µs (p50 and p99: median over the 1-s trials); floor: the same clock with no work")
     print(f"{'rate':>7} {'drives':<12} {'overruns':>8} {'stale':>6} {'p50':>6} {'p99':>6} {'max':>7} "
           f"{'floor p99':>9} {'ratio':>6} {'cyclictest p99':>14} {'bus load':>8}")

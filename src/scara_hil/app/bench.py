@@ -22,6 +22,7 @@ from ..drive import cob_id
 from ..analysis.timing import TrialTiming
 from ..loop import realtime
 from ..loop.clock import ReleaseClock
+from .host_cycle import host_phases
 from ..rig import open_rig
 
 
@@ -37,66 +38,6 @@ def controller_step_us(experiment: Experiment, calls: int = 4000) -> float:
         ctrl.step(k, q_d + 1e-3, qd_d, q_d, qd_d, qdd_d)
         times.append(time.perf_counter() - start)
     return statistics.median(times) * 1e6
-
-
-class _LoopbackDrives(can.BusABC):
-    """Swallows the commands and, on SYNC, hands `exchange` its TPDOs at once in the calling
-    thread: the host's own cost, without a bus or another thread."""
-
-    def __init__(self):
-        super().__init__(channel="loopback")
-        self.answer: list[tuple[int, bytes]] = []
-        self.deliver = None
-
-    def send(self, msg, timeout=None):
-        if msg.arbitration_id == cob_id.SYNC:
-            for cob, data in self.answer:
-                self.deliver(cob, data, 0.0)
-
-    def _recv_internal(self, timeout):
-        return None, False          # everything was delivered during send
-
-
-def loopback_exchange(drives, timeout: float) -> tuple[CyclicExchange, _LoopbackDrives]:
-    """The drives' cyclic exchange over drives that answer each SYNC at once, in the sending
-    thread (enabled, every other object 1000 on the wire): the host's cost alone."""
-    loopback = _LoopbackDrives()
-    exchange = CyclicExchange(canopen.Network(), loopback, drives, timeout)
-    loopback.deliver = exchange.on_tpdo
-    loopback.answer = [(cob, layout.pack(*([0x27] + [1000] * (len(layout.objects) - 1))))
-                       for cob, layout in exchange.tpdo_layouts()]
-    return exchange, loopback
-
-
-def host_cycle_us(experiment: Experiment, cycles: int = 4000) -> dict:
-    """Median host work of one CAN cycle (encode RPDOs + SYNC, decode TPDOs, CiA 402 check,
-    controller step), no waiting; and a whole cycle through the emulator for reference."""
-    with open_rig(experiment, "can", 1) as (device, _):
-        device.open()
-        device.arm()
-        whole = []
-        for _ in range(min(cycles, 2000)):
-            start = time.perf_counter()
-            device.exchange(np.array([12.0, 1.5]))
-            whole.append(time.perf_counter() - start)
-        # the same device over drives that answer at once: its exchange path is a public seam
-        over_the_bus = device.exchange_path
-        device.exchange_path, loopback = loopback_exchange(device.drives, experiment.bus.feedback_timeout)
-        ctrl = Controller(experiment, input_delay=1)
-        table = experiment.trajectory.sampled(experiment.sample_period)
-        work, tau = [], np.zeros(2)
-        for k in range(cycles):
-            start = time.perf_counter()
-            state = device.exchange(tau)
-            tau = ctrl.step(k, state.q, state.qd, *table[k % len(table)]).total
-            work.append(time.perf_counter() - start)
-        loopback.shutdown()
-        device.exchange_path = over_the_bus
-        device.disarm()
-        device.close()
-    return {"host_cycle_us": statistics.median(work) * 1e6,
-            "whole_cycle_us": statistics.median(whole) * 1e6,
-            "whole_cycle_p99_us": float(np.percentile(whole, 99) * 1e6)}
 
 
 RATES = (400, 1000, 2000)      # Hz: the paper's, and what a lab rig would try next
@@ -217,9 +158,10 @@ def bench(experiment: Experiment, seconds: int = 5, rates=RATES, progress=None) 
     at each rate, their ratio, the highest sustained rate, the log's cost and the bus load."""
     say = progress or (lambda text: None)
     period_us = experiment.sample_period * 1e6
-    say("host work per cycle")
+    say("host work per cycle, by phase, beside canopen's PDO path")
     out = {"period_us": period_us, "controller_step_us": controller_step_us(experiment)}
-    out.update(host_cycle_us(experiment))
+    out["host_phases"] = host_phases(experiment)
+    out["host_cycle_us"] = out["host_phases"]["whole_us"]
     runs = {"in_process": {}, "own_process": {}, "floor": {}}
     for rate in rates:
         for where in ("in_process", "own_process"):

@@ -14,6 +14,7 @@ retried briefly; if a command still cannot go out, no SYNC is sent and the cycle
 from __future__ import annotations
 
 import errno
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -205,7 +206,7 @@ class CyclicExchange:
 
     def _decode(self, values, complete, sent_at) -> Feedback:
         n = len(self.drives)
-        q, qd, tau = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
+        q, qd, tau = [math.nan] * n, [math.nan] * n, [math.nan] * n     # floats: arrays only at the end
         states, stale = [], not complete
         for d, (drive, v) in enumerate(zip(self.drives, values)):
             scale = drive.scaling
@@ -228,7 +229,7 @@ class CyclicExchange:
             if not complete:
                 self.counters.missing_feedback += 1
         stamps = [v.get("t", sent_at) for v in values]
-        return Feedback(q, qd, tau, states, max(stamps), stale)
+        return Feedback(np.array(q), np.array(qd), np.array(tau), states, max(stamps), stale)
 
 
 def any_fault(states) -> bool:

@@ -114,6 +114,9 @@ class FrameRecord(NamedTuple):
     is_extended_id: bool
 
 
+_CYCLE = 0
+_PLAIN_KINDS = {1: TimingRecord, 2: FrameRecord}
+_PLAIN_TAGS = {kind: tag for tag, kind in _PLAIN_KINDS.items()}
 # CycleRecord's array fields, sent to the writer process as one float64 buffer (pack, unpack)
 _CYCLE_SCALARS = ("cycle", "t_ns", "stale", "saturated", "d0_hat")
 _CYCLE_ARRAYS = tuple(i for i, name in enumerate(CycleRecord._fields) if name not in _CYCLE_SCALARS)
@@ -121,19 +124,26 @@ _CYCLE_ARRAYS = tuple(i for i, name in enumerate(CycleRecord._fields) if name no
 
 def pack(record):
     """A record as cheap to pickle as possible: a CycleRecord's 14 arrays as one buffer (pickling
-    them one by one costs ~50 µs a cycle, this ~5); the other records are plain already."""
-    if type(record) is not CycleRecord:
-        return record
-    r = record
-    return (r.cycle, r.t_ns, bool(r.stale), bool(r.saturated), float(r.d0_hat), len(r.theta_hat),
-            np.concatenate([r[i] for i in _CYCLE_ARRAYS]).tobytes())
+    them one by one costs ~50 µs a cycle, this ~5), the timing and frame records as plain tuples
+    (a namedtuple pickles with its class: a cycle's nine records took ~10 µs, as tuples ~2).
+    Each packed record starts with its tag; the others (events) go as they are."""
+    kind = type(record)
+    if kind is CycleRecord:
+        r = record
+        return (_CYCLE, r.cycle, r.t_ns, bool(r.stale), bool(r.saturated), float(r.d0_hat), len(r.theta_hat),
+                np.concatenate([r[i] for i in _CYCLE_ARRAYS]).tobytes())
+    tag = _PLAIN_TAGS.get(kind)
+    return record if tag is None else (tag, *record)
 
 
 def unpack(item):
     """pack's inverse."""
     if type(item) is not tuple:
         return item
-    cycle, t_ns, stale, saturated, d0_hat, n_theta, buffer = item
+    tag = item[0]
+    if tag != _CYCLE:
+        return _PLAIN_KINDS[tag](*item[1:])
+    cycle, t_ns, stale, saturated, d0_hat, n_theta, buffer = item[1:]
     values = np.frombuffer(buffer)
     arrays, at = [], 0
     for i in _CYCLE_ARRAYS:

@@ -13,12 +13,14 @@ class TorqueGuard:
 
     def __init__(self, limit: np.ndarray):
         self.limit = np.asarray(limit, float)
+        self._bounds = [float(x) for x in self.limit]     # per cycle on floats: np.clip costs ~8 µs
 
     def __call__(self, tau: np.ndarray) -> tuple[np.ndarray, bool]:
-        if not (math.isfinite(tau[0]) and math.isfinite(tau[1])):
-            raise Fault("nan", f"controller output {tau.tolist()} is not finite; nothing was sent")
-        clamped = np.clip(tau, -self.limit, self.limit)
-        return clamped, bool(clamped[0] != tau[0] or clamped[1] != tau[1])
+        values = tau.tolist()
+        if not all(map(math.isfinite, values)):
+            raise Fault("nan", f"controller output {values} is not finite; nothing was sent")
+        clamped = [min(max(x, -bound), bound) for x, bound in zip(values, self._bounds)]
+        return np.array(clamped), clamped != values
 
 
 class SoftLimits:
@@ -28,24 +30,27 @@ class SoftLimits:
                  tracking_error: float | None = None):
         self.position, self.velocity = position, velocity      # (2, 2) [lo, hi] per joint; (2,)
         self.tracking_error = tracking_error
+        # checked every cycle on Python floats: numpy's per-element access costs ~10 µs a cycle
+        self._position = None if position is None else np.asarray(position, float).tolist()
+        self._velocity = None if velocity is None else np.asarray(velocity, float).tolist()
 
     def check(self, q: np.ndarray, qd: np.ndarray, error: np.ndarray | None = None) -> None:
         if self.tracking_error is not None and error is not None:
-            worst = float(np.abs(error).max())
+            size = [abs(e) for e in error.tolist()]
+            worst = max(size)
             if worst > self.tracking_error:
                 raise Fault("limit", f"tracking error {worst:.3f} rad exceeds {self.tracking_error:g} rad "
-                                     f"(joint {int(np.abs(error).argmax()) + 1}: jammed or running away?)")
-        if self.position is not None:
-            for j in range(2):
-                lo, hi = self.position[j]
-                if not lo <= q[j] <= hi:
-                    raise Fault("limit", f"joint {j + 1} at {q[j]:.4f} rad is outside its soft limits "
+                                     f"(joint {size.index(worst) + 1}: jammed or running away?)")
+        if self._position is not None:
+            for j, (x, (lo, hi)) in enumerate(zip(q.tolist(), self._position)):
+                if not lo <= x <= hi:
+                    raise Fault("limit", f"joint {j + 1} at {x:.4f} rad is outside its soft limits "
                                          f"[{lo:g}, {hi:g}] rad")
-        if self.velocity is not None:
-            for j in range(2):
-                if abs(qd[j]) > self.velocity[j]:
-                    raise Fault("limit", f"joint {j + 1} moves at {qd[j]:.3f} rad/s, over its soft limit "
-                                         f"{self.velocity[j]:g} rad/s")
+        if self._velocity is not None:
+            for j, (v, bound) in enumerate(zip(qd.tolist(), self._velocity)):
+                if abs(v) > bound:
+                    raise Fault("limit", f"joint {j + 1} moves at {v:.3f} rad/s, over its soft limit "
+                                         f"{bound:g} rad/s")
 
 
 class MissPolicy:
