@@ -7,6 +7,7 @@ The logs are a real run's (the paper's experiment through the direct device, unp
 with a flush after every batch so that each trial file holds many chunks; the damage is done
 to the bytes afterwards: a cut at about half, a cut to a small prefix, garbage over a middle
 chunk of a finished file."""
+import functools
 import io
 import json
 import re
@@ -25,16 +26,23 @@ from mcap.stream_reader import StreamReader
 from scara_hil.analysis.replay import replay, table
 from scara_hil.control.controller import gains_for
 from scara_hil.device.direct import DirectDevice
-from scara_hil.log import LogError, RunLog, run_metadata
+from scara_hil.log import LogError, RunLog, run_metadata, writer
 from scara_hil.loop.run import run_trials
 
 
+CHUNK_BYTES = 16384         # uncompressed: ~25 chunks in a trial
+
+
 def write_run(folder: Path, experiment, trials: int) -> int:
-    """A real run's trial logs, a chunk per writer batch; returns the cycles it ran."""
+    """A real run's trial logs in chunks of CHUNK_BYTES; returns the cycles it ran. The damage
+    below needs many small chunks in a trial: a chunk per writer batch made their number depend
+    on how the threads were scheduled (two chunks in a trial, now and then)."""
     device = DirectDevice(experiment)
     metadata = run_metadata(experiment, folder.name, "direct", gains_for(experiment, device.input_delay))
-    with RunLog(folder, experiment.samples_per_trial, metadata, flush_interval=0.0, in_thread=True) as log:
-        result = run_trials(experiment, device, trials, pace=False, log=log)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(writer, "Writer", functools.partial(writer.Writer, chunk_size=CHUNK_BYTES))
+        with RunLog(folder, experiment.samples_per_trial, metadata, flush_interval=1e9, in_thread=True) as log:
+            result = run_trials(experiment, device, trials, pace=False, log=log)
     return result.cycles
 
 

@@ -326,15 +326,16 @@ def _run(args, experiment) -> int:
 
 def cmd_replay(args) -> int:
     from .analysis.drawing import Drawing
-    # forked before the heavy imports: its workers import matplotlib while the trials are read
-    drawing = Drawing().start() if args.report and not args.compare else None
+    # forked before the heavy imports; its workers read the trial files, then draw the report
+    drawing = Drawing().start() if args.path is not None or args.compare else Drawing()
     from .analysis import replay as R
     from .app.output import output_folder
     from .log import run_paths
 
     progress = not args.no_progress
     if args.compare:
-        a, b = (R.replay(p, progress=progress) for p in args.compare)
+        with drawing:
+            a, b = (R.replay(p, progress=progress, workers=drawing) for p in args.compare)
         for note in a.notes + b.notes:
             print(f"note: {note}", file=sys.stderr)
         report = output_folder(args.report, args.report, args.overwrite) if args.report else None
@@ -344,6 +345,7 @@ def cmd_replay(args) -> int:
         print("scara-hil replay: give a trial file or run folder, or --compare RUN_A RUN_B", file=sys.stderr)
         return 2
     with contextlib.ExitStack() as stack:
+        stack.enter_context(drawing)
         move = R.move_of(args.path)
         if move and args.report:
             raise UsageError(f"--report: {args.path} is the {move.metadata['segment']} move, not a trial: give the "
@@ -354,7 +356,7 @@ def cmd_replay(args) -> int:
                   f"cycles ({move.cycles * float(move.metadata['sample_period']):.2f} s): not a trial, so no trial "
                   f"figures; --csv, --candump and --can-out export it")
         else:
-            result = R.replay(args.path, progress=progress)
+            result = R.replay(args.path, progress=progress, workers=drawing)
             for note in result.notes:
                 print(f"note: {note}", file=sys.stderr)
             summary = result.summary

@@ -3,7 +3,8 @@ forked when the command starts its work, so that importing matplotlib (~0.45 s) 
 figure's layout and rasterising (~0.25 s) run on another CPU beside the computing instead of
 after it. A job names its function in analysis/plots.py and its arguments (arrays, summaries)
 are pickled to a worker: the command itself never imports matplotlib. Without fork, or on one
-CPU, the figures are drawn here, one after the other.
+CPU, the figures are drawn here, one after the other. Work a command would otherwise do
+serially meanwhile (reading a run's trial files) can go to the same workers (map).
 """
 from __future__ import annotations
 
@@ -42,6 +43,14 @@ class Drawing:
                 _draw(job)
         else:
             self._pool.map(_draw, jobs, chunksize=1)
+
+    def map(self, function, items):
+        """function(item) for each item, in order, in the workers while they wait for figures
+        (a replay's trial files): in this process where there are none. function: a module's."""
+        items = list(items)
+        if self._pool is None or len(items) < 2:
+            return map(function, items)
+        return self._pool.imap(function, items, chunksize=1)
 
     def close(self) -> None:
         if self._pool is not None:

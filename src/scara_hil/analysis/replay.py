@@ -58,32 +58,55 @@ def move_of(path: Path) -> TrialLog | None:
     return read_trial(path) if path.is_file() and segment_of(path) in MOVES else None
 
 
-def replay(path: Path, *, progress: bool = False) -> Replay:
-    """Figures of every trial under `path` (a trial file or a run folder)."""
+@dataclass
+class _FileReplay:
+    """What replay keeps of one trial file: its figures, not its log."""
+    metadata: dict
+    note: str | None = None
+    complete: tuple | None = None       # (metrics, figures, TrialArrays)
+    partial: dict | None = None         # the partial trial's row
+
+
+def _replay_file(job: tuple[Path, dict | None]) -> _FileReplay:
+    file, run = job
+    log = read_trial(file)
+    out = _FileReplay(log.metadata)
+    if not log.finished:
+        out.note = _recovery_note(log, _cycles_ran(log, run))
+    elif not log.complete:
+        out.note = _partial_note(log, run)
+    if log.complete:
+        out.complete = (*trial_figures(log), _arrays(log))
+    elif log.cycles:
+        metrics, figures = trial_figures(log)
+        out.partial = {**trial_rows(metrics[None])[0], **figures, **_recovered(log)}
+    else:                                # no cycle: no figures (zeros would read as a result)
+        out.partial = {"index": log.trial, "cycles": 0, **_recovered(log)}
+    return out
+
+
+def replay(path: Path, *, progress: bool = False, workers: Drawing | None = None) -> Replay:
+    """Figures of every trial under `path` (a trial file or a run folder). workers: the files
+    are read by those processes, one each at a time (Drawing.map), in order."""
     paths = run_paths(path)
     run = _run_summary(path)
     complete_metrics, rows, partial, notes = [], [], [], []
     first = last = None
     metadata = None
-    for file in tqdm(paths, desc=f"replay {Path(path).name}", unit="trial", disable=not progress, leave=False):
-        log = read_trial(file)
-        metadata = metadata or log.metadata
-        if not log.finished:
-            notes.append(_recovery_note(log, _cycles_ran(log, run)))
-        elif not log.complete:
-            notes.append(_partial_note(log, run))
-        if log.complete:
-            metrics, figures = trial_figures(log)
+    files = (workers or Drawing()).map(_replay_file, [(file, run) for file in paths])
+    for done in tqdm(files, total=len(paths), desc=f"replay {Path(path).name}", unit="trial", disable=not progress,
+                     leave=False):
+        metadata = metadata or done.metadata
+        if done.note:
+            notes.append(done.note)
+        if done.complete:
+            metrics, figures, arrays = done.complete
             complete_metrics.append(metrics)
             rows.append(figures)
-            arrays = _arrays(log)
             first = arrays if first is None else first
             last = arrays
-        elif log.cycles:
-            metrics, figures = trial_figures(log)
-            partial.append({**trial_rows(metrics[None])[0], **figures, **_recovered(log)})
-        else:                                # no cycle: no figures (zeros would read as a result)
-            partial.append({"index": log.trial, "cycles": 0, **_recovered(log)})
+        else:
+            partial.append(done.partial)
     if not rows and not any(t["cycles"] for t in partial):
         raise LogError(f"{path}: nothing to replay: not one cycle in its trial logs ("
                        + "; ".join(f"{t['file']}: {_why_empty(t)}" for t in partial) + ")")
