@@ -33,8 +33,10 @@ def tuned_process(safety, paced: bool = True) -> Iterator["Realtime"]:
     undone at the end: a test or notebook runs on in an ordinary process. An unpaced loop has
     no deadline and uses a whole CPU: it keeps the ordinary scheduler (a SCHED_FIFO thread
     that never sleeps starves the machine), and so do the child processes (run_trials covers
-    them only when paced); its other threads (heartbeats) are covered."""
-    rt = Realtime(safety.rt_priority, safety.rt_cpu, safety.rt_lock_memory, loop_thread=paced)
+    them only when paced); its other threads (heartbeats) are covered. Nor does it lock its
+    memory: a page fault costs it no deadline, and mlockall faulted in the whole process first
+    (~0.4 s of an unpaced run's start)."""
+    rt = Realtime(safety.rt_priority, safety.rt_cpu, safety.rt_lock_memory and paced, loop_thread=paced)
     restore_signal = _fault_on_sigterm()
     interval = sys.getswitchinterval()
     sys.setswitchinterval(GIL_SWITCH_INTERVAL)
