@@ -33,7 +33,12 @@ def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace:
                    progress: bool = False, log: bool = True, doctor: dict | None = None, park: bool = False,
                    live: LiveServer | None = None) -> dict:
     with Drawing() as figures:
-        if not pace:        # its workers import matplotlib while the drives start (a paced run: after it)
+        # Its workers import matplotlib while the drives start, where no drive outside this
+        # process keeps time: unpaced, on the simulation or the drives in lockstep. Beside drives
+        # in another process (or a VM's emulated CPUs) they took the CPU the drives' SYNC and
+        # heartbeat watchdogs needed, and the drives stopped the run; there, as in a paced run,
+        # they start after the trials.
+        if not pace and (rig == "direct" or experiment.bus.interface == "virtual"):
             figures.start()
         return _run_and_report(experiment, out, figures, rig=rig, pace=pace, progress=progress, log=log,
                                doctor=doctor, park=park, live=live)
