@@ -84,7 +84,7 @@ def _plot_by_trial(path: Path | None, lines: dict[str, np.ndarray], ylabel: str,
         axes[j].grid(alpha=0.3, which="both")
     axes[0].legend(fontsize=8)
     fig.suptitle(title)
-    _margins(fig, left=1.05, wspace=0.38)          # log-scale tick labels (9 × 10⁻¹) are wide
+    _margins(fig)
     return _saved(fig, path)
 
 
@@ -185,10 +185,10 @@ def plot_identification(path: Path | None, result, truth: np.ndarray | None, tit
     return _saved(fig, path)
 
 
-def _margins(fig: Figure, top: float = 0.75, bottom: float = 0.55, left: float = 0.8, right: float = 0.2,
-             wspace: float = 0.28, hspace: float = 0.35) -> None:
-    """Fixed margins in inches (a title line and a suptitle on top, tick labels and an axis label
-    at the left and bottom) for the figures every command draws: tight_layout drew the whole
+def _margins(fig: Figure, top: float = 0.75, bottom: float = 0.55, left: float = 1.05, right: float = 0.2,
+             wspace: float = 0.38, hspace: float = 0.35) -> None:
+    """Fixed margins in inches (a title line and a suptitle on top; at the left and bottom the
+    widest tick labels, "−0.0075" or "9 × 10⁻¹", and an axis label) for the figures every command draws: tight_layout drew the whole
     figure once more to measure it, ~0.35 s of each figure's ~0.75 s."""
     width, height = fig.get_size_inches()
     fig.subplots_adjust(left=left / width, right=1 - right / width, bottom=bottom / height, top=1 - top / height,
