@@ -373,7 +373,10 @@ class _ProcessSink:
         self.process.stdin.close()
         self.process.stdout.close()
         self.error = None
-        self.out.send(files_args)
+        try:
+            self.out.send(files_args)
+        except OSError:         # the child died already: the wait below says how (its exit status)
+            pass
         # A slow machine makes a slow start, not a failure: the child's imports took over a
         # minute in CI's emulated-CPU VM beside other work. It is waited for while it lives;
         # the bound only guards a hang.
