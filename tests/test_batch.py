@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from scara_hil.sim import simulate, simulate_batch
-from scara_hil.sim.columns import N_METRICS
+from scara_hil.trial.columns import N_METRICS
 
 
 def test_batch_equals_one_run_per_plant(paper):

@@ -7,7 +7,7 @@ from scipy.integrate import solve_ivp
 
 from scara_hil.model import ScaraModel
 from scara_hil.sim import simulate
-from scara_hil.sim.columns import PEAK_TAU, SATURATED
+from scara_hil.trial.columns import PEAK_TAU, SATURATED
 from scara_hil.model.plant import advance, disturbance_table, periodic_disturbance, random_disturbance
 
 DT = 0.0025
@@ -124,8 +124,8 @@ def test_trials_continue_one_motion_without_reset(paper):
 
 def test_per_cycle_metrics_equal_the_engines(paper):
     """The run loop computes trial figures from records; the compiled engine computes them inline."""
-    from scara_hil.analysis.metrics import trial_metrics
-    from scara_hil.sim.spectrum import first_hf_bin
+    from scara_hil.trial.metrics import trial_metrics
+    from scara_hil.trial.spectrum import first_hf_bin
     result = simulate(replace(paper, trials=2), rig="direct")
     log, m = result.log, paper.samples_per_trial
     hf_bin = first_hf_bin(paper.hf_cutoff_hz, m, paper.sample_period)

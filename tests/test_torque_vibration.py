@@ -11,8 +11,8 @@ from scara_hil.control.controller import gains_for, q_filter
 from scara_hil.control.sampled_loop import boundary_layer_floor, gain_limit
 from scara_hil.sim import simulate
 from scara_hil.analysis.claims import long_run_growth
-from scara_hil.sim.columns import HF_TAU, MAX_Z
-from scara_hil.sim.spectrum import first_hf_bin, high_frequency_rms
+from scara_hil.trial.columns import HF_TAU, MAX_Z
+from scara_hil.trial.spectrum import first_hf_bin, high_frequency_rms
 
 
 @pytest.mark.parametrize("seed", range(5))

@@ -15,8 +15,8 @@ import os
 import sys
 from pathlib import Path
 
-KERNEL_SOURCES = ("model/kernels.py", "model/plant.py", "control/kernels.py", "sim/engine.py", "sim/columns.py",
-                  "sim/spectrum.py")
+KERNEL_SOURCES = ("model/kernels.py", "model/plant.py", "control/kernels.py", "sim/engine.py", "trial/columns.py",
+                  "trial/spectrum.py")
 
 
 def configure() -> None:

@@ -19,7 +19,7 @@ from scara_hil.drive.cia402 import State
 from scara_hil.loop.run import run_trials
 from scara_hil.analysis.summary import trial_rows
 from scara_hil.sim import simulate
-from scara_hil.sim.columns import RMS_E
+from scara_hil.trial.columns import RMS_E
 
 
 class LockstepSyncBus(VirtualBus):

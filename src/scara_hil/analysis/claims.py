@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..sim.columns import HF_TAU, RMS_E
+from ..trial.columns import HF_TAU, RMS_E
 from .summary import max_z_by_trial, rms_by_trial
 
 

@@ -22,9 +22,9 @@ from ..log.reader import segment_of
 from ..log.writer import MOVES
 from .timing import TrialTiming
 from .drawing import TRACKING_PLOT, Drawing
-from .metrics import trial_metrics
-from ..sim.columns import N_METRICS
-from ..sim.spectrum import first_hf_bin
+from ..trial.metrics import trial_metrics
+from ..trial.columns import N_METRICS
+from ..trial.spectrum import first_hf_bin
 from .summary import decay_settings, make_summary, metrics_array, trial_rows, write_summary
 
 DEFAULT_HF_CUTOFF_HZ = 20.0      # logs written before the figure existed carry no cutoff

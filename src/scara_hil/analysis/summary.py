@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..sim.columns import METRIC_COLUMNS, N_METRICS
+from ..trial.columns import METRIC_COLUMNS, N_METRICS
 
 
 def trial_rows(metrics: np.ndarray) -> list[dict]:

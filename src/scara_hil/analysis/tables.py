@@ -27,7 +27,7 @@ from ..config.reader import did_you_mean
 from ..log.export import column_names, units
 from ..log.reader import TrialLog, read_trial, trial_files
 from ..log.writer import MOVES, LogError
-from ..sim.columns import METRIC_COLUMNS
+from ..trial.columns import METRIC_COLUMNS
 from .summary import TRIAL_ROWS, read_trial_rows
 
 PAIRS = {name for name, width in METRIC_COLUMNS if width == 2}

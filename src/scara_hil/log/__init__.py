@@ -1,8 +1,20 @@
-"""Trial logs: one MCAP file per trial (writer), read back and recovered (reader)."""
-from . import schemas
-from .frame_tap import ECHOING_INTERFACES, FrameTap
-from .reader import TrialLog, read_trial, run_paths, trial_files
-from .writer import LogError, RunLog, run_metadata, trial_path
+"""Trial logs: one MCAP file per trial (writer), read back and recovered (reader).
 
-__all__ = ["ECHOING_INTERFACES", "schemas", "FrameTap", "LogError", "RunLog", "TrialLog", "read_trial", "run_metadata",
-           "run_paths", "trial_files", "trial_path"]
+Names load from their module on first use: the writer's child process imports the writer
+alone (mcap, the schemas), not python-can and the reader it never uses."""
+from importlib import import_module
+
+_HOMES = {"ECHOING_INTERFACES": "frame_tap", "FrameTap": "frame_tap",
+          "TrialLog": "reader", "read_trial": "reader", "run_paths": "reader", "trial_files": "reader",
+          "LogError": "writer", "RunLog": "writer", "run_metadata": "writer", "trial_path": "writer"}
+__all__ = ["schemas", *_HOMES]
+
+
+def __getattr__(name: str):
+    if name == "schemas":
+        return import_module(".schemas", __name__)
+    if name not in _HOMES:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(import_module(f".{_HOMES[name]}", __name__), name)
+    globals()[name] = value
+    return value

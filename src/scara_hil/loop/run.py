@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from tqdm import tqdm
 
-from ..analysis.metrics import trial_metrics
+from ..trial.metrics import trial_metrics
 from ..analysis.timing import TrialTiming
 from ..config import Experiment
 from ..control import Controller
@@ -28,7 +28,7 @@ from ..log.writer import APPROACH_CYCLES
 from ..log.schemas import CycleRecord, TimingRecord
 from ..safety.faults import Fault
 from ..safety.limits import MissPolicy, SoftLimits, StaleCommandHold, TorqueGuard
-from ..sim.spectrum import first_hf_bin
+from ..trial.spectrum import first_hf_bin
 from . import realtime
 from .approach import Move, MoveController, move_gains, on_goal, plan_approach, plan_park
 from .clock import ReleaseClock

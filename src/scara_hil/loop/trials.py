@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..analysis.metrics import trial_metrics
+from ..trial.metrics import trial_metrics
 from ..analysis.timing import TrialTiming
 
 

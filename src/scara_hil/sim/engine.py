@@ -16,8 +16,8 @@ from numba import prange
 from .._numba_cache import njit
 from ..control.kernels import TAU_O, TAU_TOTAL, controller_step, copy_into
 from ..model.plant import advance
-from .columns import HF_TAU, HF_TAU_O, MAX_E, MAX_Z, PEAK_TAU, RMS_E, SATURATED
-from .spectrum import high_frequency_rms
+from ..trial.columns import HF_TAU, HF_TAU_O, MAX_E, MAX_Z, PEAK_TAU, RMS_E, SATURATED
+from ..trial.spectrum import high_frequency_rms
 
 RigModel = namedtuple("RigModel", [
     "delay",           # cycles a command waits before it acts (beyond the zero-order hold)

@@ -9,10 +9,10 @@ from tqdm import tqdm
 from ..control.controller import LearningMemory, gains_for
 from ..config import Experiment
 from . import engine
-from .columns import N_METRICS
+from ..trial.columns import N_METRICS
 from ..model.plant import disturbance_table, random_disturbance
 from .rig_model import rig_model
-from .spectrum import first_hf_bin
+from ..trial.spectrum import first_hf_bin
 
 
 @dataclass

@@ -11,7 +11,7 @@ import numpy as np
 from ..analysis.summary import trial_rows
 from ..config import Experiment
 from ..sim import simulate
-from ..sim.columns import RMS_E
+from ..trial.columns import RMS_E
 
 TARGET_IMPROVEMENT = 100.0      # the paper's "two orders of magnitude" over PD
 

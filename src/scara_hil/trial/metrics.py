@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..sim.columns import HF_TAU, HF_TAU_O, MAX_E, MAX_Z, N_METRICS, PEAK_TAU, RMS_E, SATURATED
-from ..sim.spectrum import high_frequency_rms
+from .columns import HF_TAU, HF_TAU_O, MAX_E, MAX_Z, N_METRICS, PEAK_TAU, RMS_E, SATURATED
+from .spectrum import high_frequency_rms
 
 
 def trial_metrics(error: np.ndarray, z: np.ndarray, torque: np.ndarray, saturated: np.ndarray,
