@@ -15,6 +15,8 @@ from pathlib import Path
 
 import pytest
 
+from scara_hil.analysis.drawing import Drawing
+
 from scara_hil.cli import main
 from scara_hil.config import ConfigError, load_experiment
 from scara_hil.config.reader import read_configuration
@@ -110,7 +112,10 @@ def test_the_report_says_at_which_trial_a_point_is_at_100x(tmp_path):
     rows = [study_row(0.1, (300.0, 150.0), 8), study_row(0.1, (250.0, 120.0), 10),      # at the last trial
             study_row(0.2, (300.0, 150.0), 8), study_row(0.2, (200.0, 54.0), 12),       # joint 2 fell back
             study_row(0.4, (80.0, 40.0), None), study_row(0.4, (90.0, 30.0), None)]     # never
-    text = report.write(tmp_path, rows, ["controller.beta"], None).read_text()
+    with Drawing() as drawing:
+        text = report.write(tmp_path, rows, ["controller.beta"], None, drawing).read_text()
+        drawing.draw()
+    assert (tmp_path / "improvement_by_controller_beta.png").stat().st_size > 0
     assert "reached" not in text          # the word that did not say at which trial
     counts = report_counts(text, "controller.beta")
     for beta in (0.1, 0.2, 0.4):

@@ -217,6 +217,14 @@ def cmd_experiment(args) -> int:
 
 
 def cmd_sweep(args) -> int:
+    from .analysis.drawing import Drawing
+    # one figure worker, forked first: it imports matplotlib while this one loads, and leaves the
+    # CPUs to the sweep's own pool meanwhile
+    with Drawing(workers=1).start() as drawing:
+        return _sweep(args, drawing)
+
+
+def _sweep(args, drawing) -> int:
     from .app.output import study_folder
     from .app.sweep import study_points, sweep
     from .config.bundled import bundled_config
@@ -230,7 +238,7 @@ def cmd_sweep(args) -> int:
         return 2
     out = study_folder(args.out or Path("logs/sweep"))
     result = sweep(config, points, out, rig=args.rig_model, ray=args.ray, workers=args.workers, chunk=args.chunk,
-                   retry_failed=args.retry_failed, progress=not args.no_progress)
+                   retry_failed=args.retry_failed, progress=not args.no_progress, drawing=drawing)
     skipped = result.points - result.run
     pace = (f"on {result.where} with {result.workers} workers in {result.seconds:.1f} s "
             f"({result.points_per_s:.1f} points/s)" if result.run else "nothing left to run")

@@ -1,8 +1,8 @@
 """Where a command's figures are drawn: in worker processes, one per CPU (up to MAX_WORKERS),
 forked when the command starts its work, so that importing matplotlib (~0.45 s) and each
 figure's layout and rasterising (~0.25 s) run on another CPU beside the computing instead of
-after it. A job names its function in analysis/plots.py and its arguments (arrays, summaries)
-are pickled to a worker: the command itself never imports matplotlib. Without fork, or on one
+after it. A job names its function, in analysis/plots.py or as "package.module:function" under
+scara_hil, and its arguments (arrays, summaries) are pickled to a worker: the command itself never imports matplotlib. Without fork, or on one
 CPU, the figures are drawn here, one after the other. Work a command would otherwise do
 serially meanwhile (reading a run's trial files) can go to the same workers (map).
 """
@@ -11,6 +11,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import signal
+from importlib import import_module
 from pathlib import Path
 
 TRACKING_PLOT = "position_tracking.png"     # the figure a control engineer looks at first
@@ -18,31 +19,43 @@ MAX_WORKERS = 4
 
 
 class Drawing:
-    def __init__(self):
-        self.jobs: list[tuple] = []
+    def __init__(self, workers: int | None = None):
+        """workers: at most this many (default one per CPU): fewer where the command's own work
+        wants the CPUs while the figures wait (a sweep's pool)."""
+        self.jobs: list[tuple] = []                 # not handed to a worker yet
+        self._drawing: list = []                    # handed over: their results, waited for in draw()
         self._pool = None
+        self._workers = min(workers or MAX_WORKERS, os.cpu_count() or 1)
 
     def start(self) -> Drawing:
         """Fork the workers now: they import the plots while the caller goes on computing."""
-        workers = min(MAX_WORKERS, os.cpu_count() or 1)
-        if self._pool is None and workers > 1 and "fork" in multiprocessing.get_all_start_methods():
-            self._pool = multiprocessing.get_context("fork").Pool(workers, initializer=_worker_ready)
+        if self._pool is None and (os.cpu_count() or 1) > 1 and "fork" in multiprocessing.get_all_start_methods():
+            self._pool = multiprocessing.get_context("fork").Pool(self._workers, initializer=_worker_ready)
         return self
 
     def add(self, plot: str, path: Path, *args) -> None:
-        """plot: the name of a function of analysis/plots.py, called as plot(path, *args)."""
+        """plot: a function of analysis/plots.py by name, or "study.figures:heatmap", called as
+        plot(path, *args). Started at once where the workers run, while the caller goes on."""
         self.jobs.append((plot, path, *args))
+        if self._pool is not None:
+            self._hand_over()
 
     def draw(self) -> None:
         """Draw every figure added so far, and return when all are written."""
-        jobs, self.jobs = self.jobs, []
-        if len(jobs) > 1:
+        if len(self.jobs) > 1:
             self.start()
         if self._pool is None:
+            jobs, self.jobs = self.jobs, []
             for job in jobs:
                 _draw(job)
-        else:
-            self._pool.map(_draw, jobs, chunksize=1)
+        self._hand_over()
+        drawing, self._drawing = self._drawing, []
+        for result in drawing:
+            result.get()                            # a worker's exception is raised here
+
+    def _hand_over(self) -> None:
+        jobs, self.jobs = self.jobs, []
+        self._drawing += [self._pool.apply_async(_draw, (job,)) for job in jobs]
 
     def map(self, function, items):
         """function(item) for each item, in order, in the workers while they wait for figures
@@ -72,7 +85,7 @@ def _worker_ready() -> None:
 
 
 def _draw(job: tuple) -> None:
-    from . import plots
-
     name, path, *args = job
-    getattr(plots, name)(path, *args)     # the Figure stays in the worker: only the file is wanted
+    module, _, function = name.rpartition(":")
+    home = import_module(f"scara_hil.{module}" if module else f"{__package__}.plots")
+    getattr(home, function)(path, *args)     # the Figure stays in the worker: only the file is wanted

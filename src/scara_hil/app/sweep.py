@@ -12,6 +12,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from ..analysis.drawing import Drawing
 from ..config import ConfigError, config_files, load_experiment
 from ..config.reader import load_yaml, read_configuration
 from ..study import executors, grid, report
@@ -68,9 +69,10 @@ def _check_keys(config: Path, point: dict) -> None:
 
 def sweep(config: Path, points: list[dict], out: Path, *, rig: str | None = None, ray: str | None = None,
           workers: int | None = None, chunk: int | None = None, retry_failed: bool = False,
-          progress: bool = True) -> SweepResult:
+          progress: bool = True, drawing: Drawing | None = None) -> SweepResult:
     """Run the points not finished in `out` yet (retry_failed: nor failed), then write the table
-    and the report."""
+    and the report (its figures in `drawing`'s workers: started early, they have imported
+    matplotlib by then)."""
     results = Results(out)
     context = _study_context(config, rig)
     ids = [grid.point_id({"context": context, **p}) for p in points]
@@ -97,8 +99,10 @@ def sweep(config: Path, points: list[dict], out: Path, *, rig: str | None = None
         seconds = time.perf_counter() - started
         bar.close()
     rows = results.table(ids)
-    tables = results.write_table(rows)
-    written = report.write(results.folder, rows, list(points[0]), rig)
+    with contextlib.nullcontext(drawing) if drawing else Drawing() as figures:
+        written = report.write(results.folder, rows, list(points[0]), rig, figures)   # figures drawn meanwhile
+        tables = results.write_table(rows)
+        figures.draw()
     return SweepResult(results.folder, len(points), len(todo), failed, seconds, workers, where, tables, written)
 
 

@@ -31,7 +31,8 @@ def gain_limit(delay: int) -> float:
 def max_inverse_inertia(theta: np.ndarray) -> np.ndarray:
     """max over q of each diagonal entry of D(q)⁻¹ (D depends on q2 alone)."""
     q2 = np.linspace(0.0, np.pi, 181)
-    return np.max([np.diag(np.linalg.inv(kernels.inertia(theta, np.array([0.0, a])))) for a in q2], axis=0)
+    inverse = np.linalg.inv(np.array([kernels.inertia(theta, np.array([0.0, a])) for a in q2]))
+    return inverse.diagonal(axis1=1, axis2=2).max(axis=0)
 
 
 def robust_gain_bound(experiment: ControlProblem) -> float:

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 
 import canopen
@@ -62,7 +63,7 @@ class DriveDescription:
         path = Path(path)
         data = yaml.load(path.read_text(), Loader=SAFE_LOADER)
         eds = Path(eds) if eds is not None else path.parent / data["eds"]
-        od = canopen.import_od(str(eds))
+        od = _read_eds(eds)
         cyclic = {**data["cyclic"], **(cyclic or {})}
         names = {**CIA402_NAMES, **cyclic.get("roles", {})}
         roles = {}
@@ -84,6 +85,18 @@ class DriveDescription:
 
     def object_dictionary(self, node_id: int) -> canopen.ObjectDictionary:
         return canopen.import_od(str(self.eds), node_id)
+
+
+def _read_eds(eds: Path) -> canopen.ObjectDictionary:
+    """The file's object dictionary (no node id), parsed once per version of the file: a sweep
+    builds two drives per point, and parsing an EDS was most of building a point. Read only."""
+    stat = eds.stat()
+    return _parsed_eds(str(eds.resolve()), stat.st_mtime_ns, stat.st_size)
+
+
+@lru_cache(maxsize=32)
+def _parsed_eds(path: str, _mtime_ns: int, _size: int) -> canopen.ObjectDictionary:
+    return canopen.import_od(path)
 
 
 def _pdos(od, eds: Path, cyclic: dict, kind: str) -> tuple[PdoSpec, ...]:
