@@ -248,12 +248,14 @@ def _sweep(args, drawing) -> int:
 
 
 def cmd_identify(args) -> int:
-    from .app.identify import report_identification
+    from .analysis.drawing import Drawing
     from .app.output import output_file
 
     out = output_file(args.out or args.run / "identified.yaml", args.overwrite)
     output_file(out.with_suffix(".png"), args.overwrite)
-    print(report_identification(args.run, args.config, args.cutoff, out))
+    with Drawing().start() as drawing:   # forked first: its workers read the trial files and draw the fit
+        from .app.identify import report_identification
+        print(report_identification(args.run, args.config, args.cutoff, out, drawing))
     return 0
 
 

@@ -21,9 +21,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import scipy.signal
 
 from ..log import LogError, read_trial, trial_files
+from .drawing import Drawing
 from ..model import kernels
 from ..model.parameters import Arm, Link
 
@@ -80,8 +80,12 @@ class Identification:
         return Arm(Link(a.mass, a.length, a.com, i1, full[6], full[8]), Link(m2, b.length, b.com, i2, full[7], full[9]))
 
 
-def identify(run: Path, *, cutoff_hz: float = 20.0, input_delay: int | None = None) -> Identification:
-    q, qd, tau, stale, period, delay = _read_run(Path(run), input_delay)
+def identify(run: Path, *, cutoff_hz: float = 20.0, input_delay: int | None = None,
+             workers: Drawing | None = None) -> Identification:
+    """workers: a command's figure workers, which read the trial files meanwhile."""
+    files = (workers or Drawing()).map(_trial_arrays, trial_files(Path(run)))
+    import scipy.signal         # here, not above: loading it (~1 s) overlaps the workers' reading
+    q, qd, tau, stale, period, delay = _joined(Path(run), list(files), input_delay)
     if len(q) < 2 * EDGE + 50:
         raise LogError(f"{run}: {len(q)} cycles logged; identification needs at least {2 * EDGE + 50}")
     applied = np.roll(tau, delay, axis=0)[:-1]  # what acted over [t_k, t_k+1): the command of cycle k − d
@@ -129,16 +133,21 @@ def _base_parameters(W: np.ndarray, tol: float = 1e-8) -> tuple[np.ndarray, np.n
     return combination, np.array(independent)
 
 
-def _read_run(run: Path, input_delay: int | None):
-    logs = [read_trial(p) for p in trial_files(run)]
-    q = np.concatenate([log.values("/joint_state", "q").reshape(-1, 2) for log in logs])
-    qd = np.concatenate([log.values("/joint_state", "qd").reshape(-1, 2) for log in logs])
-    stale = np.concatenate([log.values("/joint_state", "stale").astype(bool) for log in logs])
-    tau = np.concatenate([log.values("/torque", "command").reshape(-1, 2) for log in logs])
-    cycles = np.concatenate([log.values("/joint_state", "cycle") for log in logs])
+def _trial_arrays(path: Path) -> tuple:
+    """One trial file's metadata, q, q̇, stale flags, commanded torque and cycle numbers."""
+    log = read_trial(path)
+
+    def state(name: str) -> np.ndarray:
+        return log.values("/joint_state", name)
+    return (log.metadata, state("q").reshape(-1, 2), state("qd").reshape(-1, 2), state("stale").astype(bool),
+            log.values("/torque", "command").reshape(-1, 2), state("cycle"))
+
+
+def _joined(run: Path, files: list[tuple], input_delay: int | None):
+    metadata = files[0][0]
+    q, qd, stale, tau, cycles = (np.concatenate(column) for column in list(zip(*files))[1:])
     if len(cycles) and np.any(np.diff(cycles) != 1):
         raise LogError(f"{run}: the logged cycles are not consecutive (a trial file is missing or cut)")
-    metadata = logs[0].metadata
     if input_delay is None:
         input_delay = int(metadata.get("input_delay", 0 if metadata.get("rig", "").startswith("direct") else 1))
     return q, qd, tau, stale, float(metadata["sample_period"]), input_delay

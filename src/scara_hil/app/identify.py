@@ -2,20 +2,28 @@
 nominal: block it gives."""
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 
 import numpy as np
 import yaml
 
-from ..analysis import plots
+from ..analysis.drawing import Drawing
 from ..analysis.identify import identify
 from ..config import ConfigError, load_plant
 from ..log import read_trial, trial_files
 from ..model.parameters import LINK_KEYS
 
 
-def report_identification(run: Path, config: Path | None, cutoff_hz: float, out: Path) -> str:
-    result = identify(run, cutoff_hz=cutoff_hz)
+def report_identification(run: Path, config: Path | None, cutoff_hz: float, out: Path,
+                          drawing: Drawing | None = None) -> str:
+    """drawing: figure workers started early (they read the trial files, then draw the fit)."""
+    with contextlib.nullcontext(drawing) if drawing else Drawing() as figures:
+        return _report(run, config, cutoff_hz, out, figures)
+
+
+def _report(run: Path, config: Path | None, cutoff_hz: float, out: Path, figures: Drawing) -> str:
+    result = identify(run, cutoff_hz=cutoff_hz, workers=figures)
     if config is None:
         config = Path(read_trial(trial_files(run)[0]).metadata.get("config", ""))
         if not config.is_file():
@@ -42,7 +50,8 @@ def report_identification(run: Path, config: Path | None, cutoff_hz: float, out:
               f"# scale: null removes a scale the configuration (or the one it extends) has\n")
     out.write_text(header + yaml.safe_dump(block, sort_keys=False))
     figure = out.with_suffix(".png")
-    plots.plot_identification(figure, result, truth, f"identified from {run.name}: condition number "
-                                                     f"{result.condition:.1f}, {result.samples} cycles")
+    figures.add("plot_identification", figure, result, truth, f"identified from {run.name}: condition number "
+                                                              f"{result.condition:.1f}, {result.samples} cycles")
+    figures.draw()
     lines.append(f"-> {out} (a nominal: block for the configuration), {figure.name} (the fit)")
     return "\n".join(lines)
