@@ -12,12 +12,16 @@ import tempfile
 import time
 from pathlib import Path
 
+from scara_hil.errors import RIG, ScaraHilError
+
 READY = "firmware-sim: drives"        # the first line the child prints once its drives are up
 START_TIMEOUT_S = 60.0                 # a cold start compiles the plant (numba) before it is ready
 
 
-class EmulatorProcessError(RuntimeError):
+class EmulatorProcessError(ScaraHilError, RuntimeError):
     """The child did not come up: its reason, from its own error output."""
+    exit_status = RIG
+    headline = "drives not ready: "
 
 
 class EmulatorProcess:

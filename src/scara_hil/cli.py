@@ -10,9 +10,10 @@ from pathlib import Path
 # Only what the parser needs is imported here: `--help` and `--version` answer at once, and each
 # command imports what it uses (numba, can, matplotlib, pandas … load in the command).
 from .config.names import CONTROLLERS
+from .errors import INTERRUPTED, NOT_READY, REFUSED, ScaraHilError, refusal
 
 
-class UsageError(ValueError):
+class UsageError(ScaraHilError, ValueError):
     """Arguments that do not go together or make no sense (after argparse's own checks)."""
 
 
@@ -228,14 +229,9 @@ def _sweep(args, drawing) -> int:
     from .app.output import study_folder
     from .app.sweep import study_points, sweep
     from .config.bundled import bundled_config
-    from .study.grid import GridError
 
     config = args.config if args.config.is_file() else bundled_config(str(args.config)) or args.config
-    try:
-        points = study_points(config, args.grid, args.sample, args.samples, args.seed)
-    except GridError as exc:
-        print(f"scara-hil: sweep refused: {exc}", file=sys.stderr)
-        return 2
+    points = study_points(config, args.grid, args.sample, args.samples, args.seed)
     out = study_folder(args.out or Path("logs/sweep"))
     result = sweep(config, points, out, rig=args.rig_model, ray=args.ray, workers=args.workers, chunk=args.chunk,
                    retry_failed=args.retry_failed, progress=not args.no_progress, drawing=drawing)
@@ -292,11 +288,11 @@ def _run(args, experiment) -> int:
             if not args.override_doctor:
                 print("scara-hil: not arming: the rig failed its checks (--override-doctor to arm anyway)",
                       file=sys.stderr)
-                return 4
+                return NOT_READY
             print("scara-hil: WARNING: arming although doctor failed (--override-doctor)", file=sys.stderr)
     if args.live is not None and args.no_log:
         print("scara-hil: --live serves the log's channels: drop --no-log", file=sys.stderr)
-        return 2
+        return REFUSED
     if args.dry_run:
         from .app.doctor import dry_run
         changes = dry_run(experiment)
@@ -310,7 +306,7 @@ def _run(args, experiment) -> int:
                 from .log.live import LiveServer
             except ModuleNotFoundError as exc:
                 print(f"scara-hil: --live needs {exc.name}: pip install 'scara-hil[live]'", file=sys.stderr)
-                return 2
+                return REFUSED
             from .viz.layout import LAYOUT_FILE
             live = stack.enter_context(LiveServer(args.live))
             print(f"live: {live.url} (Foxglove: {live.server.app_url()}; layout {LAYOUT_FILE})", flush=True)
@@ -353,7 +349,7 @@ def cmd_replay(args) -> int:
         return 0
     if args.path is None:
         print("scara-hil replay: give a trial file or run folder, or --compare RUN_A RUN_B", file=sys.stderr)
-        return 2
+        return REFUSED
     with contextlib.ExitStack() as stack:
         stack.enter_context(drawing)
         move = R.move_of(args.path)
@@ -431,14 +427,14 @@ def cmd_doctor(args) -> int:
     except ConfigError as exc:           # the first check a rig fails: said as doctor says any other
         print(f"scara-hil doctor {args.config}:\n{Check('configuration', False, str(exc)).line()}\n"
               f"the configuration is refused: not ready to arm", file=sys.stderr)
-        return 4
+        return NOT_READY
     with drives_running(experiment) as experiment:
         checks = diagnose(experiment)
     print(f"scara-hil doctor {args.config} ({experiment.bus.interface}:{experiment.bus.channel}):")
     print("\n".join(c.line() for c in checks))
     failed = [c for c in checks if not c.ok]
     print(f"{len(failed)} of {len(checks)} checks failed: not ready to arm" if failed else "ready to arm")
-    return 4 if failed else 0
+    return NOT_READY if failed else 0
 
 
 def _version() -> str:
@@ -458,7 +454,7 @@ def cmd_init(args) -> int:
     if clashes and not args.overwrite:
         print(f"scara-hil init: {clashes[0]} exists (and {len(clashes) - 1} more); --overwrite to replace them",
               file=sys.stderr)
-        return 2
+        return REFUSED
     written = copy_bundled(args.dir)
     print(f"wrote {len(written)} files into {args.dir}/configs and {args.dir}/drivers; try:\n"
           f"  scara-hil simulate {args.dir / 'configs' / 'paper.yaml'}")
@@ -553,35 +549,15 @@ def main(argv: list[str] | None = None) -> int:
                 "identify": cmd_identify}[args.command](args)
     except KeyboardInterrupt:
         print("scara-hil: interrupted", file=sys.stderr)
-        return 130
+        return INTERRUPTED
     except Exception as exc:
-        said = _refusal(exc)
+        said = refusal(exc)
         if said is None:
             raise                        # not a refusal: a defect, shown whole
         status, line = said
         print(f"scara-hil: {line}", file=sys.stderr)
         return status
 
-
-def _refusal(exc: Exception) -> tuple[int, str] | None:
-    """(exit status, line) for an error a user can act on: 2 input refused, 3 the bus or drives."""
-    import can
-
-    from .config import ConfigError
-    from .device import DeviceFault
-    from .log import LogError
-
-    if isinstance(exc, ConfigError):
-        return 2, f"configuration refused: {exc}"
-    if isinstance(exc, (LogError, UsageError)):
-        return 2, str(exc)
-    if isinstance(exc, DeviceFault):
-        return 3, f"drives not ready: {exc}"
-    if isinstance(exc, OSError) and exc.filename is not None:      # a file or folder, not the bus
-        return 2, f"cannot write {exc.filename}: {exc.strerror}"
-    if isinstance(exc, (OSError, can.CanError)):
-        return 3, f"bus error: {exc}"
-    return None
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -27,6 +27,7 @@ from ..config.reader import did_you_mean
 from ..log.export import column_names, units
 from ..log.reader import TrialLog, read_trial, trial_files
 from ..log.writer import MOVES, LogError
+from ..errors import ScaraHilError
 from ..trial.columns import METRIC_COLUMNS
 from .summary import TRIAL_ROWS, read_trial_rows
 
@@ -41,7 +42,7 @@ class NoFinishedTrial(LogError):
     """A run folder without one finished trial: no trials table to give, only a partial log."""
 
 
-class NotInRun(KeyError):
+class NotInRun(ScaraHilError, KeyError):
     """A trial or a channel the run does not have, said in plain words (KeyError's str quotes)."""
 
     def __str__(self) -> str:

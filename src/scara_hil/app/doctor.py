@@ -15,11 +15,10 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..device import DeviceFault
 from ..config import Experiment
 from ..loop import realtime
 from ..loop.approach import plan_approach
-from ..safety.faults import Fault
+from ..errors import DeviceFault, Fault
 
 MIN_TXQUEUELEN = 100       # frames: a few cycles' worth of RPDOs and SYNCs, with room for SDO
 SYS_NET = Path("/sys/class/net")
@@ -219,7 +218,7 @@ def _approach(device, experiment: Experiment) -> Check:
     """Where the arm is (read by SDO) and the move a run would make from there to trial 1's start."""
     try:
         move = plan_approach(experiment, device.read_state())
-    except (Fault, DeviceFault) as exc:
+    except Fault as exc:
         return Check("approach", False, str(exc))
     return Check("approach", True, move.describe() if move else "none: the arm is at the trajectory's start")
 

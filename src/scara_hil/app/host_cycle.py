@@ -104,9 +104,8 @@ class _HostLoop:
             after_control = time.perf_counter()
             loop._finish(k, j, state, self.desired, step, saturated, self.controller, timing)
             after_checks = time.perf_counter()
-            records = [schemas.CycleRecord(k, 0, state.q, state.qd, state.tau, state.stale, *self.desired, step.tau_fb,
-                                           step.tau_ce, step.tau_o, step.total, step.z, loop.tau, saturated,
-                                           *self.controller.learning_state(j)),
+            records = [schemas.cycle_record(k, 0, state, self.desired, step, loop.tau, saturated,
+                                            self.controller.learning_state(j)),
                        schemas.TimingRecord(k, 0, 0.0, 0.0, (0.0, 0.0, 0.0, 0.0), 0.0, False),
                        *(schemas.FrameRecord(k, 0, 0x181, b"\x00" * 8, True, False, False)
                          for _ in range(FRAMES_PER_CYCLE))]

@@ -101,7 +101,7 @@ def _run_and_report(experiment: Experiment, out: Path, figures: Drawing, *, rig:
     reference = None if spec.custom else trial_rows(
         simulate(experiment, trials=max(1, len(metrics)), record=False, rig=_modelled(rig)).metrics)
     summary["simulation_reference"] = reference[-1] if reference else None
-    summary["exit_code"] = result.fault.exit_code if result.fault else 0
+    summary["exit_code"] = result.fault.exit_status if result.fault else 0
     write_summary(out / "summary.json", summary)
     if len(metrics):
         runs = {f"{spec.name} ({rig})": summary}

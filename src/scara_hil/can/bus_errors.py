@@ -7,7 +7,7 @@ import threading
 
 import can
 
-from ..safety.faults import Fault
+from ..errors import DeviceFault
 
 # can_id bits of an error frame (CAN_ERR_*)
 CLASSES = {0x001: "tx timeout", 0x002: "lost arbitration", 0x004: "controller problem", 0x008: "protocol violation",
@@ -58,6 +58,6 @@ class BusErrorMonitor(can.Listener):
 
     def check(self) -> None:
         if self._bus_off:
-            raise Fault("bus", f"the CAN controller went bus-off ({self._bus_off})")
+            raise DeviceFault(f"the CAN controller went bus-off ({self._bus_off})", "bus")
         if self.max_error_frames and self.count > self.max_error_frames:
-            raise Fault("bus", f"{self.count} error frames (policy: at most {self.max_error_frames})")
+            raise DeviceFault(f"{self.count} error frames (policy: at most {self.max_error_frames})", "bus")

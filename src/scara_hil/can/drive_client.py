@@ -13,13 +13,16 @@ from ..drive import cia402, cob_id
 from ..drive.cia402 import State
 from ..drive.description import Scaling
 from ..drive.profile import DriveProfile
+from ..errors import RIG, ScaraHilError
 
 NMT_RESET_NODE = 0x81
 POSITION_POLARITY, VELOCITY_POLARITY = 0x80, 0x40      # 0x607E bits
 
 
-class DriveError(RuntimeError):
+class DriveError(ScaraHilError, RuntimeError):
     """A drive that cannot be brought up or kept up, with the node and the reason."""
+    exit_status = RIG
+    headline = "drives not ready: "
 
 
 class DriveClient:

@@ -15,13 +15,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from .reader import ConfigError
+from ..errors import ScaraHilError
 
 KINDS = ("drop", "delay", "corrupt", "silence", "bus_off", "drive_fault", "encoder_glitch", "stuck_joint")
 _KEYS = {"kind", "ids", "rate", "at", "until", "delay_ms", "node", "code", "joint", "counts", "seed"}
 
 
-class FaultSpecError(ValueError):
-    pass
+class FaultSpecError(ScaraHilError, ValueError):
+    """A `faults:` entry the emulator cannot inject."""
 
 
 @dataclass(frozen=True)

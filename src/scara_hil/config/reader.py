@@ -15,13 +15,16 @@ from typing import NamedTuple
 import numpy as np
 import yaml
 
+from ..errors import ScaraHilError
+
 
 # libyaml's safe loader where PyYAML has it (~10× faster: a sweep loads a configuration per point)
 SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
-class ConfigError(ValueError):
+class ConfigError(ScaraHilError, ValueError):
     """A configuration that cannot be run, with the file and key it came from."""
+    headline = "configuration refused: "
 
     def __init__(self, source: str, key: str, message: str):
         self.source, self.key = source, key

@@ -1,4 +1,5 @@
 """The Device interface the loop uses, and its rigs: direct simulation and CAN joint drives."""
-from .base import Device, DeviceFault, JointState
+from ..errors import DeviceFault
+from .base import Device, JointState
 
 __all__ = ["Device", "DeviceFault", "JointState"]

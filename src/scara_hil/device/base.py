@@ -19,15 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-
-class DeviceFault(RuntimeError):
-    """The rig reported or suffered a fault; the loop must go to its safe end. The one
-    exception a Device raises: kind says whose (drive: a drive refused or faulted; bus: the
-    interface refused a frame), as safety.Fault's kinds do."""
-
-    def __init__(self, message: str, kind: str = "drive"):
-        super().__init__(message)
-        self.kind = kind
+from ..errors import DeviceFault
 
 
 @dataclass
@@ -66,7 +58,7 @@ class Device(ABC):
         """Release the bus or the plant; safe to call twice and after a refused open()."""
 
     def check(self) -> None:
-        """Watchdogs between cycles (heartbeats, EMCY); raise safety.Fault when one trips."""
+        """Watchdogs between cycles (heartbeats, EMCY, bus errors); raise DeviceFault when one trips."""
 
     def record_frames(self, tap) -> None:
         """Hand `tap` (a can.Listener) every bus frame in both directions; no bus, no frames."""

@@ -23,8 +23,8 @@ from ..can.cyclic import CyclicExchange, any_fault
 from ..can.drive_client import DriveClient, DriveError
 from ..drive import cia402, cob_id
 from ..config import Plant
-from ..safety.faults import Fault
-from .base import Device, DeviceFault, JointState
+from ..errors import DeviceFault
+from .base import Device, JointState
 from .prediction import StatePredictor
 
 log = logging.getLogger("scara_hil.device")
@@ -256,8 +256,8 @@ class CanDevice(Device):
         timeout = self.plant.safety.heartbeat_timeout
         for drive in self.drives:
             if timeout and drive.last_heartbeat is not None and now - drive.last_heartbeat > timeout:
-                raise Fault("heartbeat", f"{drive.name()}: no heartbeat for {now - drive.last_heartbeat:.3f} s "
-                                         f"(timeout {timeout:g} s)")
+                raise DeviceFault(f"{drive.name()}: no heartbeat for {now - drive.last_heartbeat:.3f} s "
+                                  f"(timeout {timeout:g} s)", "heartbeat")
 
     def _note_state_changes(self, states: list, timestamp: float) -> None:
         """CiA 402 state changes seen in the statuswords, as events (for the log and summary)."""

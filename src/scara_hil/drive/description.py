@@ -9,6 +9,7 @@ from pathlib import Path
 import canopen
 import yaml
 
+from ..errors import ScaraHilError
 from .pdo import PdoLayout
 
 SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)     # libyaml's where PyYAML has it
@@ -33,7 +34,7 @@ TPDO_TRANSMISSIONS = (1,)
 RPDO_TRANSMISSIONS = tuple(range(0, 241)) + (254, 255)
 
 
-class DescriptionError(ValueError):
+class DescriptionError(ScaraHilError, ValueError):
     """A drive description or mapping the loop cannot run on; `key` is where, under cyclic."""
 
     def __init__(self, key: str, message: str):

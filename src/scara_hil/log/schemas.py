@@ -62,6 +62,10 @@ FRAMES = ("base_link", "link1", "link2", "tool")        # the URDF's links, base
 LOG_LEVELS = {"fault": 4, "emcy": 4, "bus_error": 4, "log_drop": 3, "doctor_overridden": 3}
 
 
+# Cycles at or below this are the approach's (the loop numbers them −n−1 … −2); −1 is start-up.
+APPROACH_CYCLES = -2
+
+
 class CycleRecord(NamedTuple):
     """One cycle: the state measured, the reference, the controller's parts and the command sent."""
     cycle: int
@@ -83,6 +87,18 @@ class CycleRecord(NamedTuple):
     d0_hat: float
     theta_hat: np.ndarray
     tau_o_memory: np.ndarray
+
+
+def cycle_record(cycle: int, t_ns: int, state, desired, step, command: np.ndarray, saturated: bool,
+                 learning: tuple) -> CycleRecord:
+    """A cycle's record, by name, from the loop's parts: the device's JointState, the reference
+    (q_d, q̇_d, q̈_d), the controller's step, the command sent and (d̂0, θ̂, τ_o memory)."""
+    q_d, qd_d, qdd_d = desired
+    d0_hat, theta_hat, tau_o_memory = learning
+    return CycleRecord(cycle=cycle, t_ns=t_ns, q=state.q, qd=state.qd, tau_measured=state.tau, stale=state.stale,
+                       q_d=q_d, qd_d=qd_d, qdd_d=qdd_d, tau_fb=step.tau_fb, tau_ce=step.tau_ce, tau_o=step.tau_o,
+                       total=step.total, z=step.z, command=command, saturated=saturated,
+                       d0_hat=d0_hat, theta_hat=theta_hat, tau_o_memory=tau_o_memory)
 
 
 class TimingRecord(NamedTuple):

@@ -29,7 +29,9 @@ from pathlib import Path
 
 from mcap.writer import CompressionType, Writer
 
+from ..errors import ScaraHilError
 from . import schemas
+from .schemas import APPROACH_CYCLES
 
 log = logging.getLogger("scara_hil.log")
 PROFILE = "scara-hil"
@@ -37,7 +39,7 @@ WRITER_START_HANG_S = 600.0     # the writer process not ready after this long: 
 UNPACED_WAKE_EVERY = 32         # cycles of an unpaced loop between wake-ups of the writer thread
 
 
-class LogError(RuntimeError):
+class LogError(ScaraHilError, RuntimeError):
     """The log cannot be written (before the run) or read (replay): said in plain words."""
 
 
@@ -90,8 +92,6 @@ class TrialFile:
             os.close(directory)
 
 
-# Cycles at or below this are the approach's (loop/run.py numbers them −n−1 … −2); −1 is start-up.
-APPROACH_CYCLES = -2
 MOVES = ("approach", "park")     # the files of the moves before and after the trials (not trials)
 
 

@@ -23,7 +23,7 @@ from ..config import Experiment
 from ..control.controller import TorqueComponents
 from ..control.sampled_loop import gain_limit, max_inverse_inertia
 from ..model import ScaraModel
-from ..safety.faults import Fault
+from ..errors import Fault, ScaraHilError
 
 DURATION_STEP = 0.05          # s
 MAX_DURATION = 60.0           # s: a move that needs longer is refused
@@ -31,7 +31,7 @@ PEAK_MARGIN = 1.1            # default limits: this much above the trajectory's 
 GAIN_SHARE = 0.5              # of the delayed loop's stability limit, for the automatic damping
 
 
-class ApproachError(ValueError):
+class ApproachError(ScaraHilError, ValueError):
     """No move within the limits reaches the goal; nothing was enabled for it."""
 
 

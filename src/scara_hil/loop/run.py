@@ -22,11 +22,10 @@ from ..analysis.timing import TrialTiming
 from ..config import Experiment
 from ..control import Controller
 from ..control.plugin import make_controller
-from ..device import Device, DeviceFault
+from ..device import Device
 from ..log import RunLog
-from ..log.writer import APPROACH_CYCLES
-from ..log.schemas import CycleRecord, TimingRecord
-from ..safety.faults import Fault
+from ..log.schemas import APPROACH_CYCLES, TimingRecord, cycle_record
+from ..errors import Fault
 from ..safety.limits import MissPolicy, SoftLimits, StaleCommandHold, TorqueGuard
 from ..trial.spectrum import first_hf_bin
 from . import realtime
@@ -50,7 +49,7 @@ class RunResult:
 
     @property
     def stopped_by(self) -> str | None:
-        return str(self.fault) if self.fault else None
+        return self.fault.stopped_by if self.fault else None
 
 
 def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: bool = True,
@@ -110,8 +109,6 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
             result.fault = Fault("interrupt", "Ctrl-C")
         except realtime.Terminated:
             result.fault = Fault("sigterm", "SIGTERM received")
-        except DeviceFault as exc:
-            result.fault = Fault(exc.kind, str(exc))
         finally:
             if result.fault is not None and result.fault.kind in TIMING_FAULTS:
                 result.fault = Fault(result.fault.kind, f"{result.fault.reason}: {machine_context(rt, pace)}")
@@ -254,9 +251,7 @@ class _Cycles:
         log, woke = self.log, self.woke
         t_ns = self.epoch_ns + int(woke * 1e9)
         if log is not None:
-            log.put(CycleRecord(k, t_ns, state.q, state.qd, state.tau, state.stale, *desired, out.tau_fb,
-                                out.tau_ce, out.tau_o, out.total, out.z, self.tau, saturated,
-                                *controller.learning_state(j)))
+            log.put(cycle_record(k, t_ns, state, desired, out, self.tau, saturated, controller.learning_state(j)))
             self.events.flush()
         end = time.perf_counter()
         phases = (self.t_exchange - woke, self.t_control - self.t_exchange, t_checks - self.t_control, end - t_checks)
@@ -299,7 +294,7 @@ class _EventLog:
         if self.log is None:
             return
         if fault is not None:
-            self.note("fault", str(fault), kind=fault.kind, exit_code=fault.exit_code)
+            self.note("fault", fault.stopped_by, kind=fault.kind, exit_code=fault.exit_status)
         self._device_events()
         self.note("disarmed", "zero torque, quick stop, drives disabled")
 

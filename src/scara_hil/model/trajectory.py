@@ -10,11 +10,13 @@ from typing import Callable
 
 import numpy as np
 
+from ..errors import ScaraHilError
+
 Evaluator = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 
-class TrajectoryError(ValueError):
-    pass
+class TrajectoryError(ScaraHilError, ValueError):
+    """A reference motion that is not periodic, smooth or finite."""
 
 
 class Trajectory:

@@ -1,4 +1,1 @@
-"""Limits, miss policies and the one fault path every failure takes to the safe state."""
-from .faults import Fault
-
-__all__ = ["Fault"]
+"""Limits and miss policies: what turns a bad cycle into the run's one Fault (scara_hil.errors)."""

@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 
-from .faults import Fault
+from ..errors import Fault
 
 
 class TorqueGuard:

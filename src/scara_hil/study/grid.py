@@ -16,9 +16,12 @@ import json
 import numpy as np
 import yaml
 
+from ..errors import ScaraHilError
 
-class GridError(ValueError):
+
+class GridError(ScaraHilError, ValueError):
     """A --grid or --sample that cannot be read: said with the text that was given."""
+    headline = "sweep refused: "
 
 
 def parse_assignment(text: str) -> tuple[str, str]:
