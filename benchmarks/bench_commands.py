@@ -39,7 +39,10 @@ def commands(work: Path) -> dict[str, tuple[list[str], str | None]]:
                        None),
         "experiment paper": (["experiment", "paper", "--out", str(work / "experiment"), "--overwrite", "--no-progress"],
                              None),
+        "identify RUN": (["identify", str(run), "--out", str(work / "identified.yaml"), "--overwrite"], None),
         "sweep 4 points": (["sweep", "paper", "--grid", "controller.beta=0.3,0.45,0.6,0.75", "--out",
+                            str(work / "sweep"), "--no-progress"], None),
+        "sweep 40 points": (["sweep", "paper", "--grid", "nominal.scale=0.4:1.6:40", "--out",
                              str(work / "sweep"), "--no-progress"], None),
     }
 
@@ -70,7 +73,7 @@ def main() -> None:
             timed(argv, env, work)               # warm-up: kernels, caches, the files replay reads
             walls, computes = [], []
             for _ in range(args.runs):
-                if name == "sweep 4 points":         # a sweep resumes: each run gets an empty folder
+                if name.startswith("sweep"):         # a sweep resumes: each run gets an empty folder
                     shutil.rmtree(work / "sweep", ignore_errors=True)
                 wall, status, last = timed(argv, env, work)
                 if status != 0:

@@ -36,12 +36,12 @@ def configure() -> None:
 
 
 def announce_cold_cache() -> None:
-    """A first run compiles every kernel for this machine (~20 s, once): say so rather than sit
+    """A first run compiles every kernel for this machine (~15 s, once): say so rather than sit
     silent. Said while the cache holds no compiled kernel yet, so once."""
     folder = Path(os.environ.get("NUMBA_CACHE_DIR", ""))
     if not folder.name or any(folder.rglob("*.nbi")):
         return
-    print("scara-hil: compiling the numerical kernels for this machine and version (once; about 20 s) …",
+    print("scara-hil: compiling the numerical kernels for this machine and version (once; about 15 s) …",
           file=sys.stderr, flush=True)
 
 
