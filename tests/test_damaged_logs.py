@@ -26,7 +26,7 @@ from mcap.stream_reader import StreamReader
 from scara_hil.analysis.replay import replay, table
 from scara_hil.control.controller import gains_for
 from scara_hil.device.direct import DirectDevice
-from scara_hil.log import LogError, RunLog, run_metadata, writer
+from scara_hil.log import LogError, RunLog, files, run_metadata
 from scara_hil.loop.run import run_trials
 
 
@@ -40,7 +40,7 @@ def write_run(folder: Path, experiment, trials: int) -> int:
     device = DirectDevice(experiment)
     metadata = run_metadata(experiment, folder.name, "direct", gains_for(experiment, device.input_delay))
     with pytest.MonkeyPatch.context() as patch:
-        patch.setattr(writer, "Writer", functools.partial(writer.Writer, chunk_size=CHUNK_BYTES))
+        patch.setattr(files, "Writer", functools.partial(files.Writer, chunk_size=CHUNK_BYTES))
         with RunLog(folder, experiment.samples_per_trial, metadata, flush_interval=1e9, in_thread=True) as log:
             result = run_trials(experiment, device, trials, pace=False, log=log)
     return result.cycles

@@ -15,7 +15,7 @@ from mcap.writer import Writer
 
 from scara_hil.device.direct import DirectDevice
 from scara_hil.log import LogError, RunLog, read_trial, schemas, trial_files
-from scara_hil.log.writer import TrialFile
+from scara_hil.log.files import TrialFile
 from scara_hil.loop.run import run_trials
 
 M = 40          # cycles per trial in the synthetic logs
@@ -257,14 +257,14 @@ def test_the_writer_process_is_waited_for_while_it_lives(tmp_path, monkeypatch, 
     for the child's imports); a child that dies or hangs is a LogError that says which."""
     import time
 
-    from scara_hil.log import writer
+    from scara_hil.log import child as writer_process
 
     wrapper = tmp_path / "python"
     wrapper.write_text(f"#!/bin/sh\n{child}\n")
     wrapper.chmod(0o755)
     monkeypatch.setenv("PYTHON", sys.executable)
-    monkeypatch.setattr(writer.sys, "executable", str(wrapper))
-    monkeypatch.setattr(writer, "WRITER_START_HANG_S", guard)
+    monkeypatch.setattr(writer_process.sys, "executable", str(wrapper))
+    monkeypatch.setattr(writer_process, "WRITER_START_HANG_S", guard)
     started = time.monotonic()
     if outcome is None:
         write_run(tmp_path / "run", 1)

@@ -24,6 +24,10 @@ class ScaraHilError(Exception):
         return f"{self.headline}{self}"
 
 
+class UsageError(ScaraHilError, ValueError):
+    """Arguments that do not go together or make no sense (after argparse's own checks)."""
+
+
 class Fault(ScaraHilError, RuntimeError):
     """What ends a run, from any layer, with a kind (limit, stale, heartbeat, drive, bus, …) and
     a reason: the loop catches it, runs the single safe sequence and exits non-zero."""

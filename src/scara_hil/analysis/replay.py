@@ -19,7 +19,7 @@ from tqdm import tqdm
 
 from ..log import LogError, TrialLog, read_trial, run_paths
 from ..log.reader import segment_of
-from ..log.writer import MOVES
+from ..log.files import MOVES
 from .timing import TrialTiming
 from .drawing import TRACKING_PLOT, Drawing
 from ..trial.metrics import trial_metrics

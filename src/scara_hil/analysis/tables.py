@@ -26,7 +26,7 @@ import pandas as pd
 from ..config.reader import did_you_mean
 from ..log.export import column_names, units
 from ..log.reader import TrialLog, read_trial, trial_files
-from ..log.writer import MOVES, LogError
+from ..log.files import MOVES, LogError
 from ..errors import ScaraHilError
 from ..trial.columns import METRIC_COLUMNS
 from .summary import TRIAL_ROWS, read_trial_rows

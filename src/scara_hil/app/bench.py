@@ -2,28 +2,27 @@
 and in their own process, beside the machine's floor (README, "Timing")."""
 from __future__ import annotations
 
+import json
 import shutil
 import statistics
 import subprocess
+import sys
 import tempfile
 import time
 from dataclasses import replace
 from pathlib import Path
 
-import can
-import canopen
 import numpy as np
 
 from ..can.bus_load import cycle_load
-from ..can.cyclic import CyclicExchange
 from ..config import Experiment
 from ..control import Controller
-from ..drive import cob_id
 from ..analysis.timing import TrialTiming
 from ..loop import realtime
 from ..loop.clock import ReleaseClock
+from ..analysis.drawing import Drawing
+from .arguments import experiment_from
 from .host_cycle import host_phases
-from ..rig import open_rig
 
 
 def controller_step_us(experiment: Experiment, calls: int = 4000) -> float:
@@ -190,3 +189,41 @@ def bench(experiment: Experiment, seconds: int = 5, rates=RATES, progress=None) 
 def _median(values) -> float:
     values = list(values)
     return statistics.median(values) if values else float("nan")
+
+
+def command(args, drawing: Drawing) -> int:
+    """`scara-hil bench`: the table (or --json)."""
+    progress = None if args.json else (lambda text: print(f"bench: {text} …", file=sys.stderr, flush=True))
+    f = bench(experiment_from(args), args.seconds, tuple(args.rates), progress)
+    if args.json:
+        print(json.dumps(f, indent=1, default=str))
+        return 0
+    phases = f["host_phases"]
+    print(f"host work per cycle {f['host_cycle_us']:.1f} µs ({f['ratios_to_period']['host_cycle_us']:.3f} of "
+          f"{f['period_us']:.0f} µs): " + ", ".join(f"{name} {phases[name + '_us']:.1f}" for name in
+                                                   ("wire", "state", "controller", "checks", "log"))
+          + f"; canopen's PDO path for the wire alone {phases['canopen_pdo_path_us']:.1f} µs, whole / canopen "
+          f"{phases['whole_over_canopen']:.2f}; controller step {f['controller_step_us']:.1f} µs; medians")
+    print("wake-up latency, µs (p50 and p99: median over the 1-s trials); floor: the same clock with no work")
+    print(f"{'rate':>7} {'drives':<12} {'overruns':>8} {'stale':>6} {'p50':>6} {'p99':>6} {'max':>7} "
+          f"{'floor p99':>9} {'ratio':>6} {'cyclictest p99':>14} {'bus load':>8}")
+    for rate in args.rates:
+        floor = f["floor"][rate]
+        cyclic = floor.get("cyclictest", {}).get("p99_us")
+        for where in ("in_process", "own_process"):
+            r = f[where][rate]
+            if not r["cycles"]:
+                print(f"{rate:>4} Hz {where.replace('_', ' '):<12} stopped before its first trial ended: {r['fault']}")
+                continue
+            print(f"{rate:>4} Hz {where.replace('_', ' '):<12} {r['overruns']:>8} {r['stale_cycles']:>6} "
+                  f"{r['latency_p50_us']:>6.0f} {r['latency_p99_us']:>6.0f} {r['latency_max_us']:>7.0f} "
+                  f"{floor['p99_us']:>9.0f} {r['latency_p99_us'] / floor['p99_us']:>6.2f} "
+                  f"{'' if cyclic is None else f'{cyclic:.0f}':>14} {f['bus_load'][rate]:>8.1%}"
+                  + (f"  stopped: {r['fault']}" if r["fault"] else "" if r["sustained"] else "  not sustained"))
+    print(f"highest rate sustained with drives in their own process (≤ 0.1 % overruns, no fault): "
+          f"{f['max_rate_hz']} Hz; the floor alone wakes a period late or more in "
+          + ", ".join(f"{f['floor'][rate]['late_share']:.2%} of cycles at {rate} Hz" for rate in args.rates))
+    print(f"logging: p99 {f['log_overhead_p99']:.2f}× at {args.rates[0]} Hz (drives in their own process; median of "
+          f"{len(f['log_pairs'][args.rates[0]])} pairs of runs without and with the log)")
+    print(f"real-time set-up: {realtime.describe_realtime(f['own_process'][args.rates[0]]['realtime'])}")
+    return 0

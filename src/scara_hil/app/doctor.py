@@ -10,6 +10,7 @@ import json
 import os
 import resource
 import subprocess
+import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -18,7 +19,10 @@ from pathlib import Path
 from ..config import Experiment
 from ..loop import realtime
 from ..loop.approach import plan_approach
-from ..errors import DeviceFault, Fault
+from ..analysis.drawing import Drawing
+from ..config import ConfigError
+from ..errors import NOT_READY, DeviceFault, Fault
+from .arguments import experiment_from
 
 MIN_TXQUEUELEN = 100       # frames: a few cycles' worth of RPDOs and SYNCs, with room for SDO
 SYS_NET = Path("/sys/class/net")
@@ -247,3 +251,37 @@ def dry_run(experiment: Experiment, seconds: float = 1.0) -> list[str]:
             device.disarm()
             device.close()
     return steps + [e["description"] for e in device.events()]
+
+
+def command(args, drawing: Drawing) -> int:
+    """`scara-hil doctor`."""
+    from ..rig import drives_running
+
+    try:
+        experiment = experiment_from(args)
+    except ConfigError as exc:           # the first check a rig fails: said as doctor says any other
+        print(f"scara-hil doctor {args.config}:\n{Check('configuration', False, str(exc)).line()}\n"
+              f"the configuration is refused: not ready to arm", file=sys.stderr)
+        return NOT_READY
+    with drives_running(experiment) as experiment:
+        checks = diagnose(experiment)
+    print(f"scara-hil doctor {args.config} ({experiment.bus.interface}:{experiment.bus.channel}):")
+    print("\n".join(c.line() for c in checks))
+    failed = [c for c in checks if not c.ok]
+    print(f"{len(failed)} of {len(checks)} checks failed: not ready to arm" if failed else "ready to arm")
+    return NOT_READY if failed else 0
+
+
+def dbc_command(args, drawing: Drawing) -> int:
+    """`scara-hil dbc`: the cyclic frames as a DBC database."""
+    from ..can.dbc import cyclic_database
+
+    experiment = experiment_from(args)
+    scalings = drive_scalings(experiment) if args.units_from_drives else None
+    text = cyclic_database(experiment.bus.drives, scalings).as_dbc_string()
+    if args.out:
+        args.out.write_text(text)
+        print(f"wrote {args.out}")
+    else:
+        print(text)
+    return 0

@@ -13,6 +13,7 @@ from ..analysis.identify import identify
 from ..config import ConfigError, load_plant
 from ..log import read_trial, trial_files
 from ..model.parameters import LINK_KEYS
+from .output import output_file
 
 
 def report_identification(run: Path, config: Path | None, cutoff_hz: float, out: Path,
@@ -55,3 +56,11 @@ def _report(run: Path, config: Path | None, cutoff_hz: float, out: Path, figures
     figures.draw()
     lines.append(f"-> {out} (a nominal: block for the configuration), {figure.name} (the fit)")
     return "\n".join(lines)
+
+
+def command(args, drawing: Drawing) -> int:
+    """`scara-hil identify`."""
+    out = output_file(args.out or args.run / "identified.yaml", args.overwrite)
+    output_file(out.with_suffix(".png"), args.overwrite)
+    print(report_identification(args.run, args.config, args.cutoff, out, drawing))
+    return 0

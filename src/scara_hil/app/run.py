@@ -21,18 +21,22 @@ from ..control.controller import gains_for
 from ..config import Experiment
 from ..log import FrameTap, LogError, RunLog, run_metadata
 from ..viz.urdf import experiment_urdf
-from ..rig import open_rig
+from ..rig import drives_running, open_rig
 from ..sim import simulate
 from ..loop.run import run_trials
 from ..loop.trials import TrialRecord
+from ..errors import NOT_READY, REFUSED
+from .arguments import experiment_from
+from .doctor import diagnose, dry_run
+from .output import output_folder
 
 if TYPE_CHECKING:
     from ..log.live import LiveServer
 
 def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace: bool = True,
                    progress: bool = False, log: bool = True, doctor: dict | None = None, park: bool = False,
-                   live: LiveServer | None = None) -> dict:
-    with Drawing() as figures:
+                   live: LiveServer | None = None, figures: Drawing | None = None) -> dict:
+    with figures or Drawing() as figures:
         # Its workers import matplotlib while the drives start, where no drive outside this
         # process keeps time: unpaced, on the simulation or the drives in lockstep. Beside drives
         # in another process (or a VM's emulated CPUs) they took the CPU the drives' SYNC and
@@ -152,3 +156,72 @@ def _rig_name(experiment: Experiment, rig: str) -> str:
         return rig
     child = f", drives in process {bus.emulator.process_id}" if bus.emulator.process_id else ""
     return f"can ({bus.interface}:{bus.channel}{child})"
+
+
+def command(args, drawing: Drawing) -> int:
+    """`scara-hil run`: on a rig not virtual, doctor's checks first."""
+    experiment = experiment_from(args).with_controller(args.controller, args.lam)
+    if args.rig == "direct":
+        return _run(args, experiment, drawing)
+    with drives_running(experiment) as experiment:     # one child process for doctor and run alike
+        bus = experiment.bus
+        if bus.emulator.process_id:
+            print(f"drives: firmware-sim process {bus.emulator.process_id} on {bus.interface}:{bus.channel} "
+                  f"{bus.options}", flush=True)
+        return _run(args, experiment, drawing)
+
+
+def _run(args, experiment: Experiment, drawing: Drawing) -> int:
+    out = None if args.dry_run else output_folder(
+        args.out, Path("logs") / f"{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}-{experiment.controller.kind}",
+        args.overwrite)
+    doctor = None
+    if args.rig == "can" and experiment.bus.interface != "virtual":
+        checks = diagnose(experiment)
+        failed = [c for c in checks if not c.ok]
+        doctor = {"passed": not failed, "overridden": bool(failed and args.override_doctor),
+                  "checks": [c.__dict__ for c in checks]}
+        if failed:
+            print("scara-hil doctor:\n" + "\n".join(c.line() for c in checks), file=sys.stderr)
+            if not args.override_doctor:
+                print("scara-hil: not arming: the rig failed its checks (--override-doctor to arm anyway)",
+                      file=sys.stderr)
+                return NOT_READY
+            print("scara-hil: WARNING: arming although doctor failed (--override-doctor)", file=sys.stderr)
+    if args.live is not None and args.no_log:
+        print("scara-hil: --live serves the log's channels: drop --no-log", file=sys.stderr)
+        return REFUSED
+    if args.dry_run:
+        changes = dry_run(experiment)
+        print("dry run: start-up, units, the approach (planned, not made), Operation Enabled at zero torque "
+              "for 1 s, disabled:\n  " + "\n  ".join(changes))
+        return 0
+    with contextlib.ExitStack() as stack:
+        live = None
+        if args.live is not None:
+            try:
+                from ..log.live import LiveServer
+            except ModuleNotFoundError as exc:
+                print(f"scara-hil: --live needs {exc.name}: pip install 'scara-hil[live]'", file=sys.stderr)
+                return REFUSED
+            from ..viz.layout import LAYOUT_FILE
+            live = stack.enter_context(LiveServer(args.live))
+            print(f"live: {live.url} (Foxglove: {live.server.app_url()}; layout {LAYOUT_FILE})", flush=True)
+        summary = run_and_report(experiment, out, rig=args.rig, pace=not args.no_pacing,
+                                 progress=not args.no_progress, log=not args.no_log, doctor=doctor, park=args.park,
+                                 live=live, figures=drawing)
+    trials = summary["trials"]
+    if trials:
+        last, ref = trials[-1], summary["simulation_reference"]
+        predicted = f"{ref['rms_error_rad'][0]:.3g}, {ref['rms_error_rad'][1]:.3g}" if ref else "none for this controller"
+        done = (f"{len(trials)} trials" if not summary["stopped_by"] else
+                f"only {len(trials)} of {experiment.trials} trials before the stop below")
+        print(f"{summary['controller']} over {summary['rig']}: {done}; last trial RMS error "
+              f"{last['rms_error_rad'][0]:.3g}, {last['rms_error_rad'][1]:.3g} rad (simulation: {predicted}); frames sent "
+              f"{sum(t['frames_sent'] for t in trials)}, received {sum(t['frames_received'] for t in trials)}, "
+              f"stale cycles {sum(t['stale_cycles'] for t in trials)} -> {out}/summary.json")
+    if summary["stopped_by"]:
+        print(f"scara-hil: run stopped safely (zero torque, quick stop, drives disabled) after "
+              f"{summary['cycles']} cycles: {summary['stopped_by']}", file=sys.stderr)
+        return summary["exit_code"]
+    return 0

@@ -12,9 +12,12 @@ from ..control.controller import learning_decay
 from ..sim import simulate
 from ..analysis import claims
 from ..analysis.drawing import TRACKING_PLOT, Drawing
+from ..config import ConfigError
 from ..analysis.summary import decay_settings, make_summary, metrics_array, write_summary
 from ..device.direct import DirectDevice
 from ..loop.run import run_trials
+from .arguments import command_time, experiment_from
+from .output import output_folder
 
 
 def run_custom(experiment: Experiment, out: Path, *, progress: bool, drawing: Drawing | None = None) -> dict:
@@ -81,9 +84,11 @@ def run_one(experiment: Experiment, out: Path, *, progress: bool, label: str | N
     return summary, result.log
 
 
-def run_experiment(experiment: Experiment, out: Path, *, progress: bool = True) -> dict[str, dict]:
-    with Drawing().start() as drawing:      # its workers import matplotlib while the runs compute
-        return _experiment(experiment, out, drawing, progress)
+def run_experiment(experiment: Experiment, out: Path, *, progress: bool = True,
+                   drawing: Drawing | None = None) -> dict[str, dict]:
+    with drawing or Drawing() as figures:
+        figures.start()                     # its workers import matplotlib while the runs compute
+        return _experiment(experiment, out, figures, progress)
 
 
 def _experiment(experiment: Experiment, out: Path, drawing: Drawing, progress: bool) -> dict[str, dict]:
@@ -173,3 +178,37 @@ def report_text(experiment: Experiment, summaries: dict[str, dict]) -> str:
 
 def _pair(values, fmt: str = ".3g") -> str:
     return ", ".join(format(float(v), fmt) for v in np.asarray(values))
+
+
+def simulate_command(args, drawing: Drawing) -> int:
+    """`scara-hil simulate`."""
+    experiment = experiment_from(args).with_controller(args.controller, args.lam, args.boundary_layer)
+    spec = experiment.controller
+    bad = [k for k in args.plot_trial if not 1 <= k <= experiment.trials]
+    if bad:
+        raise ConfigError(str(args.config), "trials", f"--plot-trial {bad[0]} is outside 1..{experiment.trials}")
+    out = output_folder(args.out, Path("logs/simulate") / spec.name.rpartition(":")[2], args.overwrite)
+    if spec.custom is not None:
+        summary = run_custom(experiment, out, progress=not args.no_progress, drawing=drawing)
+    else:
+        summary, _ = run_one(experiment, out, progress=not args.no_progress, plot_trials=tuple(args.plot_trial),
+                             rig=args.rig_model, drawing=drawing)
+        drawing.draw()
+    last = summary["trials"][-1]
+    print(f"{spec.name}, λ = {spec.lam:g}, {summary['rig_model']} rig model: {len(summary['trials'])} trials "
+          f"({summary['robot_time_s']:g} s of robot time) simulated in {summary['wall_time_s']:.3f} s "
+          f"({summary['robot_time_s'] / summary['wall_time_s']:.0f}× real time), {command_time(args)} for the command; "
+          f"last trial RMS error {last['rms_error_rad'][0]:.3g}, {last['rms_error_rad'][1]:.3g} rad, torque above "
+          f"{experiment.hf_cutoff_hz:g} Hz {last['torque_hf_rms_nm'][0]:.3g}, {last['torque_hf_rms_nm'][1]:.3g} N·m "
+          f"-> {out}/summary.json")
+    return 0
+
+
+def experiment_command(args, drawing: Drawing) -> int:
+    """`scara-hil experiment`."""
+    experiment = experiment_from(args)
+    out = output_folder(args.out, Path("logs/paper"), args.overwrite)
+    run_experiment(experiment, out, progress=not args.no_progress, drawing=drawing)
+    print((out / "report.md").read_text())
+    print(f"wrote {out}/")
+    return 0

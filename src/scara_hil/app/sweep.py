@@ -14,9 +14,11 @@ from tqdm import tqdm
 
 from ..analysis.drawing import Drawing
 from ..config import ConfigError, config_files, load_experiment
+from ..config.bundled import bundled_config
 from ..config.reader import load_yaml, read_configuration
 from ..study import executors, grid, report
 from ..study.store import Results
+from .output import study_folder
 
 STUDY = "study.json"
 
@@ -133,3 +135,18 @@ def _chunk_size(points: int, workers: int) -> int:
 
 def _cpu_count() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+def command(args, drawing: Drawing) -> int:
+    """`scara-hil sweep`."""
+    config = args.config if args.config.is_file() else bundled_config(str(args.config)) or args.config
+    points = study_points(config, args.grid, args.sample, args.samples, args.seed)
+    out = study_folder(args.out or Path("logs/sweep"))
+    result = sweep(config, points, out, rig=args.rig_model, ray=args.ray, workers=args.workers, chunk=args.chunk,
+                   retry_failed=args.retry_failed, progress=not args.no_progress, drawing=drawing)
+    skipped = result.points - result.run
+    pace = (f"on {result.where} with {result.workers} workers in {result.seconds:.1f} s "
+            f"({result.points_per_s:.1f} points/s)" if result.run else "nothing left to run")
+    print(f"sweep: {result.points} points ({skipped} finished before, {result.run} run, {result.failed} failed) "
+          f"{pace} -> {', '.join(str(p) for p in result.tables)}, {result.report}")
+    return 0

@@ -12,7 +12,7 @@ from __future__ import annotations
 import foxglove
 
 from . import schemas
-from .writer import LogError
+from .files import LogError
 
 
 class LiveServer:

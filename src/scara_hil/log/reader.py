@@ -22,7 +22,7 @@ from mcap.records import Channel, Header, Message, Metadata
 from mcap.stream_reader import CRCValidationError, StreamReader
 
 from .schemas import CHANNELS
-from .writer import PROFILE, LogError
+from .files import PROFILE, LogError
 
 REQUIRED_METADATA = ("run_id", "rig", "controller", "lambda", "trial", "samples_per_trial", "sample_period",
                      "trajectory_period", "config", "git_revision")

@@ -1,184 +1,27 @@
-"""One MCAP file per trial, written by a process so that the control loop never waits on disk
-and shares its interpreter with almost none of the logging.
+"""The run's log as the loop sees it: records put without waiting, written by a process so that
+the control loop never waits on disk and shares its interpreter with almost none of the logging.
 
 The loop `put`s plain tuples (see schemas) into a bounded queue and returns at once; when the
 queue is full the record is dropped and counted, and the drop is written as an event. A
 thread drains the queue in the cycle's slack (woken as a cycle ends, it stops before the next
-release unless it is falling behind) and sends each batch, packed, to the writer process,
-which encodes, compresses and writes. Each trial is written as `trial_NNNN.mcap.part`, flushed
-(chunk closed, OS buffers written) at least every `flush_interval`, then finished, fsynced and
-renamed to `trial_NNNN.mcap`. If the host dies, the writer finishes the files with what it was
-sent; if both die, the .part holds everything up to its last flush (`scara-hil replay`
-recovers it).
+release unless it is falling behind) and sends each batch to the writer process (child.py),
+which writes the trial files (files.py).
 """
 from __future__ import annotations
 
-import json
 import logging
-import os
-import pickle
 import shutil
-import signal
-import subprocess
-import sys
 import threading
 import time
 from collections import deque
-from multiprocessing.connection import Connection
 from pathlib import Path
 
-from mcap.writer import CompressionType, Writer
-
-from ..errors import ScaraHilError
 from . import schemas
-from .schemas import APPROACH_CYCLES
+from .child import ProcessSink
+from .files import FileSink, LogError, TrialFiles
 
 log = logging.getLogger("scara_hil.log")
-PROFILE = "scara-hil"
-WRITER_START_HANG_S = 600.0     # the writer process not ready after this long: hung, not slow
 UNPACED_WAKE_EVERY = 32         # cycles of an unpaced loop between wake-ups of the writer thread
-
-
-class LogError(ScaraHilError, RuntimeError):
-    """The log cannot be written (before the run) or read (replay): said in plain words."""
-
-
-def trial_path(folder: Path, trial: int) -> Path:
-    return folder / f"trial_{trial:04d}.mcap"
-
-
-class TrialFile:
-    """One trial's MCAP file: registered channels, the run's metadata and configuration."""
-
-    def __init__(self, path: Path, metadata: dict[str, str], attachments: dict[str, bytes],
-                 first: tuple[tuple[str, int, bytes], ...] = ()):
-        self.path, self.part = path, path.with_name(path.name + ".part")
-        self._stream = open(self.part, "wb")
-        self._writer = Writer(self._stream, compression=CompressionType.ZSTD)
-        self._writer.start(profile=PROFILE, library="scara-hil")
-        self._channels = {}
-        for topic in (*schemas.CHANNELS, *schemas.VIEWS):
-            name, data = schemas.schema(topic)
-            self._channels[topic] = self._writer.register_channel(
-                topic, "json", self._writer.register_schema(name, "jsonschema", data))
-        self._sequence = dict.fromkeys(self._channels, 0)
-        self._writer.add_metadata("scara_hil.trial", metadata)
-        now = time.time_ns()
-        for name, data in attachments.items():
-            self._writer.add_attachment(now, now, name, "application/yaml", data)
-        self.messages = 0
-        for message in first:
-            self.write(*message)
-        self.flush()
-
-    def write(self, topic: str, log_time: int, data: bytes) -> None:
-        self._sequence[topic] += 1
-        self._writer.add_message(self._channels[topic], log_time, data, log_time, self._sequence[topic])
-        self.messages += 1
-
-    def flush(self) -> None:
-        self._writer.flush()
-
-    def finish(self) -> None:
-        self._writer.finish()
-        self._stream.flush()
-        os.fsync(self._stream.fileno())
-        self._stream.close()
-        self.part.replace(self.path)
-        directory = os.open(self.path.parent, os.O_RDONLY)
-        try:
-            os.fsync(directory)
-        finally:
-            os.close(directory)
-
-
-MOVES = ("approach", "park")     # the files of the moves before and after the trials (not trials)
-
-
-class TrialFiles:
-    """Records into their files: the trial their cycle belongs to (−1: start-up, trial 1), the
-    approach's cycles to approach.mcap, cycles past `planned_trials` to park.mcap. Runs where
-    the writing is done: the writer process, or with `live` the writer thread."""
-
-    def __init__(self, folder: Path, samples_per_trial: int, metadata: dict[str, str], attachments: dict[str, bytes],
-                 planned_trials: int | None, flush_interval: float, link_lengths: tuple[float, float] | None,
-                 robot_description: str | None, live=None):
-        self.folder, self.samples_per_trial, self.planned_trials = Path(folder), samples_per_trial, planned_trials
-        self.metadata, self.attachments, self.flush_interval = metadata, attachments, flush_interval
-        self.encode = schemas.Encoder(link_lengths).encode
-        self.robot_description = robot_description     # the URDF: written first in every file
-        self.live = live                                # a LiveServer: every message also goes out live
-        self.current: TrialFile | None = None
-        self.trial = 0
-        self._moves: dict[str, TrialFile] = {}          # approach.mcap, park.mcap: open beside the trial's
-        self.trials = 0                                 # trial files opened
-        self.moves: list[str] = []                      # approach / park files opened
-        self.messages = 0
-        self.trial_cycles = 0                           # cycles written to trial files
-        self.next_flush = time.monotonic() + flush_interval
-
-    def write(self, record) -> None:
-        wanted = max(record.cycle, 0) // self.samples_per_trial + 1
-        segment = ("approach" if record.cycle <= APPROACH_CYCLES
-                   else "park" if self.planned_trials and wanted > self.planned_trials else None)
-        if segment is not None:
-            target = self._moves.get(segment) or self._moves.setdefault(segment, self._open_move(segment))
-        else:
-            if self.current is None or wanted > self.trial:
-                if self.current is not None:
-                    self.current.finish()
-                self.trial = wanted
-                self.current = self._open_trial(wanted)
-            target = self.current
-            self.trial_cycles += type(record) is schemas.CycleRecord
-        for topic, log_time, data in self.encode(record):
-            target.write(topic, log_time, data)
-            self.messages += 1
-            if self.live is not None:
-                self.live.publish(topic, log_time, data)
-
-    def flush_due(self) -> bool:
-        return time.monotonic() >= self.next_flush
-
-    def flush(self) -> None:
-        for file in (self.current, *self._moves.values()):
-            if file is not None:
-                file.flush()
-        self.next_flush = time.monotonic() + self.flush_interval
-
-    def finish(self) -> None:
-        for file in (self.current, *self._moves.values()):
-            if file is not None:
-                file.finish()
-
-    def failure(self, exc: OSError) -> str:
-        where = self.current.part if self.current else self.folder
-        return f"writing {where} failed: {exc.strerror or exc}"
-
-    def counts(self) -> dict:
-        return {"messages": self.messages, "trials": self.trials, "moves": self.moves,
-                "trial_cycles": self.trial_cycles}
-
-    def _open_move(self, name: str) -> TrialFile:
-        self.moves.append(name)
-        return TrialFile(self.folder / f"{name}.mcap", {**self.metadata, "segment": name,
-                                                         "flush_interval_s": repr(self.flush_interval)},
-                         self.attachments, self._first_messages())
-
-    def _open_trial(self, trial: int) -> TrialFile:
-        self.trials += 1
-        return TrialFile(trial_path(self.folder, trial), {**self.metadata, "trial": str(trial),
-                                                          "flush_interval_s": repr(self.flush_interval)},
-                         self.attachments, self._first_messages())
-
-    def _first_messages(self) -> tuple[tuple[str, int, bytes], ...]:
-        """The URDF, so that each file (and a live client joining late) can draw the arm."""
-        if self.robot_description is None:
-            return ()
-        message = ("/robot_description", time.time_ns(), schemas.robot_description(self.robot_description))
-        if self.live is not None:
-            self.live.publish(*message)
-        return (message,)
 
 
 class RunLog:
@@ -224,7 +67,7 @@ class RunLog:
         self._unpaced_cycles = 0
         self._stop = False
         self._thread: threading.Thread | None = None
-        self._sink: _FileSink | _ProcessSink | None = None
+        self._sink: FileSink | ProcessSink | None = None
         self._reported_drops = 0
 
     def open(self, min_free_bytes: int = 64 << 20) -> RunLog:
@@ -244,8 +87,8 @@ class RunLog:
         if free < min_free_bytes:
             raise LogError(f"only {free >> 20} MiB free in {self.folder}; the run's logs need at least "
                            f"{min_free_bytes >> 20} MiB")
-        self._sink = (_FileSink(TrialFiles(**self._files_args, live=self.live)) if self.in_thread
-                      else _ProcessSink(self._files_args))
+        self._sink = (FileSink(TrialFiles(**self._files_args, live=self.live)) if self.in_thread
+                      else ProcessSink(self._files_args))
         self._stop = False
         self._thread = threading.Thread(target=self._work, name="mcap-writer", daemon=True)
         self._thread.start()
@@ -254,7 +97,7 @@ class RunLog:
     @property
     def process_id(self) -> int | None:
         """The writer process's pid (None: the log is written by a thread of this process)."""
-        return self._sink.process.pid if isinstance(self._sink, _ProcessSink) else None
+        return self._sink.process.pid if isinstance(self._sink, ProcessSink) else None
 
     def put(self, record) -> None:
         """Hand a record to the writer; never blocks (a full queue drops and counts)."""
@@ -332,177 +175,3 @@ class RunLog:
                                     {"total": self.dropped})]
 
 
-class _FileSink:
-    """Batches into the files, the first failure kept: the writer process's, or the writer
-    thread's itself in a live run (the server is in this process)."""
-
-    def __init__(self, files: TrialFiles):
-        self.files, self.error = files, None
-
-    def write(self, batch: list, until: float | None) -> str | None:
-        if self.error:
-            return self.error
-        try:
-            for record in batch:
-                self.files.write(record)
-            if self.files.flush_due() and (until is None or time.perf_counter() < until):
-                self.files.flush()
-        except OSError as exc:
-            self.error = self.files.failure(exc)
-        return self.error
-
-    def close(self) -> tuple[dict, str | None]:
-        if not self.error:
-            try:
-                self.files.finish()
-            except OSError as exc:
-                self.error = self.files.failure(exc)
-        return self.files.counts(), self.error
-
-
-class _ProcessSink:
-    """Each batch, packed (schemas.pack), as one message to the writer process: a child
-    `python -c` on pipes (not multiprocessing's spawn, which would import the user's own
-    __main__ again in the child and run a script without a main guard twice)."""
-
-    def __init__(self, files_args: dict):
-        self.process = subprocess.Popen([sys.executable, "-c", "from scara_hil.log.writer import write_in_child; "
-                                         "write_in_child()"], stdin=subprocess.PIPE, stdout=subprocess.PIPE)
-        self.out = Connection(os.dup(self.process.stdin.fileno()), readable=False)
-        self.back = Connection(os.dup(self.process.stdout.fileno()), writable=False)
-        self.process.stdin.close()
-        self.process.stdout.close()
-        self.error = None
-        try:
-            self.out.send(files_args)
-        except OSError:         # the child died already: the wait below says how (its exit status)
-            pass
-        # A slow machine makes a slow start, not a failure: the child's imports took over a
-        # minute in CI's emulated-CPU VM beside other work. It is waited for while it lives;
-        # the bound only guards a hang.
-        started = time.monotonic()
-        while ((reply := self._receive(timeout=1.0)) is None and self.error is None
-               and self.process.poll() is None):
-            if time.monotonic() - started > WRITER_START_HANG_S:
-                self.process.kill()
-                raise LogError(f"the log's writer process did not start in {WRITER_START_HANG_S:.0f} s")
-        if reply != ("ready",):
-            self.process.kill()
-            raise LogError(f"the log's writer process did not start (exit status {self.process.wait()})")
-
-    def write(self, batch: list, until: float | None) -> str | None:
-        if batch and not self.error:
-            try:
-                self.out.send_bytes(pickle.dumps([schemas.pack(record) for record in batch], protocol=5))
-            except OSError:
-                self.error = f"the log's writer process ended (exit status {self.process.poll()})"
-        if not self.error and self.back.poll():
-            self._receive()
-        return self.error
-
-    def close(self) -> tuple[dict, str | None]:
-        counts = {"messages": 0, "trials": 0, "moves": []}
-        try:
-            self.out.send_bytes(b"")
-            while (reply := self._receive(timeout=120)) is not None:
-                if reply[0] == "done":
-                    counts = reply[1]
-                    break
-        except OSError:
-            pass
-        self.out.close()
-        try:
-            self.process.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            self.process.kill()
-            self.process.wait()
-        self.back.close()
-        return counts, self.error
-
-    def _receive(self, timeout: float | None = None):
-        if timeout is not None and not self.back.poll(timeout):
-            return None
-        try:
-            reply = self.back.recv()
-        except (EOFError, OSError):
-            self.error = self.error or f"the log's writer process ended (exit status {self.process.poll()})"
-            return None
-        if reply[0] == "error":
-            self.error = self.error or reply[1]
-        return reply
-
-
-def write_in_child() -> None:
-    """The writer process: batches in on stdin, files out, until the host says stop or is gone;
-    then the files are finished with everything that came, so a dead host loses nothing it sent."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)        # Ctrl-C is the host's: it stops the run, then us
-    incoming, conn = Connection(os.dup(0), writable=False), Connection(os.dup(1), readable=False)
-    os.dup2(2, 1)                                       # a stray print must not land in the replies
-    sink = _FileSink(TrialFiles(**incoming.recv()))
-    conn.send(("ready",))
-    host_gone = False
-    while True:
-        try:
-            blob = incoming.recv_bytes()
-        except (EOFError, OSError):
-            host_gone = True
-            break
-        if not blob:
-            break
-        if sink.error is None and sink.write([schemas.unpack(item) for item in pickle.loads(blob)], None):
-            _tell(conn, ("error", sink.error))
-    told = sink.error
-    counts, error = sink.close()
-    if error and error != told:                         # finishing the files failed
-        _tell(conn, ("error", error))
-    if host_gone:       # no one to tell but the operator: what the files hold
-        print(f"scara-hil log writer: the host is gone; {counts['trial_cycles']} cycles in "
-              f"{counts['trials']} trial files finished in {sink.files.folder}"
-              + (f" ({error})" if error else ""), file=sys.stderr, flush=True)
-    _tell(conn, ("done", counts))
-
-
-def _tell(conn, message) -> None:
-    try:
-        conn.send(message)
-    except OSError:
-        pass        # the host is gone
-
-
-def run_metadata(experiment, run_id: str, rig: str, gains, input_delay: int | None = None) -> dict[str, str]:
-    """What a reader needs to interpret a trial without the configuration at hand (input_delay:
-    the cycles the rig holds a command back, for `identify`)."""
-    from importlib import metadata as importlib_metadata
-
-    spec = experiment.controller
-    versions = {}
-    for package in ("scara-hil", "numpy", "numba", "python-can", "canopen", "mcap"):
-        try:
-            versions[package] = importlib_metadata.version(package)
-        except importlib_metadata.PackageNotFoundError:
-            versions[package] = "not installed"
-    gain_values = {name: (value.tolist() if hasattr(value, "tolist") else value)
-                   for name, value in gains._asdict().items() if name != "q_filter"}   # learning_filter_hz says it
-    return {
-        "run_id": run_id, "rig": rig, "controller": spec.name, "lambda": repr(float(spec.lam)),
-        "alpha": repr(gains.alpha), "samples_per_trial": str(experiment.samples_per_trial),
-        "sample_period": repr(experiment.sample_period), "trajectory_period": repr(experiment.trajectory.period),
-        "torque_limit": json.dumps([float(x) for x in experiment.torque_limit]),
-        "gains": json.dumps(gain_values), "git_revision": _git_revision(), "versions": json.dumps(versions),
-        "config": experiment.source, "hf_cutoff_hz": repr(float(experiment.hf_cutoff_hz)),
-        "learning_filter_hz": repr(float(spec.learning_filter_hz)),
-        **({"input_delay": str(input_delay)} if input_delay is not None else {}),
-    }
-
-
-def _git_revision() -> str:
-    import subprocess
-
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
-                             cwd=Path(__file__).resolve().parent)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
-                               text=True, timeout=5, cwd=Path(__file__).resolve().parent).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    return (out.stdout.strip() + ("-dirty" if dirty else "")) if out.returncode == 0 else "unknown"

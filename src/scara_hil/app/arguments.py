@@ -1,0 +1,23 @@
+"""What every command makes of its arguments before its work: the experiment they name."""
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+
+from ..config import ConfigError, Experiment, load_experiment
+
+
+def experiment_from(args) -> Experiment:
+    """args.config loaded, with --trials applied; only `experiment` makes the runs: list, every
+    other command checks the one run it makes."""
+    experiment = load_experiment(args.config, figure_runs=args.command == "experiment")
+    if getattr(args, "trials", None) is not None:
+        if args.trials < 1:
+            raise ConfigError(str(args.config), "trials", f"--trials must be at least 1, got {args.trials}")
+        experiment = replace(experiment, trials=args.trials)
+    return experiment
+
+
+def command_time(args) -> str:
+    """How long the command has taken so far (args.started: set by the CLI as it starts)."""
+    return f"{time.monotonic() - args.started:.1f} s"
