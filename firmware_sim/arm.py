@@ -28,7 +28,7 @@ from scara_hil.config import Plant
 from scara_hil.model.plant import HeldTorquePlant
 
 from .drive import JointDrive
-from .faults import FaultSpec, Injector
+from .injector import FaultSpec, Injector
 
 log = logging.getLogger("firmware_sim")
 # How long stop() may wait for each thread: it returns when they end (within a tick); the bound

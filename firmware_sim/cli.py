@@ -12,13 +12,13 @@ from dataclasses import replace
 import can
 
 from scara_hil.config import ConfigError, load_plant
-from scara_hil.config.faults import KINDS, FaultSpec, FaultSpecError
-from scara_hil.loop.realtime import TIMER_SLACK_NS, setup, timer_slack
+from scara_hil.config.fault_injection import KINDS, FaultSpec, FaultSpecError
+from scara_hil.scheduling import TIMER_SLACK_NS, setup, timer_slack
 
 from .arm import ArmEmulator
 
 
-def main(argv=None) -> int:
+def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="firmware-sim", description=__doc__)
     parser.add_argument("config")
     parser.add_argument("--interface", help="python-can interface (default: the configuration's)")
@@ -36,7 +36,11 @@ def main(argv=None) -> int:
                         help="KIND[:key=value,...], e.g. drop:ids=0x182,rate=0.5,at=400 (repeatable; "
                              "kinds: " + ", ".join(KINDS) + ")")
     parser.add_argument("-v", "--verbose", action="store_true")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(asctime)s firmware-sim %(message)s")
     try:

@@ -25,14 +25,17 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="scara-hil", description=__doc__)
     parser.add_argument("--version", action="version", version=f"scara-hil {_version()}")
     commands = parser.add_subparsers(dest="command", required=True)
+    for name, arguments, help in SUBCOMMANDS:
+        arguments(_command(commands, name, help))
+    return parser
 
-    init = _command(commands, "init", "editable copies of the bundled configurations and drive files in DIR "
-                                      "(DIR/configs, DIR/drivers)")
+
+def _init_arguments(init: argparse.ArgumentParser) -> None:
     init.add_argument("dir", type=Path, help="where to write them (created)")
     init.add_argument("--overwrite", action="store_true", help="replace files of the same name")
 
-    sim = _command(commands, "simulate", "one controller in simulation, no bus (by default the CAN rig's command "
-                                              "delay and quantization are modelled; --rig-model direct for the plant alone)")
+
+def _simulate_arguments(sim: argparse.ArgumentParser) -> None:
     sim.add_argument("config", type=Path, help=CONFIG_HELP)
     sim.add_argument("--controller", choices=CONTROLLERS, help="default: the configuration's")
     sim.add_argument("--trials", type=int, help="default: the configuration's")
@@ -47,8 +50,8 @@ def _parser() -> argparse.ArgumentParser:
                      help="also plot the error over trial K (repeatable); first and last always")
     sim.add_argument("--no-progress", action="store_true", help=NO_PROGRESS_HELP)
 
-    run = _command(commands, "run", "the learning experiment through the device (CAN drives), "
-                                          "paced by the wall clock")
+
+def _run_arguments(run: argparse.ArgumentParser) -> None:
     run.add_argument("config", type=Path, help=CONFIG_HELP)
     run.add_argument("--controller", choices=CONTROLLERS, help="default: the configuration's")
     run.add_argument("--trials", type=int, help="default: the configuration's")
@@ -73,8 +76,8 @@ def _parser() -> argparse.ArgumentParser:
                                                                     "fails (said in the output and summary.json)")
     run.add_argument("--no-progress", action="store_true", help=NO_PROGRESS_HELP)
 
-    rep = _command(commands, "replay", "a run's figures from its trial logs; export them; "
-                                             "send its CAN frames again")
+
+def _replay_arguments(rep: argparse.ArgumentParser) -> None:
     rep.add_argument("path", type=Path, nargs="?", help="a trial file (.mcap, or the .part a crash left) "
                                                         "or a run folder")
     rep.add_argument("--report", type=Path, metavar="DIR", help="write summary.json and the plots to DIR")
@@ -90,20 +93,19 @@ def _parser() -> argparse.ArgumentParser:
                      help="--can-out: all frames, those the host received (rx) or sent (tx)")
     rep.add_argument("--no-progress", action="store_true", help=NO_PROGRESS_HELP)
 
-    doc = _command(commands, "doctor", "is the rig ready to arm? interface, drives, heartbeats, limits, "
-                                             "real-time set-up, each explained")
+
+def _doctor_arguments(doc: argparse.ArgumentParser) -> None:
     doc.add_argument("config", type=Path, help=CONFIG_HELP)
 
-    dbc = _command(commands, "dbc", "the rig's cyclic frames (SYNC, RPDOs, TPDOs) as a DBC file for "
-                                          "CAN tools")
+
+def _dbc_arguments(dbc: argparse.ArgumentParser) -> None:
     dbc.add_argument("config", type=Path, help=CONFIG_HELP)
     dbc.add_argument("--out", type=Path, help="default: print it")
     dbc.add_argument("--units-from-drives", action="store_true", help="start the drives (as doctor does) and "
                      "scale the signals to joint units from what they report; default: wire units")
 
-    bench = _command(commands, "bench", "the loop's timing against drives in-process and in their own "
-                                        "process beside the machine's floor, the highest sustained rate, "
-                                        "the log's cost, the bus load")
+
+def _bench_arguments(bench: argparse.ArgumentParser) -> None:
     bench.add_argument("config", type=Path, nargs="?", default=Path("paper"),
                        help=CONFIG_HELP + "; default: the bundled paper")
     bench.add_argument("--seconds", type=int, default=5, help="length of each paced run and floor measurement")
@@ -111,8 +113,8 @@ def _parser() -> argparse.ArgumentParser:
                        help="the rates to try (default 400,1000,2000; each must give whole samples per trial)")
     bench.add_argument("--json", action="store_true", help="one JSON object instead of the table")
 
-    swp = _command(commands, "sweep", "a study: the configured controller against PD in simulation at every point "
-                                      "of a grid (and/or random samples) over configuration keys; resumable")
+
+def _sweep_arguments(swp: argparse.ArgumentParser) -> None:
     swp.add_argument("config", type=Path, help=CONFIG_HELP)
     swp.add_argument("--grid", action="append", default=[], metavar="KEY=VALUES",
                      help="a key and its values: a,b,c (YAML each; [20,10],[40,20] is two lists), LOW:HIGH:COUNT "
@@ -132,8 +134,8 @@ def _parser() -> argparse.ArgumentParser:
     swp.add_argument("--retry-failed", action="store_true", help="on a rerun, run the points that failed again")
     swp.add_argument("--no-progress", action="store_true", help=NO_PROGRESS_HELP)
 
-    ide = _command(commands, "identify", "the arm's parameters (the identifiable combinations of θ, friction "
-                                         "included) by least squares from a run's logs; writes a nominal: block")
+
+def _identify_arguments(ide: argparse.ArgumentParser) -> None:
     ide.add_argument("run", type=Path, help="a run folder (trial_NNNN.mcap)")
     ide.add_argument("--config", type=Path, help="the configuration whose robot the figures are compared with and "
                                                  "whose lengths the nominal block keeps (default: the run's own)")
@@ -143,14 +145,44 @@ def _parser() -> argparse.ArgumentParser:
                                               "default: RUN/identified.yaml")
     ide.add_argument("--overwrite", action="store_true", help="replace an earlier identification at --out")
 
-    exp = _command(commands, "experiment", "every run of the configuration's `runs`, "
-                                                 "the paper's figures 4–7 and a report")
+
+def _experiment_arguments(exp: argparse.ArgumentParser) -> None:
     exp.add_argument("config", type=Path, help=CONFIG_HELP)
     exp.add_argument("--trials", type=int, help="default: the configuration's")
     exp.add_argument("--out", type=Path, help="default: logs/paper (or -2, -3, … when taken)")
     exp.add_argument("--overwrite", action="store_true", help="replace an experiment already in --out")
     exp.add_argument("--no-progress", action="store_true", help=NO_PROGRESS_HELP)
-    return parser
+
+
+# name, its arguments, the line `scara-hil -h` gives it; in the order -h lists them
+SUBCOMMANDS = [
+    ("init", _init_arguments,
+     "editable copies of the bundled configurations and drive files in DIR (DIR/configs, "
+     "DIR/drivers)"),
+    ("simulate", _simulate_arguments,
+     "one controller in simulation, no bus (by default the CAN rig's command delay and "
+     "quantization are modelled; --rig-model direct for the plant alone)"),
+    ("run", _run_arguments,
+     "the learning experiment through the device (CAN drives), paced by the wall clock"),
+    ("replay", _replay_arguments,
+     "a run's figures from its trial logs; export them; send its CAN frames again"),
+    ("doctor", _doctor_arguments,
+     "is the rig ready to arm? interface, drives, heartbeats, limits, real-time set-up, "
+     "each explained"),
+    ("dbc", _dbc_arguments,
+     "the rig's cyclic frames (SYNC, RPDOs, TPDOs) as a DBC file for CAN tools"),
+    ("bench", _bench_arguments,
+     "the loop's timing against drives in-process and in their own process beside the "
+     "machine's floor, the highest sustained rate, the log's cost, the bus load"),
+    ("sweep", _sweep_arguments,
+     "a study: the configured controller against PD in simulation at every point of a grid "
+     "(and/or random samples) over configuration keys; resumable"),
+    ("identify", _identify_arguments,
+     "the arm's parameters (the identifiable combinations of θ, friction included) by "
+     "least squares from a run's logs; writes a nominal: block"),
+    ("experiment", _experiment_arguments,
+     "every run of the configuration's `runs`, the paper's figures 4–7 and a report"),
+]
 
 
 def _version() -> str:

@@ -59,15 +59,8 @@ def _run_and_report(experiment: Experiment, out: Path, figures: Drawing, *, rig:
     with contextlib.ExitStack() as stack:
         device, _emulator = stack.enter_context(open_rig(experiment, rig, experiment.trials, echo_own_frames=log))
         gains = gains_for(experiment, device.input_delay)
-        run_log = None
-        if log:
-            metadata = run_metadata(experiment, out.name, rig_name, gains, device.input_delay)
-            configs = {path.name: path.read_bytes() for path in config_files(experiment.source)}
-            arm = experiment.robot
-            run_log = stack.enter_context(RunLog(out, experiment.samples_per_trial, metadata, configs,
-                                                 planned_trials=experiment.trials,
-                                                 link_lengths=(arm.link1.length, arm.link2.length),
-                                                 robot_description=experiment_urdf(experiment), live=live))
+        run_log = stack.enter_context(_run_log(experiment, out, rig_name, gains, device, live)) if log else None
+        if run_log is not None:
             device.record_frames(FrameTap(run_log))
             if doctor and doctor["overridden"]:
                 run_log.event("doctor_overridden", "armed although doctor failed", **doctor)
@@ -85,20 +78,18 @@ def _run_and_report(experiment: Experiment, out: Path, figures: Drawing, *, rig:
                             say=lambda line: print(f"scara-hil run: {line}", file=sys.stderr, flush=True))
         identities = device.identities()
         events = list(device.events())
-    elapsed = time.perf_counter() - started
     rows = read_trial_rows(out / TRIAL_ROWS)
     metrics = metrics_from_rows(rows)
     summary = make_summary(spec.name, spec.lam, experiment.trajectory.period, metrics,
                            config=experiment.source, rig=rig_name, boundary_layer=gains.epsilon,
                            learning_filter_hz=spec.learning_filter_hz,
                            learning_decay=decay_settings(gains.decay_after, gains.decay_floor),
-                           hf_cutoff_hz=experiment.hf_cutoff_hz,
-                           wall_time_s=elapsed, robot_time_s=len(metrics) * experiment.trajectory.period,
-                           paced=pace, stopped_by=result.stopped_by, realtime=result.realtime,
-                           cycles=result.cycles, events=events, approach=result.approach, park=result.park,
+                           hf_cutoff_hz=experiment.hf_cutoff_hz, wall_time_s=time.perf_counter() - started,
+                           robot_time_s=len(metrics) * experiment.trajectory.period, paced=pace,
+                           stopped_by=result.stopped_by, realtime=result.realtime, cycles=result.cycles,
+                           events=events, approach=result.approach, park=result.park,
                            drives=[{k: hex(v) for k, v in ident.items()} for ident in identities], doctor=doctor,
-                           logs={"trial_files": run_log.trials, "moves": run_log.moves, "messages": run_log.messages,
-                                 "dropped_records": run_log.dropped, "error": run_log.error} if run_log else None)
+                           logs=_log_counts(run_log))
     summary["trials"] = rows
     # what simulate predicts for this run: the same rig modelled between controller and plant (the
     # compiled engine runs the paper's controllers only: none for a user's)
@@ -115,6 +106,24 @@ def _run_and_report(experiment: Experiment, out: Path, figures: Drawing, *, rig:
         figures.add("plot_hf_torque", out / "hf_torque_by_trial.png", runs, experiment.hf_cutoff_hz)
         figures.draw()
     return summary
+
+
+def _run_log(experiment: Experiment, out: Path, rig_name: str, gains, device, live: LiveServer | None) -> RunLog:
+    """The run's trial logs, each file carrying the run's metadata, configuration files and URDF."""
+    metadata = run_metadata(experiment, out.name, rig_name, gains, device.input_delay)
+    configs = {path.name: path.read_bytes() for path in config_files(experiment.source)}
+    arm = experiment.robot
+    return RunLog(out, experiment.samples_per_trial, metadata, configs, planned_trials=experiment.trials,
+                  link_lengths=(arm.link1.length, arm.link2.length), robot_description=experiment_urdf(experiment),
+                  live=live)
+
+
+def _log_counts(run_log: RunLog | None) -> dict | None:
+    """summary.json's `logs`: what the writer wrote, dropped, and its error if it failed."""
+    if run_log is None:
+        return None
+    return {"trial_files": run_log.trials, "moves": run_log.moves, "messages": run_log.messages,
+            "dropped_records": run_log.dropped, "error": run_log.error}
 
 
 def _trial_line(index: int, record: TrialRecord) -> dict:

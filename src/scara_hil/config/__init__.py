@@ -11,7 +11,7 @@ from importlib import import_module
 _HOMES = {
     "experiment": ("ALPHA_MIN", "RIG_DELAY", "Experiment", "RunSpec", "load_experiment"),
     "names": ("CONTROLLERS",),
-    "faults": ("FaultSpec", "FaultSpecError"),
+    "fault_injection": ("FaultSpec", "FaultSpecError"),
     "bus": ("BusSpec", "EmulatorSpec"),
     "plant": ("Disturbance", "Plant", "SafetySpec", "load_plant"),
     "reader": ("ConfigError", "Section", "config_files", "load_yaml"),

@@ -18,7 +18,7 @@ from ..drive.description import DescriptionError, DriveDescription
 from ..drive.pdo import lookup
 from ..drive.profile import DriveProfile, SdoWrite, UnitOverrides
 from .bundled import bundled_drive
-from .faults import FaultSpec, parse_faults
+from .fault_injection import FaultSpec, parse_faults
 from .reader import ConfigError, Section, _merged
 
 DEFAULT_DRIVE = "../drivers/scara_joint_drive.yaml"
@@ -34,7 +34,7 @@ class EmulatorSpec:
     polarity: np.ndarray         # −1: the motor turns against the joint (0x607E)
     zero_offset: np.ndarray      # position actual value at the joint's zero (0x607C), increments
     start_pose: np.ndarray | None    # rad: the arm at rest here (None: where the trajectory starts)
-    faults: tuple[FaultSpec, ...]    # to inject (config/faults.py)
+    faults: tuple[FaultSpec, ...]    # to inject (config/fault_injection.py)
     spawn: bool = False          # scara-hil starts firmware-sim as a child process on this bus
     process_id: int | None = None    # the child running these drives (rig.drives_running sets it)
 

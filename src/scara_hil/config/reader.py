@@ -1,6 +1,6 @@
 """Typed, path-aware reading of YAML mappings: every error names the file and the key.
 
-Configuration is validated once at the edge (DESIGN.md); nothing deeper reads dicts. Each
+Configuration is validated once at the edge (here); nothing deeper reads dicts. Each
 reader method either returns a clean Python/numpy value or raises ConfigError with the dotted
 key path, so a user sees `configs/paper.yaml: controller.L: not positive definite`.
 """

@@ -13,15 +13,12 @@ import sys
 import threading
 from collections.abc import Iterator
 
+from ..scheduling import TIMER_SLACK_NS, setup, timer_slack
 
-MCL_CURRENT, MCL_FUTURE = 1, 2
+
 # Other threads (bus dispatch, emulator, log writer) hand the GIL back within this, not after
 # Python's default 5 ms: the loop waits at most this long for it when it wakes.
 GIL_SWITCH_INTERVAL = 0.0001
-# Linux lets a sleep of an ordinary thread end up to 50 µs late (its timer slack) to batch
-# wake-ups; the loop's thread asks for 1 ns: its releases are what it is for.
-TIMER_SLACK_NS = 1
-PR_SET_TIMERSLACK, PR_GET_TIMERSLACK = 29, 30
 LOG_WRITER_BELOW = 10     # the log's writer process: this far below the loop's priority
 
 
@@ -156,18 +153,6 @@ def _thread_name(tid: int) -> str:
         return f"tid {tid}"
 
 
-def timer_slack(ns: int) -> int | None:
-    """Set the calling thread's timer slack (Linux); the previous value, None where there is none."""
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        previous = libc.prctl(PR_GET_TIMERSLACK, 0, 0, 0, 0)
-        if previous < 0 or libc.prctl(PR_SET_TIMERSLACK, ns, 0, 0, 0) != 0:
-            return None
-        return previous
-    except (OSError, AttributeError):
-        return None
-
-
 @contextlib.contextmanager
 def collector_frozen(enabled: bool) -> Iterator[None]:
     """gc frozen after the warm-up and collected only between trials (collect_garbage)."""
@@ -197,29 +182,6 @@ def _fault_on_sigterm():
         raise Terminated()
     previous = signal.signal(signal.SIGTERM, handler)
     return lambda: signal.signal(signal.SIGTERM, previous)
-
-
-def setup(priority: int = 0, cpu: int | None = None, lock_memory: bool = False) -> dict:
-    """SCHED_FIFO at `priority` (0: leave the scheduler alone), pin to `cpu`, mlockall."""
-    report = {}
-    if priority:
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-            report["sched_fifo"] = {"asked": priority, "granted": True}
-        except (PermissionError, OSError) as exc:
-            report["sched_fifo"] = {"asked": priority, "granted": False, "why": str(exc)}
-    if cpu is not None:
-        try:
-            os.sched_setaffinity(0, {cpu})
-            report["cpu_affinity"] = {"asked": cpu, "granted": True}
-        except OSError as exc:
-            report["cpu_affinity"] = {"asked": cpu, "granted": False, "why": str(exc)}
-    if lock_memory:
-        libc = ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True)
-        ok = libc.mlockall(MCL_CURRENT | MCL_FUTURE) == 0
-        report["mlockall"] = {"asked": True, "granted": ok,
-                              **({} if ok else {"why": os.strerror(ctypes.get_errno())})}
-    return report
 
 
 def freeze_collector() -> None:

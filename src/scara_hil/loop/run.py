@@ -76,11 +76,7 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
     with realtime.tuned_process(experiment.safety, paced=pace) as rt:
         result.realtime = rt.report
         device.open()       # refused (DeviceFault): nothing was enabled, the device closed itself
-        if pace:            # unpaced, the children's work only has to be done, not on time
-            rt.cover({"firmware-sim": experiment.bus.emulator.process_id if experiment.bus else None,
-                      "log writer": log.process_id if log is not None else None})
-        else:
-            rt.cover()
+        rt.cover(_children(experiment, log) if pace else None)   # unpaced, their work only has to be done
         if say is not None and (missing := rt.missing()):
             say(realtime_refused(missing, pace))
         figures = TrialFigures(on_trial or result.trials.append, first_hf_bin(experiment.hf_cutoff_hz, m,
@@ -103,12 +99,8 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
                 cycles.run(trials, result, figures, bar)
                 if parking is not None:
                     result.park = cycles.move(parking, trials * m)
-        except Fault as fault:
-            result.fault = fault
-        except KeyboardInterrupt:
-            result.fault = Fault("interrupt", "Ctrl-C")
-        except realtime.Terminated:
-            result.fault = Fault("sigterm", "SIGTERM received")
+        except (Fault, KeyboardInterrupt, realtime.Terminated) as stop:
+            result.fault = _as_fault(stop)
         finally:
             if result.fault is not None and result.fault.kind in TIMING_FAULTS:
                 result.fault = Fault(result.fault.kind, f"{result.fault.reason}: {machine_context(rt, pace)}")
@@ -120,6 +112,21 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
                 events.closing(result.fault)       # after the safe sequence: nothing may delay it
     figures.close()
     return result
+
+
+def _children(experiment: Experiment, log: RunLog | None) -> dict[str, int | None]:
+    """The processes beside the loop that keep its time when paced: the drives', the log writer."""
+    return {"firmware-sim": experiment.bus.emulator.process_id if experiment.bus else None,
+            "log writer": log.process_id if log is not None else None}
+
+
+def _as_fault(stop: BaseException) -> Fault:
+    """What ended the run, as the one Fault its safe stop and summary report."""
+    if isinstance(stop, KeyboardInterrupt):
+        return Fault("interrupt", "Ctrl-C")
+    if isinstance(stop, realtime.Terminated):
+        return Fault("sigterm", "SIGTERM received")
+    return stop
 
 
 def machine_context(rt: realtime.Realtime, paced: bool) -> str:

@@ -1,11 +1,11 @@
 """Fault injection: the emulated drives misbehave on purpose, from configuration or CLI
-(the kinds and their keys: scara_hil/config/faults.py)."""
+(the kinds and their keys: scara_hil/config/fault_injection.py)."""
 from __future__ import annotations
 
 import random
 import threading
 
-from scara_hil.config.faults import KINDS, FaultSpec
+from scara_hil.config.fault_injection import KINDS, FaultSpec
 
 
 class Injector:
