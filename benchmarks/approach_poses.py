@@ -30,7 +30,7 @@ def approach_from(experiment, pose, trials=1):
     buses = [can.Bus(interface="virtual", channel=channel) for _ in range(2)]
     emu = ArmEmulator(exp, buses[0]).start()
     try:
-        result = run_trials(exp, CanDevice(exp, buses[1]), trials)
+        result = run_trials(exp, CanDevice(exp.rig, buses[1]), trials)
     finally:
         emu.stop()
         for bus in buses:

@@ -5,7 +5,7 @@ import sys
 import pytest
 
 from scara_hil.config import ConfigError
-from scara_hil.config import load_experiment
+from scara_hil.config import config_files, load_experiment
 from tests.conftest import PAPER
 
 
@@ -120,8 +120,23 @@ def test_a_configuration_extends_another_and_keeps_its_relative_paths(tmp_path):
 def test_extends_a_missing_file_names_it(tmp_path):
     derived = tmp_path / "derived.yaml"
     derived.write_text("extends: nowhere.yaml\n")
-    with pytest.raises(ConfigError, match="nowhere.yaml: cannot read"):
-        load_experiment(derived)
+    refused(derived, "extends", "'nowhere.yaml': no such file beside derived.yaml", "paper")
+
+
+@pytest.mark.parametrize("name", ["paper", "paper.yaml"])
+def test_a_users_file_anywhere_extends_a_bundled_configuration_by_name(tmp_path, name):
+    mine = tmp_path / "my-rig.yaml"
+    mine.write_text(f"extends: {name}\ntrials: 3\n")
+    exp, base = load_experiment(mine), load_experiment(PAPER)
+    assert exp.trials == 3 and exp.sample_period == base.sample_period
+    assert exp.bus.drives[0].description.path == base.bus.drives[0].description.path    # the package's drivers/
+    assert [p.name for p in config_files(mine)] == ["my-rig.yaml", "paper.yaml"]       # kept beside a run's logs
+
+
+def test_a_drive_key_bus_defaults_cannot_take_is_refused_under_its_own_name(write_config):
+    message = refused(write_config({"bus.defaults.mode_of_operation": 10}), "bus.defaults.mode_of_operation",
+                      "unknown key", "drive, eds")
+    assert "joints[0]" not in message
 
 
 def test_drives_in_a_child_process_need_a_bus_two_processes_share(write_config):

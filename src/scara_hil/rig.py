@@ -8,16 +8,20 @@ import socket
 import uuid
 from collections.abc import Iterator
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
 import can
 
 from .can.in_process import InProcessBus
 from .can.lockstep import LockstepBus
-from .device import DeviceFault
 from .device.can_device import CanDevice
 from .device.direct import DirectDevice
 from .config import Experiment
+from .errors import DeviceFault
 from .log.frame_tap import ECHOING_INTERFACES
+
+if TYPE_CHECKING:
+    from firmware_sim import ArmEmulator
 
 
 @contextlib.contextmanager
@@ -48,7 +52,7 @@ def drives_running(experiment: Experiment) -> Iterator[Experiment]:
 
 
 @contextlib.contextmanager
-def drives_in_lockstep(plant: Experiment, *, echo_own_frames: bool = False, boot: bool = True, **emulator_options) -> Iterator[tuple[can.BusABC, "ArmEmulator"]]:
+def drives_in_lockstep(plant: Experiment, *, echo_own_frames: bool = False, boot: bool = True, **emulator_options) -> Iterator[tuple[can.BusABC, ArmEmulator]]:
     """The emulated drives in this process on plant.bus.channel (virtual), answering every frame
     in the sender's thread (can/lockstep.py): yields (the host's bus, the emulator), both shut
     after the block. boot=False: the caller starts the emulator (e.g. once its frame tap listens)."""
@@ -97,7 +101,7 @@ def open_rig(experiment: Experiment, rig: str, trials: int, *, echo_own_frames: 
         channel = f"{spec.channel}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
         plant = replace(experiment, bus=replace(spec, channel=channel))
         with drives_in_lockstep(plant, echo_own_frames=echo_own_frames) as (host_bus, emulator), \
-                _closed(CanDevice(plant, host_bus, echoes_own_frames=echo_own_frames)) as device:
+                _closed(CanDevice(plant.rig, host_bus, echoes_own_frames=echo_own_frames)) as device:
             yield device, emulator
     elif spec.emulator.spawn:
         with drives_running(experiment) as running, open_rig(running, rig, trials, echo_own_frames=echo_own_frames) as opened:
@@ -109,7 +113,7 @@ def open_rig(experiment: Experiment, rig: str, trials: int, *, echo_own_frames: 
             kwargs["receive_own_messages"] = True
         bus = can.Bus(interface=spec.interface, channel=spec.channel, **kwargs, **spec.options)
         try:
-            with _closed(CanDevice(experiment, bus, echoes_own_frames=echo)) as device:
+            with _closed(CanDevice(experiment.rig, bus, echoes_own_frames=echo)) as device:
                 yield device, None
         finally:
             bus.shutdown()

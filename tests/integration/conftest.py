@@ -22,7 +22,7 @@ class Rig:
             self.buses[1].shutdown()
             self.buses[1] = host_bus(channel)
         self.emulator = ArmEmulator(self.experiment, self.buses[0], **emulator_options).start()
-        self.device = CanDevice(self.experiment, self.buses[1])
+        self.device = CanDevice(self.experiment.rig, self.buses[1])
         self.injector = self.buses[2]
 
     def close(self):

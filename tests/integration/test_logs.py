@@ -72,7 +72,7 @@ def logged_rig(paper, tmp_path):
     metadata = run_metadata(exp, "logs", "test", gains_for(exp, CanDevice.input_delay))
     with RunLog(tmp_path / "run", exp.samples_per_trial, metadata) as log, \
             drives_in_lockstep(exp, echo_own_frames=True, boot=False) as (host_bus, emulator):
-        device = CanDevice(exp, host_bus, echoes_own_frames=True)
+        device = CanDevice(exp.rig, host_bus, echoes_own_frames=True)
         device.record_frames(FrameTap(log))
         emulator.start()          # after the tap: its boot-up is logged too
         result = run_trials(exp, device, 2, pace=False, log=log)

@@ -47,7 +47,7 @@ def bench(paper):
         emu = ArmEmulator(exp, buses[0], faults=[FaultSpec.from_dict(f) for f in faults], **emulator).start()
         sniffer = Sniffer()
         notifier = can.Notifier(buses[2], [sniffer], 0.1)
-        device = CanDevice(exp, buses[1])
+        device = CanDevice(exp.rig, buses[1])
         made.append((device, emu, buses, notifier))
         return exp, emu, device, sniffer
     yield make

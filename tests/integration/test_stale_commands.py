@@ -43,7 +43,7 @@ def run_dropping(paper, syncs, *, start_pose=OFF_THE_TRAJECTORY, approach=True, 
             step(torque)
             np.maximum(peak, np.abs(emulator.physics.state[2:]), out=peak)
         emulator.physics.step = step_and_record
-        device = CanDevice(exp, host_bus)
+        device = CanDevice(exp.rig, host_bus)
         result = run_trials(exp, device, trials, pace=False)
     commands, pending, words = [], {}, []
     while (msg := wire.recv(0)) is not None:

@@ -13,7 +13,7 @@ _HOMES = {
     "names": ("CONTROLLERS",),
     "fault_injection": ("FaultSpec", "FaultSpecError"),
     "bus": ("BusSpec", "EmulatorSpec"),
-    "plant": ("Disturbance", "Plant", "SafetySpec", "load_plant"),
+    "plant": ("Disturbance", "Plant", "RigSpec", "SafetySpec", "load_plant"),
     "reader": ("ConfigError", "Section", "config_files", "load_yaml"),
 }
 _HOME = {name: module for module, names in _HOMES.items() for name in names}

@@ -19,7 +19,7 @@ from ..drive.pdo import lookup
 from ..drive.profile import DriveProfile, SdoWrite, UnitOverrides
 from .bundled import bundled_drive
 from .fault_injection import FaultSpec, parse_faults
-from .reader import ConfigError, Section, _merged
+from .reader import ConfigError, Section, _merged, did_you_mean
 
 DEFAULT_DRIVE = "../drivers/scara_joint_drive.yaml"
 
@@ -81,11 +81,19 @@ def read_bus(section: Section, base: Path) -> BusSpec:
     return spec
 
 
+# What bus.defaults and each of bus.joints may say of a drive (a joint also its node_id).
+DRIVE_KEYS = ("drive", "eds", "identity", "cyclic", "sdo", "units")
+
+
 def _read_profiles(section: Section, base: Path) -> tuple[DriveProfile, DriveProfile]:
     defaults = section.raw("defaults", {})
     joints = section.raw("joints", [{"node_id": 1}, {"node_id": 2}])
     if not isinstance(defaults, dict):
-        raise section.error("defaults", "must be a mapping of drive keys (drive, identity, cyclic, sdo, units)")
+        raise section.error("defaults", f"must be a mapping of drive keys ({', '.join(DRIVE_KEYS)})")
+    for key in defaults:            # refused here, by its own name (merged, it would be joints[0]'s)
+        if key not in DRIVE_KEYS:
+            raise section.error(f"defaults.{key}", f"unknown key{did_you_mean(key, DRIVE_KEYS) or ''} "
+                                                   f"(a drive's keys here: {', '.join(DRIVE_KEYS)})")
     if not (isinstance(joints, list) and len(joints) == 2 and all(isinstance(j, dict) for j in joints)):
         raise section.error("joints", "must list two mappings, joint 1 then joint 2, each with its node_id")
     profiles = tuple(_read_profile(Section(_merged(defaults, entry), section.source, section.key(f"joints[{i}]")),

@@ -65,6 +65,7 @@ class Experiment:
         return RIG_DELAY[self.rig_model]
 
     initial_state = Plant.initial_state
+    rig = Plant.rig
 
     def for_run(self, run: RunSpec) -> "Experiment":
         """The experiment as one of its `runs:` entries runs it (ε auto for the run's λ unless it has its own)."""

@@ -47,6 +47,16 @@ class SafetySpec:
 
 
 @dataclass(frozen=True)
+class RigSpec:
+    """What a CAN device is handed, and nothing else: its bus and drives, the safety limits, the
+    sample period and the torque limit."""
+    bus: BusSpec
+    safety: SafetySpec
+    sample_period: float
+    torque_limit: np.ndarray
+
+
+@dataclass(frozen=True)
 class Plant:
     """The physical side alone: what firmware_sim needs, without any controller."""
     source: str
@@ -66,6 +76,10 @@ class Plant:
         """[q1, q2, q̇1, q̇2] at t = 0: on the trajectory, or at rest at q_d(0)."""
         q, qd, _ = self.trajectory.evaluate(0.0)
         return np.concatenate([q[0], np.zeros(2) if self.start_at_rest else qd[0]])
+
+    @property
+    def rig(self) -> RigSpec:
+        return RigSpec(self.bus, self.safety, self.sample_period, self.torque_limit)
 
 
 def load_plant(path: str | Path) -> Plant:

@@ -53,8 +53,8 @@ def read_configuration(path: str | Path) -> ReadConfiguration:
 
 def load_yaml(path: str | Path | ReadConfiguration, overrides: dict | None = None) -> "Section":
     """A configuration file, or a bundled one by name ("paper"), or one already read;
-    `extends: OTHER.yaml` takes OTHER (relative to this file) as the base and overrides it key
-    by key. `overrides` ({"controller.beta": 0.1, ...}) set dotted keys last, as if the file
+    `extends: OTHER.yaml` takes OTHER (relative to this file, or a bundled one by name) as the
+    base and overrides it key by key. `overrides` ({"controller.beta": 0.1, ...}) set dotted keys last, as if the file
     said so."""
     if isinstance(path, ReadConfiguration):
         source, data = path.source, copy.deepcopy(path.data)
@@ -88,9 +88,23 @@ def _read_file(path: Path, depth: int) -> tuple[str, dict]:
             raise ConfigError(str(path), "extends", "must name a configuration file")
         if depth > 8:
             raise ConfigError(str(path), "extends", "more than 8 levels (a cycle?)")
-        base_path = path.parent / base
+        base_path = extended(path, base)
+        if not base_path.exists():
+            from .bundled import bundled_names
+            raise ConfigError(str(path), "extends", f"{base!r}: no such file beside {path.name}, nor a bundled "
+                                                    f"configuration ({', '.join(bundled_names())})")
         data = _merged(_anchored(_read_file(base_path, depth + 1)[1], base_path.parent), data)
     return str(path), data
+
+
+def extended(path: Path, base: str) -> Path:
+    """The file `extends: base` in `path` names: relative to path's folder, else a bundled
+    configuration by name ("paper", "paper.yaml"): a user's file anywhere can extend the paper."""
+    beside = path.parent / base
+    if beside.exists():
+        return beside
+    from .bundled import bundled_config
+    return bundled_config(base.removesuffix(".yaml").removesuffix(".yml")) or beside
 
 
 def _nested(dotted: str, value) -> dict:
@@ -111,7 +125,7 @@ def config_files(path: str | Path) -> list[Path]:
             break
         if not isinstance(base, str):
             break
-        files.append(files[-1].parent / base)
+        files.append(extended(files[-1], base))
     return files
 
 

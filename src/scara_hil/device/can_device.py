@@ -22,7 +22,7 @@ from ..can.bus_errors import BusErrorMonitor
 from ..can.cyclic import CyclicExchange, any_fault
 from ..can.drive_client import DriveClient, DriveError
 from ..drive import cia402, cob_id
-from ..config import Plant
+from ..config import RigSpec
 from ..errors import DeviceFault
 from .base import Device, JointState
 from .prediction import StatePredictor
@@ -55,17 +55,18 @@ class CanDevice(Device):
     name = "can"
     input_delay = cia402.CYCLIC_SYNC_INPUT_DELAY   # a target torque received before SYNC k acts from SYNC k on
 
-    def __init__(self, plant: Plant, bus: can.BusABC, *, echoes_own_frames: bool = False):
-        self.plant, self.bus = plant, bus
+    def __init__(self, rig: RigSpec, bus: can.BusABC, *, echoes_own_frames: bool = False):
+        """rig: the configuration's bus, drives, safety limits, period and torque limit (Plant.rig)."""
+        self.rig, self.bus = rig, bus
         self.echoes_own_frames = echoes_own_frames
-        self.spec = plant.bus
+        self.spec = rig.bus
         self.network = canopen.Network(bus)
         self.drives = [DriveClient(self.network, profile) for profile in self.spec.drives]
         known = {cob_id.SYNC}.union(*(cob_id.sent_by(n) for n in self.spec.nodes))
         self._unknown = _UnknownFrames(known)
-        self.bus_errors = BusErrorMonitor(plant.safety.max_error_frames)
+        self.bus_errors = BusErrorMonitor(rig.safety.max_error_frames)
         self._listeners: list[can.Listener] = [*self.network.listeners, self._unknown, self.bus_errors]
-        self._own_ids = ({cob_id.NMT, cob_id.SYNC, cob_id.heartbeat(plant.safety.host_node_id)}.union(
+        self._own_ids = ({cob_id.NMT, cob_id.SYNC, cob_id.heartbeat(rig.safety.host_node_id)}.union(
             *(cob_id.sent_to(n) for n in self.spec.nodes)) if self.spec.interface in UNMARKED_ECHOES else set())
         self.network.notifier = None
         self._read_in_background(True)
@@ -75,7 +76,7 @@ class CanDevice(Device):
         self._states: list = [None] * len(self.drives)
         self._identities: list[dict] = []
         self.last_state = JointState(np.zeros(2), np.zeros(2), np.zeros(2), 0.0, True)
-        self._predictor = StatePredictor(plant.sample_period)
+        self._predictor = StatePredictor(rig.sample_period)
         self.armed = False
 
     def open(self) -> None:
@@ -91,10 +92,10 @@ class CanDevice(Device):
     def _start_drives(self) -> None:
         for drive in self.drives:
             drive.reset_and_wait_for_boot(self.spec.boot_timeout)
-        for drive, limit in zip(self.drives, self.plant.torque_limit):
+        for drive, limit in zip(self.drives, self.rig.torque_limit):
             self._identities.append(drive.check_identity())
-            drive.configure(float(limit), self.plant.sample_period, self.spec.heartbeat_ms, self.spec.feedback_timeout)
-        safety = self.plant.safety
+            drive.configure(float(limit), self.rig.sample_period, self.spec.heartbeat_ms, self.spec.feedback_timeout)
+        safety = self.rig.safety
         if safety.host_heartbeat_ms:
             consumer_ms = int(round(safety.host_heartbeat_timeout * 1000))
             self._heartbeat = self.network.send_periodic(cob_id.heartbeat(safety.host_node_id), [0x05],
@@ -104,7 +105,7 @@ class CanDevice(Device):
         for drive in self.drives:
             drive.start()
         self.exchange_path = CyclicExchange(self.network, self.bus, self.drives, self.spec.feedback_timeout,
-                                            self.plant.sample_period if self.spec.sync_source == "kernel" else None,
+                                            self.rig.sample_period if self.spec.sync_source == "kernel" else None,
                                             dispatch=self._dispatch)
 
     def _dispatch(self, msg: can.Message) -> None:
@@ -253,7 +254,7 @@ class CanDevice(Device):
             self._events.extend(self.bus_errors.take_events())
             self.bus_errors.check()
         now = time.time()
-        timeout = self.plant.safety.heartbeat_timeout
+        timeout = self.rig.safety.heartbeat_timeout
         for drive in self.drives:
             if timeout and drive.last_heartbeat is not None and now - drive.last_heartbeat > timeout:
                 raise DeviceFault(f"{drive.name()}: no heartbeat for {now - drive.last_heartbeat:.3f} s "
