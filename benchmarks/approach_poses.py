@@ -26,7 +26,7 @@ CONFIG = Path(__file__).resolve().parents[1] / "configs" / "rig-geared.yaml"
 def approach_from(experiment, pose, trials=1):
     channel = f"approach-{uuid.uuid4().hex[:8]}"
     emulator = replace(experiment.bus.emulator, start_pose=None if pose is None else np.array(pose, float))
-    exp = replace(experiment, bus=replace(experiment.bus, channel=channel, emulator=emulator))
+    exp = experiment.with_plant(bus=replace(experiment.bus, channel=channel, emulator=emulator))
     buses = [can.Bus(interface="virtual", channel=channel) for _ in range(2)]
     emu = ArmEmulator(exp, buses[0]).start()
     try:

@@ -139,7 +139,7 @@ def main():
     if args.rig == "own-process":
         paper, args.rig = on_rig(paper, "own_process"), "can"
     if args.realtime:
-        paper = replace(paper, safety=replace(paper.safety, rt_priority=args.realtime))
+        paper = paper.with_plant(safety=replace(paper.safety, rt_priority=args.realtime))
     rates = [throughput(paper, 4000) for _ in range(args.repeats)]
     best = {k: statistics.median(r[k] for r in rates) for k in rates[0]}
     cycle_rate = best["cycles_per_s"] * paper.sample_period

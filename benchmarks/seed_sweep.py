@@ -35,7 +35,7 @@ def main():
     for seed in range(1, args.seeds + 1):
         dist = replace(paper.disturbance, seed=seed,
                        bound=paper.disturbance.bound if args.bound is None else args.bound)
-        exp = replace(paper, disturbance=dist)
+        exp = paper.with_plant(disturbance=dist)
         pd = summary(exp.with_controller("pd"))
         for kind in rows:
             s = summary(exp.with_controller(kind))

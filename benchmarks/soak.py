@@ -27,8 +27,8 @@ def main():
     args = parser.parse_args()
     paper = load_experiment("paper")
     exp = at_rate(on_rig(paper, "own_process"), args.rate)
-    exp = replace(exp, trials=int(args.minutes * 60),
-                  safety=replace(exp.safety, overrun_consecutive=0, overrun_max=0, stale_consecutive=0, stale_max=0))
+    no_policy = replace(exp.safety, overrun_consecutive=0, overrun_max=0, stale_consecutive=0, stale_max=0)
+    exp = replace(exp.with_plant(safety=no_policy), trials=int(args.minutes * 60))
     summary = run_and_report(exp, args.out, progress=True)
     trials = summary["trials"]
     cycles = sum(t["timing"]["cycles"] for t in trials)

@@ -41,8 +41,9 @@ def bus_row(name, exp, faults, trials):
     dropped TPDO is a stale cycle after the unpaced feedback timeout), no policy stopping it."""
     from scara_hil.app.run import run_and_report
 
-    run = replace(exp, trials=trials, bus=replace(exp.bus, emulator=replace(exp.bus.emulator, faults=tuple(FaultSpec.from_dict(f) for f in faults))),
-                  safety=replace(exp.safety, stale_consecutive=0, stale_max=0, overrun_consecutive=0, overrun_max=0))
+    emulator = replace(exp.bus.emulator, faults=tuple(FaultSpec.from_dict(f) for f in faults))
+    no_policy = replace(exp.safety, stale_consecutive=0, stale_max=0, overrun_consecutive=0, overrun_max=0)
+    run = replace(exp.with_plant(bus=replace(exp.bus, emulator=emulator), safety=no_policy), trials=trials)
     with tempfile.TemporaryDirectory() as out:
         trials = run_and_report(run, Path(out), pace=False, log=False)["trials"]
     row(f"{name} ({sum(t['stale_cycles'] for t in trials)} stale cycles)", trials)

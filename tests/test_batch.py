@@ -14,7 +14,7 @@ def test_batch_equals_one_run_per_plant(paper):
     batch = simulate_batch(exp, np.array([arm.theta() for arm in arms]))
     assert batch.shape == (3, 3, N_METRICS)
     for arm, metrics in zip(arms, batch):
-        single = simulate(replace(exp, robot=arm), record=False).metrics
+        single = simulate(exp.with_plant(robot=arm), record=False).metrics
         np.testing.assert_allclose(metrics, single, rtol=1e-12, atol=1e-15)
     assert not np.allclose(batch[0], batch[1])        # the plants do differ
 

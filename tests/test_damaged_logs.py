@@ -87,7 +87,7 @@ def logs(tmp_path_factory, paper):
     """Two full trials, and a run stopped by a fault inside its first trial (tracking error limit)."""
     full = tmp_path_factory.mktemp("full")
     assert write_run(full, paper, 2) == 2 * paper.samples_per_trial
-    stopping = replace(paper, safety=replace(paper.safety, max_tracking_error=0.02))
+    stopping = paper.with_plant(safety=replace(paper.safety, max_tracking_error=0.02))
     stopped = tmp_path_factory.mktemp("stopped")
     ran = write_run(stopped, stopping, 2)
     assert 0 < ran < paper.samples_per_trial

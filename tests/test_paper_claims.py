@@ -65,7 +65,7 @@ def test_error_keeps_falling_over_200_trials(paper, kind):
 def test_the_literal_index_pairing_diverges(paper):
     """Why learning_lead = 1: pairing slot j with z(j) under zero-order hold blows up joint 2
     (the direct rig and the rules as printed, without the Q-filter that would mask it)."""
-    literal = replace(paper, rig_model="direct",
+    literal = replace(paper.with_plant(rig_model="direct"),
                       controller=replace(paper.controller, learning_lead=0, learning_filter_hz=0.0))
     summary, _ = run(literal, kind="learning", trials=60)
     rms = np.array([t["rms_error_rad"] for t in summary["trials"]])

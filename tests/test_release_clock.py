@@ -32,7 +32,7 @@ class StallingDevice(DirectDevice):
 
 
 def test_an_overrun_is_caught_up_so_the_index_keeps_the_wall_clocks_time(paper):
-    exp = replace(paper, trials=1, safety=replace(paper.safety, overrun_consecutive=0, overrun_max=0))
+    exp = replace(paper.with_plant(safety=replace(paper.safety, overrun_consecutive=0, overrun_max=0)), trials=1)
     device = StallingDevice(exp)
     result = run_trials(exp, device, 1)
     assert result.fault is None and result.cycles == exp.samples_per_trial

@@ -106,7 +106,7 @@ def test_with_the_collector_frozen_the_loop_still_collects_between_trials(paper)
     from scara_hil.loop.run import run_trials
 
     full_collections = []
-    exp = replace(paper, trials=4, safety=replace(paper.safety, rt_gc_freeze=True))
+    exp = replace(paper.with_plant(safety=replace(paper.safety, rt_gc_freeze=True)), trials=4)
     result = run_trials(exp, DirectDevice(exp), 4, pace=False,
                         on_trial=lambda record: full_collections.append(gc.get_stats()[2]["collections"]))
     assert result.fault is None

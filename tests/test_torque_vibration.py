@@ -99,9 +99,10 @@ def test_falling_gains_stop_the_200_trial_creep_of_constant_ones(paper):
     assert paper.controller.learning_decay_after > 0
     constant = replace(paper, controller=replace(paper.controller, learning_decay_after=0))
     for seed in range(1, 9):
-        falling_late, falling_ratio = _late_and_ratio(replace(paper, disturbance=replace(paper.disturbance, seed=seed)))
+        seeded = replace(paper.disturbance, seed=seed)
+        falling_late, falling_ratio = _late_and_ratio(paper.with_plant(disturbance=seeded))
         constant_late, constant_ratio = _late_and_ratio(
-            replace(constant, disturbance=replace(constant.disturbance, seed=seed)))
+            constant.with_plant(disturbance=replace(constant.disturbance, seed=seed)))
         assert constant_ratio[1, 1] > 1.01, seed                   # the creep
         assert np.all(falling_late[:, 1] < constant_late[:, 1]), seed
         if seed == paper.disturbance.seed:

@@ -48,7 +48,7 @@ def drives_running(experiment: Experiment) -> Iterator[Experiment]:
         raise DeviceFault(f"the emulated drives did not start: {exc}", "drive") from None
     with child:
         emulator = replace(spec.emulator, spawn=False, process_id=child.pid)
-        yield replace(experiment, bus=replace(spec, options=options, emulator=emulator))
+        yield experiment.with_plant(bus=replace(spec, options=options, emulator=emulator))
 
 
 @contextlib.contextmanager
@@ -99,7 +99,7 @@ def open_rig(experiment: Experiment, rig: str, trials: int, *, echo_own_frames: 
     spec = experiment.bus
     if spec.interface == "virtual":
         channel = f"{spec.channel}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
-        plant = replace(experiment, bus=replace(spec, channel=channel))
+        plant = experiment.with_plant(bus=replace(spec, channel=channel))
         with drives_in_lockstep(plant, echo_own_frames=echo_own_frames) as (host_bus, emulator), \
                 _closed(CanDevice(plant.rig, host_bus, echoes_own_frames=echo_own_frames)) as device:
             yield device, emulator

@@ -15,7 +15,7 @@ class Rig:
     def __init__(self, experiment, host_bus=None, **emulator_options):
         channel = f"test-{uuid.uuid4().hex[:8]}"
         # Generous feedback timeout: these tests check behaviour, not timing, on a shared machine.
-        self.experiment = replace(experiment, bus=replace(experiment.bus, channel=channel, boot_timeout=0.3,
+        self.experiment = experiment.with_plant(bus=replace(experiment.bus, channel=channel, boot_timeout=0.3,
                                                           feedback_timeout=0.1))
         self.buses = [can.Bus(interface="virtual", channel=channel) for _ in range(3)]
         if host_bus is not None:

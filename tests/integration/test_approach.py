@@ -22,7 +22,7 @@ GEARED = load_experiment(ROOT / "configs" / "rig-geared.yaml")
 
 def geared(start_pose=None, trials=1, **approach):
     emulator = replace(GEARED.bus.emulator, start_pose=None if start_pose is None else np.array(start_pose, float))
-    return replace(GEARED, trials=trials, bus=replace(GEARED.bus, emulator=emulator),
+    return replace(GEARED.with_plant(bus=replace(GEARED.bus, emulator=emulator)), trials=trials,
                    approach=replace(GEARED.approach, **approach))
 
 

@@ -245,7 +245,7 @@ def test_a_sync_from_the_bus_paces_the_loop_and_the_robot_learns_as_with_the_hos
     every SYNC answered, the run is the host-SYNC run to the last bit, and it learns."""
     host = rig()
     expected = run_trials(host.experiment, host.device, 3, pace=False)
-    kernel = rig(replace(paper, bus=replace(paper.bus, sync_source="kernel")),
+    kernel = rig(paper.with_plant(bus=replace(paper.bus, sync_source="kernel")),
                  host_bus=lambda channel: LockstepSyncBus(channel, commands_per_sync=2))
     result = run_trials(kernel.experiment, kernel.device, 3, pace=False)
     assert result.stopped_by is None and kernel.device.paced_by_bus
@@ -262,8 +262,9 @@ def test_a_periodic_sync_from_the_bus_paces_the_loop_and_every_tpdo_is_accounted
     a loaded machine answers every SYNC in time is a figure for `scara-hil bench`, not a test."""
     from scara_hil.app.run import run_and_report
     measure_only = replace(paper.safety, overrun_consecutive=0, overrun_max=0, stale_consecutive=0, stale_max=0)
-    exp = replace(paper, trials=3, safety=measure_only,      # a loaded machine must not end it early
-                  bus=replace(paper.bus, sync_source="kernel", feedback_timeout=0.1))
+    kernel_sync = replace(paper.bus, sync_source="kernel", feedback_timeout=0.1)
+    # a loaded machine must not end it early
+    exp = replace(paper.with_plant(safety=measure_only, bus=kernel_sync), trials=3)
     summary = run_and_report(exp, tmp_path)
     assert summary["stopped_by"] is None, summary["stopped_by"]
     assert all(t["frames_sent"] == 2 * exp.samples_per_trial for t in summary["trials"])   # RPDOs only

@@ -140,7 +140,7 @@ class Rig:
 
     def __init__(self, experiment, **options):
         self.channel = f"conformance-{uuid.uuid4().hex[:8]}"
-        plant = replace(experiment, safety=replace(experiment.safety, drive_sync_timeout=SYNC_TIMEOUT))
+        plant = experiment.with_plant(safety=replace(experiment.safety, drive_sync_timeout=SYNC_TIMEOUT))
         self.bus = can.Bus(interface="virtual", channel=self.channel)
         self.emulator = ArmEmulator(plant, self.bus, clock="sync", **options)
         self.drive = self.emulator.drives[0]           # joint 1, the node the master drives

@@ -32,7 +32,8 @@ SUMMARY_KEYS = ("rms_error_rad", "max_error_rad", "max_abs_z", "peak_torque_nm",
 def paced_run(tmp_path_factory, paper):
     out = tmp_path_factory.mktemp("run")
     measure_only = replace(paper.safety, overrun_consecutive=0, overrun_max=0, stale_consecutive=0, stale_max=0)
-    summary = run_and_report(replace(paper, trials=3, safety=measure_only), out)   # logs, not timing, on trial here
+    # logs, not timing, on trial here
+    summary = run_and_report(replace(paper.with_plant(safety=measure_only), trials=3), out)
     assert summary["stopped_by"] is None, summary["stopped_by"]
     return out, summary
 
@@ -67,7 +68,8 @@ def test_a_run_leaves_finished_files_and_no_part(paced_run):
 def logged_rig(paper, tmp_path):
     """The emulator, the host and a third bus that hears everything, on one virtual channel."""
     channel = f"logs-{uuid.uuid4().hex[:8]}"
-    exp = replace(paper, trials=2, bus=replace(paper.bus, channel=channel, boot_timeout=0.3, feedback_timeout=0.1))
+    bus = replace(paper.bus, channel=channel, boot_timeout=0.3, feedback_timeout=0.1)
+    exp = replace(paper.with_plant(bus=bus), trials=2)
     sniffer = can.Bus(interface="virtual", channel=channel)
     metadata = run_metadata(exp, "logs", "test", gains_for(exp, CanDevice.input_delay))
     with RunLog(tmp_path / "run", exp.samples_per_trial, metadata) as log, \

@@ -46,7 +46,7 @@ def test_the_example_controller_learns_over_the_emulated_drives(rig):
 
 def test_an_absurd_torque_from_a_users_controller_is_clamped_before_the_wire(rig, tmp_path):
     exp = with_class(tmp_path, "tests.integration.test_own_controller:Absurd")
-    exp = replace(exp, safety=replace(exp.safety, soft_position=None, soft_velocity=None, max_tracking_error=0.05))
+    exp = exp.with_plant(safety=replace(exp.safety, soft_position=None, soft_velocity=None, max_tracking_error=0.05))
     r = rig(exp)
     result = run_trials(r.experiment, r.device, 1, pace=False)
     assert result.fault.kind == "limit"                     # the arm ran away: the tracking limit stopped it

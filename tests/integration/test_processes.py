@@ -212,6 +212,6 @@ def test_a_run_refused_before_its_trials_leaves_no_thread_reading_a_shut_bus(pap
     bus = replace(paper.bus, interface=interface, channel=channel, emulator=replace(paper.bus.emulator, spawn=False))
     before = set(threading.enumerate())
     with pytest.raises(LogError, match="refused for the test"):
-        run_and_report(replace(paper, bus=bus), tmp_path / "run", pace=False)
+        run_and_report(paper.with_plant(bus=bus), tmp_path / "run", pace=False)
     assert not died, [f"{d.thread.name}: {d.exc_type.__name__}: {d.exc_value}" for d in died]
     assert not [t.name for t in set(threading.enumerate()) - before if t.is_alive()]

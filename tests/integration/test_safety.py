@@ -41,7 +41,7 @@ def bench(paper):
 
     def make(faults=(), experiment=paper, **emulator):
         channel = f"safety-{uuid.uuid4().hex[:8]}"
-        exp = replace(experiment, bus=replace(experiment.bus, channel=channel, boot_timeout=0.3,
+        exp = experiment.with_plant(bus=replace(experiment.bus, channel=channel, boot_timeout=0.3,
                                               feedback_timeout=0.1))     # behaviour, not timing
         buses = [can.Bus(interface="virtual", channel=channel) for _ in range(3)]
         emu = ArmEmulator(exp, buses[0], faults=[FaultSpec.from_dict(f) for f in faults], **emulator).start()
@@ -78,7 +78,7 @@ def max_wire_torque(emulator):
 
 def test_absurd_and_nan_commands_never_reach_the_wire_beyond_the_limits(bench, paper):
     no_soft_limits = replace(paper.safety, soft_position=None, soft_velocity=None, max_tracking_error=None)
-    exp, emu, dev, sniffer = bench(experiment=replace(paper, safety=no_soft_limits))
+    exp, emu, dev, sniffer = bench(experiment=paper.with_plant(safety=no_soft_limits))
     script = lambda k: [1e9, -1e9] if 50 <= k < 60 else ([float("nan"), 0.0] if k == 80 else None)
     result = run_trials(exp, dev, 1, pace=False, controller=Scripted(exp, dev, script))
     assert result.fault is not None and result.fault.kind == "nan"
@@ -93,7 +93,7 @@ def test_absurd_and_nan_commands_never_reach_the_wire_beyond_the_limits(bench, p
 
 def test_a_joint_driven_toward_its_limit_faults_before_it(bench, paper):
     position_only = replace(paper.safety, soft_velocity=None, max_tracking_error=None)
-    exp, emu, dev, _ = bench(experiment=replace(paper, safety=position_only))
+    exp, emu, dev, _ = bench(experiment=paper.with_plant(safety=position_only))
     soft_high = exp.safety.soft_position[0, 1]
     result = run_trials(exp, dev, 3, pace=False, controller=Scripted(exp, dev, lambda k: [60.0, 0.0]))
     assert result.fault is not None and result.fault.kind == "limit"
@@ -153,7 +153,7 @@ def test_a_drive_that_stops_on_its_own_is_a_fault_on_the_host(bench):
 
 def test_a_silenced_emulator_is_a_fault_within_the_stale_policy(bench, paper):
     stale_only = replace(paper.safety, heartbeat_timeout=0.0)     # the stale policy alone
-    exp, emu, dev, _ = bench(faults=[{"kind": "silence", "at": 200}], experiment=replace(paper, safety=stale_only))
+    exp, emu, dev, _ = bench(faults=[{"kind": "silence", "at": 200}], experiment=paper.with_plant(safety=stale_only))
     result = run_trials(exp, dev, 2, pace=False)
     assert result.fault.kind == "stale"
     # SYNC 200 (cycle 199) is the first unanswered one; result.cycles counts completed cycles.

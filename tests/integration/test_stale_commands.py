@@ -31,9 +31,9 @@ def run_dropping(paper, syncs, *, start_pose=OFF_THE_TRAJECTORY, approach=True, 
     first, last = syncs
     channel = f"stale-{uuid.uuid4().hex[:8]}"
     faults = (FaultSpec.from_dict({"kind": "drop", "ids": TPDOS, "at": first, "until": last}),)
-    exp = replace(paper, trials=trials, approach=replace(paper.approach, enabled=approach),
-                  bus=replace(paper.bus, channel=channel, boot_timeout=0.3,
-                              emulator=replace(paper.bus.emulator, start_pose=np.array(start_pose), faults=faults)))
+    bus = replace(paper.bus, channel=channel, boot_timeout=0.3,
+                  emulator=replace(paper.bus.emulator, start_pose=np.array(start_pose), faults=faults))
+    exp = replace(paper.with_plant(bus=bus), trials=trials, approach=replace(paper.approach, enabled=approach))
     wire = can.Bus(interface="virtual", channel=channel)
     peak = np.zeros(2)
     with drives_in_lockstep(exp) as (host_bus, emulator):

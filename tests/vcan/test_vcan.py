@@ -213,7 +213,7 @@ def sync_intervals(sync_source: str, period: float, cycles: int) -> list[float]:
 
     from scara_hil.rig import open_rig
     exp = load_experiment(CONFIG)
-    exp = replace(exp, sample_period=period, bus=replace(exp.bus, sync_source=sync_source))
+    exp = exp.with_plant(sample_period=period, bus=replace(exp.bus, sync_source=sync_source))
     stamps = []
     with can.Bus(interface="socketcan", channel=CHANNEL, can_filters=[{"can_id": 0x80, "can_mask": 0x7FF}]) as spy:
         with open_rig(exp, "can", 1) as (device, _):

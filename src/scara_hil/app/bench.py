@@ -56,7 +56,7 @@ def on_rig(experiment: Experiment, where: str) -> Experiment:
     elif where == "in_process" and bus.interface != "virtual":
         bus = replace(bus, interface="virtual", channel="bench", options={},
                       emulator=replace(bus.emulator, spawn=False, clock="sync"))
-    return replace(experiment, bus=bus)
+    return experiment.with_plant(bus=bus)
 
 
 def at_rate(experiment: Experiment, rate: float) -> Experiment:
@@ -64,7 +64,7 @@ def at_rate(experiment: Experiment, rate: float) -> Experiment:
     (longer, it would overrun anyway)."""
     period = 1.0 / rate
     bus = replace(experiment.bus, feedback_timeout=min(experiment.bus.feedback_timeout, 0.8 * period))
-    return replace(experiment, sample_period=period, bus=bus)
+    return experiment.with_plant(sample_period=period, bus=bus)
 
 
 def paced_run(experiment: Experiment, seconds: int, *, log: bool = False) -> dict:

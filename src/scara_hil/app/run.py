@@ -152,7 +152,7 @@ def _unpaced(experiment: Experiment) -> Experiment:
     into a stale cycle and the same command gives the same figures (emulator on its sync clock)."""
     bus = experiment.bus
     timeout = max(bus.feedback_timeout, experiment.safety.drive_sync_timeout / 2)
-    return replace(experiment, bus=replace(bus, feedback_timeout=timeout))
+    return experiment.with_plant(bus=replace(bus, feedback_timeout=timeout))
 
 
 def _modelled(rig: str) -> str:

@@ -14,10 +14,9 @@ from ..control.spec import ControllerSpec, CustomController
 from ..drive.cia402 import CYCLIC_SYNC_INPUT_DELAY
 from ..model import kernels
 from ..model.parameters import Arm
-from ..model.trajectory import Trajectory
 from .approach import ApproachSpec, read_approach
 from .names import CONTROLLERS
-from .plant import BusSpec, Disturbance, Plant, SafetySpec, read_arm, read_plant
+from .plant import Plant, read_arm, read_plant
 from .reader import ConfigError, ReadConfiguration, Section, load_yaml
 
 ALPHA_MIN = 0.95   # paper, remark 4: in practice 0.95 ≤ α = e^{−λδ} ≤ 1
@@ -34,26 +33,42 @@ class RunSpec:
     boundary_layer: float | None   # None: auto
 
 
+class _OfPlant:
+    """One of the plant's fields (or properties), read through the experiment that holds it."""
+
+    def __set_name__(self, owner, name: str) -> None:
+        self.name = name
+
+    def __get__(self, experiment, owner=None):
+        return self if experiment is None else getattr(experiment.plant, self.name)
+
+
 @dataclass(frozen=True)
 class Experiment:
-    """A plant (as Plant) plus the controller, its nominal model and the runs to make."""
-    source: str
-    sample_period: float
+    """The plant plus the controller, its nominal model and the runs to make. It holds its Plant
+    and reads the plant's fields through (experiment.robot is experiment.plant.robot), so an
+    Experiment serves wherever a Plant is asked for; with_plant() changes one."""
+    plant: Plant
     trials: int
-    robot: Arm
     nominal: Arm
-    torque_limit: np.ndarray
-    disturbance: Disturbance
-    trajectory: Trajectory
     controller: ControllerSpec
-    substeps: int
-    start_at_rest: bool
-    rig_model: str
-    hf_cutoff_hz: float
     runs: tuple[RunSpec, ...]
     approach: ApproachSpec
-    bus: BusSpec
-    safety: SafetySpec
+
+    source = _OfPlant()
+    sample_period = _OfPlant()
+    robot = _OfPlant()
+    torque_limit = _OfPlant()
+    disturbance = _OfPlant()
+    trajectory = _OfPlant()
+    substeps = _OfPlant()
+    start_at_rest = _OfPlant()
+    rig_model = _OfPlant()
+    hf_cutoff_hz = _OfPlant()
+    bus = _OfPlant()
+    safety = _OfPlant()
+    initial_state = _OfPlant()
+    rig = _OfPlant()
 
     @property
     def samples_per_trial(self) -> int:
@@ -64,8 +79,9 @@ class Experiment:
         """Cycles the configuration's rig holds a command back (what ε and the learning lead are chosen for)."""
         return RIG_DELAY[self.rig_model]
 
-    initial_state = Plant.initial_state
-    rig = Plant.rig
+    def with_plant(self, **changes) -> "Experiment":
+        """The same experiment on its plant with `changes` (bus, safety, sample_period, …)."""
+        return replace(self, plant=replace(self.plant, **changes))
 
     def for_run(self, run: RunSpec) -> "Experiment":
         """The experiment as one of its `runs:` entries runs it (ε auto for the run's λ unless it has its own)."""
@@ -118,8 +134,8 @@ def load_experiment(path: str | Path | ReadConfiguration, overrides: dict | None
         runs = (RunSpec(controller.kind, controller.kind, controller.lam, None),)
     approach = read_approach(root.section("approach", default={}))
     root.finish()
-    experiment = Experiment(trials=trials, nominal=nominal, controller=controller, runs=runs, approach=approach,
-                            **plant)
+    experiment = Experiment(Plant(**plant), trials=trials, nominal=nominal, controller=controller, runs=runs,
+                            approach=approach)
     _check_trajectory(experiment)
     _check_conditions(experiment)
     for run in runs:
