@@ -60,7 +60,9 @@ def test_run_against_the_emulator_in_another_process(bus_config, tmp_path):
 def test_no_drives_on_the_bus_is_a_clear_error(bus_config, tmp_path):
     proc = run_host(bus_config, tmp_path / "none")
     assert proc.returncode == 4                       # doctor, before arming
-    assert "[FAIL] drives" in proc.stderr and "never booted" in proc.stderr and "not arming" in proc.stderr
+    [line] = proc.stderr.strip().splitlines()[-1:]    # one line, the failed check last
+    assert line.startswith("scara-hil: not arming") and "the first drives: " in line and "never booted" in line
+    assert "[ok]" not in proc.stderr
     assert "Traceback" not in proc.stderr and not (tmp_path / "none").exists()
     # past the doctor, the refused start itself: one line of reason, no thread left reading the bus
     proc = run_host(bus_config, tmp_path / "forced", "--override-doctor")

@@ -190,12 +190,13 @@ def _run(args, experiment: Experiment, drawing: Drawing) -> int:
         failed = [c for c in checks if not c.ok]
         doctor = {"passed": not failed, "overridden": bool(failed and args.override_doctor),
                   "checks": [c.__dict__ for c in checks]}
+        if failed and not args.override_doctor:     # one line, the failed check last
+            print(f"scara-hil: not arming (`scara-hil doctor {args.config}` explains every check; --override-doctor "
+                  f"arms anyway): {len(failed)} of {len(checks)} checks failed, the first {failed[0].name}: "
+                  f"{failed[0].detail}", file=sys.stderr)
+            return NOT_READY
         if failed:
             print("scara-hil doctor:\n" + "\n".join(c.line() for c in checks), file=sys.stderr)
-            if not args.override_doctor:
-                print("scara-hil: not arming: the rig failed its checks (--override-doctor to arm anyway)",
-                      file=sys.stderr)
-                return NOT_READY
             print("scara-hil: WARNING: arming although doctor failed (--override-doctor)", file=sys.stderr)
     if args.live is not None and args.no_log:
         print("scara-hil: --live serves the log's channels: drop --no-log", file=sys.stderr)
