@@ -38,7 +38,8 @@ class SafetySpec:
     host_heartbeat_ms: int       # host heartbeat the drives consume (0x1016); 0: none
     host_heartbeat_timeout: float  # s: a drive stops when the host heartbeat is this late
     host_node_id: int            # the host's node id for that heartbeat
-    drive_sync_timeout: float    # s without SYNC or RPDO while enabled: the drive aborts (0x6007)
+    drive_sync_timeout: float    # s without SYNC or RPDO while enabled: the EMULATED drive aborts (0x6007);
+                                 # a real drive's watchdog is its vendor's object, set by its sdo:
     max_error_frames: int        # SocketCAN error frames tolerated (0: count only); bus-off is a fault
     rt_priority: int             # SCHED_FIFO priority (0: none)
     rt_cpu: int | None           # CPU to pin the loop to

@@ -111,13 +111,15 @@ safety:                      # what ends a run in the safe state (zero torque, q
     velocity: [8.0, 8.0]     # rad/s (the trajectory peaks at 3.3)
     tracking_error: 0.5      # rad: PD alone stays below 0.34
   heartbeat_timeout: 0.35    # s without a drive heartbeat (they beat every 0.1 s)
-  host_heartbeat_ms: 20      # the drives consume it (0x1016) and stop when it is gone ...
+  host_heartbeat_ms: 20      # written to every drive (0x1016): it consumes it and stops when it is gone ...
   host_heartbeat_timeout: 0.25   # ... this late (s); in-process, as drive_sync_timeout below
   host_node_id: 127
-  # s without SYNC or RPDO while enabled: the drive quick-stops (0x6007). In-process, the loop
-  # and the emulated drives share one interpreter whose stalls reach 30 ms and, rarely, 100 ms
-  # and more on this shared machine (without SCHED_FIFO); a rig with
-  # real drives uses 0.02 (configs/rig-socketcan.yaml).
+  # s without SYNC or RPDO while enabled before the EMULATED drives quick-stop (firmware_sim,
+  # 0x6007); an unpaced run also waits up to half of it for a cycle's feedback. Nothing writes it
+  # to a real drive: its own SYNC/RPDO watchdog is a vendor object, set with the drive's sdo:
+  # (bus.defaults.sdo, configs/rig-socketcan.yaml). In-process, the loop and the emulated drives
+  # share one interpreter whose stalls reach 30 ms and, rarely, 100 ms and more on this shared
+  # machine (without SCHED_FIFO).
   drive_sync_timeout: 0.25
   # SCHED_FIFO for the loop (and its threads and the emulator's just below it, the log writer
   # 10 below), memory locked: where the OS does not grant it, run says so before arming.

@@ -48,8 +48,8 @@ safety:
   soft_limits: {position: [[-2.0, 2.0], [-2.5, 2.5]], velocity: [8.0, 8.0]}   # <- inside your stops
   heartbeat_timeout: 0.35
   host_heartbeat_ms: 20
-  host_heartbeat_timeout: 0.06
-  drive_sync_timeout: 0.02
+  host_heartbeat_timeout: 0.06    # written to each drive's 0x1016: it stops when the host is this late
+  drive_sync_timeout: 0.02        # the emulated drives' watchdog only: set your drives' own under bus.defaults.sdo
   realtime: {priority: 80, cpu: 1, lock_memory: true, gc_freeze: true}   # needs CAP_SYS_NICE / rtprio
 
 bus:
@@ -61,6 +61,8 @@ bus:
     identity:                # <- 0x1018 of your drives: start-up refuses any other
       vendor_id: 0x539
       product_code: 0x5CA1
+    # sdo:                   # <- your drives' own SYNC/RPDO watchdog, where their EDS has one
+    #   - {index: 0x2100, subindex: 0, value: 20}   # (a vendor's object and unit; written, read back)
   joints:                    # <- node ids of joint 1 and joint 2 (and what differs per joint)
     - {node_id: 1}
     - {node_id: 2}
