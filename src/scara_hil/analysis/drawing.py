@@ -2,12 +2,14 @@
 forked when the command starts its work, so that importing matplotlib (~0.45 s) and each
 figure's layout and rasterising (~0.25 s) run on another CPU beside the computing instead of
 after it. A job names its function, in analysis/plots.py or as "package.module:function" under
-scara_hil, and its arguments (arrays, summaries) are pickled to a worker: the command itself never imports matplotlib. Without fork, or on one
-CPU, the figures are drawn here, one after the other. Work a command would otherwise do
+scara_hil, and its arguments (arrays, summaries) are pickled to a worker: the command itself
+never imports matplotlib. Without fork, or on one CPU, the figures are drawn here, one after
+the other. Work a command would otherwise do
 serially meanwhile (reading a run's trial files) can go to the same workers (map).
 """
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
 import signal
@@ -78,9 +80,18 @@ class Drawing:
         self.close()
 
 
+def lent(drawing: Drawing | None):
+    """`with lent(drawing) as figures:` the caller's Drawing, left open for it to close, or one
+    of the block's own, closed after it."""
+    return contextlib.nullcontext(drawing) if drawing is not None else Drawing()
+
+
 def _worker_ready() -> None:
-    """Ctrl-C is the command's to handle (it closes the pool), not each worker's traceback."""
+    """Ctrl-C is the command's to handle (it closes the pool), not each worker's traceback; and
+    SIGTERM ends a worker, as the pool's terminate() expects, whatever handler the command had
+    when it forked it (Ray's driver keeps one of its own, the loop's raises Terminated)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     from . import plots  # noqa: F401
 
 

@@ -21,7 +21,7 @@ from ..log import LogError, TrialLog, read_trial, run_paths
 from ..log.reader import segment_of
 from ..log.files import MOVES
 from .timing import TrialTiming
-from .drawing import TRACKING_PLOT, Drawing
+from .drawing import TRACKING_PLOT, Drawing, lent
 from ..trial.metrics import trial_metrics
 from ..trial.columns import N_METRICS
 from ..trial.spectrum import first_hf_bin
@@ -162,7 +162,7 @@ def write_report(result: Replay, out: Path, label: str, drawing: Drawing | None 
     tail by trial. drawing: one started early (its workers import matplotlib meanwhile)."""
     out.mkdir(parents=True, exist_ok=True)
     write_summary(out / "summary.json", result.summary)
-    with drawing or Drawing() as figures:
+    with lent(drawing) as figures:
         _report_figures(result, out, label, figures)
         figures.draw()
 

@@ -2,13 +2,12 @@
 nominal: block it gives."""
 from __future__ import annotations
 
-import contextlib
 from pathlib import Path
 
 import numpy as np
 import yaml
 
-from ..analysis.drawing import Drawing
+from ..analysis.drawing import Drawing, lent
 from ..analysis.identify import identify
 from ..config import ConfigError, load_plant
 from ..log import read_trial, trial_files
@@ -19,7 +18,7 @@ from .output import output_file
 def report_identification(run: Path, config: Path | None, cutoff_hz: float, out: Path,
                           drawing: Drawing | None = None) -> str:
     """drawing: figure workers started early (they read the trial files, then draw the fit)."""
-    with contextlib.nullcontext(drawing) if drawing else Drawing() as figures:
+    with lent(drawing) as figures:
         return _report(run, config, cutoff_hz, out, figures)
 
 

@@ -10,7 +10,7 @@ import can
 from ..analysis import replay as R
 from ..analysis.drawing import Drawing
 from ..config.reader import did_you_mean
-from ..errors import REFUSED, UsageError
+from ..errors import UsageError
 from ..log import run_paths
 from .output import output_file, output_folder
 
@@ -27,8 +27,7 @@ def command(args, drawing: Drawing) -> int:
         print("\n".join(R.compare(a, b, tuple(p.name for p in args.compare), report)))
         return 0
     if args.path is None:
-        print("scara-hil replay: give a trial file or run folder, or --compare RUN_A RUN_B", file=sys.stderr)
-        return REFUSED
+        raise UsageError("replay: give a trial file or run folder, or --compare RUN_A RUN_B")
     with contextlib.ExitStack() as stack:
         stack.enter_context(drawing)
         move = R.move_of(args.path)

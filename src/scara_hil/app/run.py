@@ -14,7 +14,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ..analysis.drawing import Drawing
+from ..analysis.drawing import Drawing, lent
 from ..analysis.summary import TRIAL_ROWS, decay_settings, make_summary, metrics_from_rows, read_trial_rows, trial_rows, write_summary
 from ..config import config_files
 from ..control.controller import gains_for
@@ -25,7 +25,7 @@ from ..rig import drives_running, open_rig
 from ..sim import simulate
 from ..loop.run import run_trials
 from ..loop.trials import TrialRecord
-from ..errors import NOT_READY, REFUSED
+from ..errors import NOT_READY, UsageError
 from .arguments import experiment_from
 from .doctor import diagnose, dry_run
 from .output import output_folder
@@ -36,7 +36,7 @@ if TYPE_CHECKING:
 def run_and_report(experiment: Experiment, out: Path, *, rig: str = "can", pace: bool = True,
                    progress: bool = False, log: bool = True, doctor: dict | None = None, park: bool = False,
                    live: LiveServer | None = None, figures: Drawing | None = None) -> dict:
-    with figures or Drawing() as figures:
+    with lent(figures) as figures:
         # Its workers import matplotlib while the drives start, where no drive outside this
         # process keeps time: unpaced, on the simulation or the drives in lockstep. Beside drives
         # in another process (or a VM's emulated CPUs) they took the CPU the drives' SYNC and
@@ -199,8 +199,7 @@ def _run(args, experiment: Experiment, drawing: Drawing) -> int:
             print("scara-hil doctor:\n" + "\n".join(c.line() for c in checks), file=sys.stderr)
             print("scara-hil: WARNING: arming although doctor failed (--override-doctor)", file=sys.stderr)
     if args.live is not None and args.no_log:
-        print("scara-hil: --live serves the log's channels: drop --no-log", file=sys.stderr)
-        return REFUSED
+        raise UsageError("--live serves the log's channels: drop --no-log")
     if args.dry_run:
         changes = dry_run(experiment)
         print("dry run: start-up, units, the approach (planned, not made), Operation Enabled at zero torque "
@@ -212,8 +211,7 @@ def _run(args, experiment: Experiment, drawing: Drawing) -> int:
             try:
                 from ..log.live import LiveServer
             except ModuleNotFoundError as exc:
-                print(f"scara-hil: --live needs {exc.name}: pip install 'scara-hil[live]'", file=sys.stderr)
-                return REFUSED
+                raise UsageError(f"--live needs {exc.name}: pip install 'scara-hil[live]'") from None
             from ..viz.layout import LAYOUT_FILE
             live = stack.enter_context(LiveServer(args.live))
             print(f"live: {live.url} (Foxglove: {live.server.app_url()}; layout {LAYOUT_FILE})", flush=True)

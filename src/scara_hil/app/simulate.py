@@ -11,7 +11,7 @@ from ..config import Experiment
 from ..control.controller import learning_decay
 from ..sim import simulate
 from ..analysis import claims
-from ..analysis.drawing import TRACKING_PLOT, Drawing
+from ..analysis.drawing import TRACKING_PLOT, Drawing, lent
 from ..config import ConfigError
 from ..analysis.summary import decay_settings, make_summary, metrics_array, write_summary
 from ..device.direct import DirectDevice
@@ -35,7 +35,7 @@ def run_custom(experiment: Experiment, out: Path, *, progress: bool, drawing: Dr
                            hf_cutoff_hz=experiment.hf_cutoff_hz, wall_time_s=elapsed,
                            robot_time_s=len(metrics) * experiment.trajectory.period, stopped_by=result.stopped_by)
     write_summary(out / "summary.json", summary)
-    with drawing or Drawing() as figures:
+    with lent(drawing) as figures:
         figures.add("plot_rms", out / "rms_by_trial.png", {spec.name: summary})
         figures.add("plot_hf_torque", out / "hf_torque_by_trial.png", {spec.name: summary}, experiment.hf_cutoff_hz)
         figures.draw()
@@ -86,7 +86,7 @@ def run_one(experiment: Experiment, out: Path, *, progress: bool, label: str | N
 
 def run_experiment(experiment: Experiment, out: Path, *, progress: bool = True,
                    drawing: Drawing | None = None) -> dict[str, dict]:
-    with drawing or Drawing() as figures:
+    with lent(drawing) as figures:
         figures.start()                     # its workers import matplotlib while the runs compute
         return _experiment(experiment, out, figures, progress)
 

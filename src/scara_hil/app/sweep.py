@@ -12,7 +12,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from ..analysis.drawing import Drawing
+from ..analysis.drawing import Drawing, lent
 from ..config import ConfigError, config_files, load_experiment
 from ..config.bundled import bundled_config
 from ..config.reader import load_yaml, read_configuration
@@ -101,7 +101,7 @@ def sweep(config: Path, points: list[dict], out: Path, *, rig: str | None = None
         seconds = time.perf_counter() - started
         bar.close()
     rows = results.table(ids)
-    with contextlib.nullcontext(drawing) if drawing else Drawing() as figures:
+    with lent(drawing) as figures:
         written = report.write(results.folder, rows, list(points[0]), rig, figures)   # figures drawn meanwhile
         tables = results.write_table(rows)
         figures.draw()
