@@ -18,7 +18,7 @@ import numpy as np
 from firmware_sim import ArmEmulator
 from scara_hil.config import load_experiment
 from scara_hil.device.can_device import CanDevice
-from scara_hil.loop.run import run_trials
+from scara_hil.loop.cycles import run_trials
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "rig-geared.yaml"
 

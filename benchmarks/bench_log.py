@@ -33,7 +33,7 @@ from scara_hil.config import load_experiment
 from scara_hil.log import FrameTap, RunLog, run_metadata, schemas
 from scara_hil.log.live import LiveServer
 from scara_hil.viz.layout import TOPICS
-from scara_hil.loop.run import run_trials
+from scara_hil.loop.cycles import run_trials
 from scara_hil.rig import open_rig
 
 ROOT = Path(__file__).resolve().parents[1]

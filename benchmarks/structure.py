@@ -125,6 +125,12 @@ def main() -> None:
             importers[t].add(m)
     widest = sorted(((len(v), k) for k, v in importers.items()), reverse=True)[:top]
     print("most imported: " + ", ".join(f"{k} by {n}" for n, k in widest))
+    names = defaultdict(list)
+    for m, p in mods.items():
+        if m.startswith("scara_hil.") and p.name != "__init__.py":
+            names[p.name].append(m)
+    twice = {n: ms for n, ms in names.items() if len(ms) > 1}
+    print("file names used twice in scara_hil: " + (", ".join(f"{n} ({', '.join(ms)})" for n, ms in twice.items()) or "none"))
 
 
 if __name__ == "__main__":

@@ -25,7 +25,7 @@ import numpy as np
 from scara_hil.drive import cob_id
 from scara_hil.drive.cia402 import State
 from scara_hil.config import Plant
-from scara_hil.model.plant import HeldTorquePlant
+from scara_hil.model.simulated_plant import HeldTorquePlant
 
 from .drive import JointDrive
 from .injector import FaultSpec, Injector

@@ -85,7 +85,7 @@ def logs_after_host_kill(folder: Path, host_stderr: str, cycles_run: int, sample
     cycles the writer says it finished. What the host had not handed over yet (its records go
     out in each cycle's slack, so how many depends on the scheduler) is lost with it: less than
     a trial. Returns the cycles logged."""
-    from scara_hil.analysis.replay import replay
+    from scara_hil.analysis.log_replay import replay
     told = WRITER_REPORT.search(host_stderr)
     assert told, f"the writer did not report the files it finished: {host_stderr[-2000:]}"
     summary = replay(folder).summary

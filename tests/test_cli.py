@@ -154,7 +154,7 @@ def test_each_subcommand_help_says_what_it_does(capsys):
 
 
 def test_replay_says_how_much_the_error_fell_in_two_digits():
-    from scara_hil.analysis.replay import _change
+    from scara_hil.analysis.log_replay import _change
 
     assert _change(0.048, 0.035) == "fell 1.4×" and _change(0.186, 6.87e-5) == "fell 2707×"
     assert _change(0.035, 0.048) == "rose 1.4×"

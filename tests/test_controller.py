@@ -126,7 +126,7 @@ def test_memories_stay_inside_the_projection_under_absurd_errors(paper):
 
 
 def test_sign_is_the_vector_sign_with_optional_boundary_layer(paper):
-    from scara_hil.control.kernels import vector_sign
+    from scara_hil.control.law import vector_sign
     np.testing.assert_allclose(vector_sign(np.array([3.0, 4.0]), 0.0), [0.6, 0.8])
     np.testing.assert_allclose(vector_sign(np.zeros(2), 0.0), [0.0, 0.0])
     np.testing.assert_allclose(vector_sign(np.array([0.03, 0.04]), 0.1), [0.3, 0.4])   # inside the layer

@@ -23,11 +23,11 @@ from mcap.reader import make_reader
 from mcap.records import Message
 from mcap.stream_reader import StreamReader
 
-from scara_hil.analysis.replay import replay, table
+from scara_hil.analysis.log_replay import replay, table
 from scara_hil.control.controller import gains_for
 from scara_hil.device.direct import DirectDevice
 from scara_hil.log import LogError, RunLog, files, run_metadata
-from scara_hil.loop.run import run_trials
+from scara_hil.loop.cycles import run_trials
 
 
 CHUNK_BYTES = 16384         # uncompressed: ~25 chunks in a trial

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import yaml
 
-from scara_hil.analysis.identify import identify
+from scara_hil.analysis.identification import identify
 from scara_hil.cli import main
 from scara_hil.config import load_experiment, load_plant
 from tests.conftest import PAPER

@@ -16,7 +16,7 @@ from mcap.writer import Writer
 from scara_hil.device.direct import DirectDevice
 from scara_hil.log import LogError, RunLog, read_trial, schemas, trial_files
 from scara_hil.log.files import TrialFile
-from scara_hil.loop.run import run_trials
+from scara_hil.loop.cycles import run_trials
 
 M = 40          # cycles per trial in the synthetic logs
 META = {"run_id": "t", "rig": "test", "controller": "learning", "lambda": "0.0", "alpha": "1.0",

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from scara_hil.analysis import replay as replay_module
+from scara_hil.analysis import log_replay as replay_module
 from scara_hil.cli import main
 
 RUN = ["run", "configs/paper.yaml", "--rig", "direct", "--no-progress"]

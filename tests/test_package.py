@@ -76,9 +76,9 @@ def test_a_child_process_uses_its_parents_kernel_cache_not_a_folder_inside_it():
 
 KERNEL_CALL = """
 import numpy as np
-from scara_hil.model import kernels
-kernels.inverse_dynamics(np.ones(10), np.zeros(2), np.ones(2), np.ones(2))
-stats = kernels.inverse_dynamics.stats
+from scara_hil.model import dynamics
+dynamics.inverse_dynamics(np.ones(10), np.zeros(2), np.ones(2), np.ones(2))
+stats = dynamics.inverse_dynamics.stats
 print(sum(stats.cache_hits.values()), sum(stats.cache_misses.values()))
 """
 

@@ -9,7 +9,7 @@ from scara_hil.analysis.summary import make_summary
 from scara_hil.control.controller import LearningMemory, gains_for, q_filter
 from scara_hil.model import ScaraModel
 from scara_hil.sim import simulate
-from scara_hil.model.plant import periodic_disturbance
+from scara_hil.model.simulated_plant import periodic_disturbance
 
 
 def run(experiment, **overrides):

@@ -8,7 +8,7 @@ from scipy.integrate import solve_ivp
 from scara_hil.model import ScaraModel
 from scara_hil.sim import simulate
 from scara_hil.trial.columns import PEAK_TAU, SATURATED
-from scara_hil.model.plant import advance, disturbance_table, periodic_disturbance, random_disturbance
+from scara_hil.model.simulated_plant import advance, disturbance_table, periodic_disturbance, random_disturbance
 
 DT = 0.0025
 

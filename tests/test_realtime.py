@@ -11,7 +11,7 @@ import pytest
 
 from scara_hil.device.direct import DirectDevice
 from scara_hil.loop import realtime
-from scara_hil.loop.run import run_trials
+from scara_hil.loop.cycles import run_trials
 from tests.conftest import fifo_granted
 
 

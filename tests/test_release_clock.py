@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 
 from scara_hil.device.direct import DirectDevice
-from scara_hil.loop.run import run_trials
+from scara_hil.loop.cycles import run_trials
 
 STALLS = (100, 200)         # exchanges that take 2.6 periods: an overrun, provoked
 

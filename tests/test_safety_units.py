@@ -103,7 +103,7 @@ def test_with_the_collector_frozen_the_loop_still_collects_between_trials(paper)
     from dataclasses import replace
 
     from scara_hil.device.direct import DirectDevice
-    from scara_hil.loop.run import run_trials
+    from scara_hil.loop.cycles import run_trials
 
     full_collections = []
     exp = replace(paper.with_plant(safety=replace(paper.safety, rt_gc_freeze=True)), trials=4)

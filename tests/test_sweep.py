@@ -19,7 +19,7 @@ from scara_hil.analysis.drawing import Drawing
 
 from scara_hil.cli import main
 from scara_hil.config import ConfigError, load_experiment
-from scara_hil.config.reader import read_configuration
+from scara_hil.config.yaml_reader import read_configuration
 from scara_hil.sim import simulate
 from scara_hil.trial.columns import RMS_E
 from scara_hil.study import executors, grid, report

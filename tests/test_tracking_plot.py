@@ -6,7 +6,7 @@ import numpy as np
 
 from scara_hil.analysis import plots
 from scara_hil.analysis.drawing import TRACKING_PLOT
-from scara_hil.analysis.replay import replay, write_report
+from scara_hil.analysis.log_replay import replay, write_report
 from scara_hil.app.run import run_and_report
 from scara_hil.log import read_trial, trial_files
 

@@ -1,6 +1,6 @@
 """Point numba's on-disk cache at a folder named by a hash of all compiled-kernel sources.
 
-numba keys a cached function on its own file only: when control/kernels.py changes, the
+numba keys a cached function on its own file only: when control/law.py changes, the
 cached sim/engine.py kernel that calls it is silently reused, stale. Hashing every kernel
 source into the cache folder's name makes any edit start a fresh cache.
 
@@ -15,7 +15,7 @@ import os
 import sys
 from pathlib import Path
 
-KERNEL_SOURCES = ("model/kernels.py", "model/plant.py", "control/kernels.py", "sim/engine.py", "trial/columns.py",
+KERNEL_SOURCES = ("model/dynamics.py", "model/simulated_plant.py", "control/law.py", "sim/engine.py", "trial/columns.py",
                   "trial/spectrum.py")
 
 

@@ -13,8 +13,8 @@ from scara_hil.control.controller import gains_for
 from scara_hil.log import RunLog, run_metadata
 from scara_hil.log.reader import read_trial
 from scara_hil.device import JointState
-from scara_hil.loop.approach import plan_approach, quintic, trajectory_start
-from scara_hil.loop.run import run_trials
+from scara_hil.loop.moves import plan_approach, quintic, trajectory_start
+from scara_hil.loop.cycles import run_trials
 from tests.conftest import ROOT
 
 GEARED = load_experiment(ROOT / "configs" / "rig-geared.yaml")

@@ -11,7 +11,7 @@ import can
 import numpy as np
 import pytest
 
-from scara_hil.analysis.replay import replay
+from scara_hil.analysis.log_replay import replay
 from scara_hil.analysis.summary import read_summary, trial_rows
 from scara_hil.control.controller import gains_for
 from scara_hil.device.can_device import CanDevice
@@ -19,7 +19,7 @@ from scara_hil.log import FrameTap, RunLog, read_trial, run_metadata, trial_file
 from scara_hil.log.export import write_candump, write_csv
 from scara_hil.log.resend import resend
 from scara_hil.app.run import run_and_report
-from scara_hil.loop.run import run_trials
+from scara_hil.loop.cycles import run_trials
 from scara_hil.rig import drives_in_lockstep
 from scara_hil.sim import simulate
 from tests.conftest import PAPER

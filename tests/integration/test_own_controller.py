@@ -7,7 +7,7 @@ import pytest
 
 from scara_hil.config import ConfigError, load_experiment
 from scara_hil.control import TorqueComponents
-from scara_hil.loop.run import run_trials
+from scara_hil.loop.cycles import run_trials
 from tests.conftest import ROOT
 
 EXAMPLE = ROOT / "examples" / "p_type_learning.yaml"

@@ -20,7 +20,7 @@ from scara_hil.device import DeviceFault
 from scara_hil.device.can_device import CanDevice
 from scara_hil.device.direct import DirectDevice
 from scara_hil.drive.cia402 import State
-from scara_hil.loop.run import run_trials
+from scara_hil.loop.cycles import run_trials
 from tests.conftest import PAPER, ROOT, children_of, logs_after_host_kill, wait_gone
 
 

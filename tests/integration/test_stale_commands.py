@@ -17,7 +17,7 @@ import pytest
 from scara_hil.config import FaultSpec
 from scara_hil.device.can_device import CanDevice
 from scara_hil.drive import cia402, cob_id
-from scara_hil.loop.run import run_trials
+from scara_hil.loop.cycles import run_trials
 from scara_hil.rig import drives_in_lockstep, open_rig
 from tests.conftest import fifo_granted
 

@@ -15,7 +15,7 @@ import can
 import pytest
 
 from firmware_sim import ArmEmulator
-from scara_hil.analysis.replay import replay
+from scara_hil.analysis.log_replay import replay
 from scara_hil.config import load_experiment, load_plant
 from scara_hil.log import read_trial, trial_files
 from tests.conftest import ROOT, children_of, logs_after_host_kill, wait_gone

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..config.reader import did_you_mean
+from ..config.yaml_reader import did_you_mean
 from ..log.export import column_names, units
 from ..log.reader import TrialLog, read_trial, trial_files
 from ..log.files import MOVES, LogError

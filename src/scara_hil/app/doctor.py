@@ -18,7 +18,7 @@ from pathlib import Path
 
 from ..config import Experiment
 from ..loop import realtime
-from ..loop.approach import plan_approach
+from ..loop.moves import plan_approach
 from ..analysis.drawing import Drawing
 from ..config import ConfigError
 from ..errors import NOT_READY, DeviceFault, Fault

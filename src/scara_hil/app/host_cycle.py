@@ -1,7 +1,7 @@
 """What the host's work per cycle costs, phase by phase, against python canopen's PDO path for
 the same exchange, measured side by side in one run (`scara-hil bench`, README "Timing").
 
-The phases are the loop's own (loop/run.py, the same _Cycles code a run executes), over drives
+The phases are the loop's own (loop/cycles.py, the same _Cycles code a run executes), over drives
 that answer each SYNC at once in the sending thread, so nothing is waited for:
 - wire: CyclicExchange.cycle, two RPDOs and SYNC encoded and sent, four TPDOs decoded to SI;
 - state: the rest of CanDevice.exchange (the CiA 402 state checks, the state predictor);
@@ -28,7 +28,7 @@ from ..config import Experiment
 from ..control import Controller
 from ..drive import cia402, cob_id
 from ..log import schemas
-from ..loop.run import _Cycles, _EventLog
+from ..loop.cycles import _Cycles, _EventLog
 from ..rig import open_rig
 
 PHASES = ("wire", "state", "controller", "checks", "log")

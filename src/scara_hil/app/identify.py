@@ -8,7 +8,7 @@ import numpy as np
 import yaml
 
 from ..analysis.drawing import Drawing, lent
-from ..analysis.identify import identify
+from ..analysis.identification import identify
 from ..config import ConfigError, load_plant
 from ..log import read_trial, trial_files
 from ..model.parameters import LINK_KEYS

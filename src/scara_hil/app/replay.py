@@ -7,9 +7,9 @@ import sys
 
 import can
 
-from ..analysis import replay as R
+from ..analysis import log_replay as R
 from ..analysis.drawing import Drawing
-from ..config.reader import did_you_mean
+from ..config.yaml_reader import did_you_mean
 from ..errors import UsageError
 from ..log import run_paths
 from .output import output_file, output_folder

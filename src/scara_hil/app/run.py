@@ -23,7 +23,7 @@ from ..log import FrameTap, LogError, RunLog, run_metadata
 from ..viz.urdf import experiment_urdf
 from ..rig import drives_running, open_rig
 from ..sim import simulate
-from ..loop.run import run_trials
+from ..loop.cycles import run_trials
 from ..loop.trials import TrialRecord
 from ..errors import NOT_READY, UsageError
 from .arguments import experiment_from

@@ -15,7 +15,7 @@ from ..analysis.drawing import TRACKING_PLOT, Drawing, lent
 from ..config import ConfigError
 from ..analysis.summary import decay_settings, make_summary, metrics_array, write_summary
 from ..device.direct import DirectDevice
-from ..loop.run import run_trials
+from ..loop.cycles import run_trials
 from .arguments import command_time, experiment_from
 from .output import output_folder
 

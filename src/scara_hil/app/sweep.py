@@ -15,7 +15,7 @@ from tqdm import tqdm
 from ..analysis.drawing import Drawing, lent
 from ..config import ConfigError, config_files, load_experiment
 from ..config.bundled import bundled_config
-from ..config.reader import load_yaml, read_configuration
+from ..config.yaml_reader import load_yaml, read_configuration
 from ..study import executors, grid, report
 from ..study.store import Results
 from .output import study_folder

@@ -3,7 +3,7 @@
     load_plant(path)       the physical side: arm, disturbance, trajectory, bus, safety
     load_experiment(path)  the plant plus the controller, its nominal model and the runs
 
-The names load on first use (PEP 562): `config.names` and `config.reader` alone do not pull in
+The names load on first use (PEP 562): `config.names` and `config.yaml_reader` alone do not pull in
 the model's compiled kernels that the experiment's checks need.
 """
 from importlib import import_module
@@ -14,7 +14,7 @@ _HOMES = {
     "fault_injection": ("FaultSpec", "FaultSpecError"),
     "bus": ("BusSpec", "EmulatorSpec"),
     "plant": ("Disturbance", "Plant", "RigSpec", "SafetySpec", "load_plant"),
-    "reader": ("ConfigError", "Section", "config_files", "load_yaml"),
+    "yaml_reader": ("ConfigError", "Section", "config_files", "load_yaml"),
 }
 _HOME = {name: module for module, names in _HOMES.items() for name in names}
 __all__ = sorted(_HOME)

@@ -5,7 +5,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .reader import Section
+from .yaml_reader import Section
 
 
 @dataclass(frozen=True)
@@ -15,7 +15,7 @@ class ApproachSpec:
     max_acceleration: np.ndarray | None  # rad/s² per joint; None: 1.1 × the trajectory's peak
     torque_share: float                # the move's predicted torque stays below this share of the limit
     min_duration: float                # s
-    whole_periods: bool                # the approach lasts whole trajectory periods (see loop/approach.py)
+    whole_periods: bool                # the approach lasts whole trajectory periods (see loop/moves.py)
     stiffness: np.ndarray | None       # N·m/rad per joint; None: from the damping, critically damped
     damping: np.ndarray | None         # N·m·s/rad per joint; None: half the delayed loop's limit
     tolerance: float                   # rad: |e| allowed at the hand-over to trial 1 (or at the park pose)

@@ -19,7 +19,7 @@ from ..drive.pdo import lookup
 from ..drive.profile import DriveProfile, SdoWrite, UnitOverrides
 from .bundled import bundled_drive
 from .fault_injection import FaultSpec, parse_faults
-from .reader import ConfigError, Section, _merged, did_you_mean
+from .yaml_reader import ConfigError, Section, _merged, did_you_mean
 
 DEFAULT_DRIVE = "../drivers/scara_joint_drive.yaml"
 

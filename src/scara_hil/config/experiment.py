@@ -12,12 +12,12 @@ from ..control.conditions import condition_failure
 from ..control.plugin import load_class
 from ..control.spec import ControllerSpec, CustomController
 from ..drive.cia402 import CYCLIC_SYNC_INPUT_DELAY
-from ..model import kernels
+from ..model import dynamics
 from ..model.parameters import Arm
 from .approach import ApproachSpec, read_approach
 from .names import CONTROLLERS
 from .plant import Plant, read_arm, read_plant
-from .reader import ConfigError, ReadConfiguration, Section, load_yaml
+from .yaml_reader import ConfigError, ReadConfiguration, Section, load_yaml
 
 ALPHA_MIN = 0.95   # paper, remark 4: in practice 0.95 ≤ α = e^{−λδ} ≤ 1
 ALPHA_TYPED = 1e-4  # α = 0.95 typed as λ to four digits (0.0513) is still α = 0.95
@@ -260,7 +260,7 @@ def _check_trajectory(experiment: Experiment) -> None:
     t = np.arange(4 * experiment.samples_per_trial) * experiment.sample_period / 4     # between samples too
     q, qd, qdd = traj.evaluate(t)
     theta = experiment.robot.theta()
-    torque = np.array([kernels.inverse_dynamics(theta, *row) for row in zip(q, qd, qdd)])
+    torque = np.array([dynamics.inverse_dynamics(theta, *row) for row in zip(q, qd, qdd)])
     what = "the trajectory"
     for j in range(2):
         low, high = q[:, j].min(), q[:, j].max()

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .reader import ConfigError
+from .yaml_reader import ConfigError
 from ..errors import ScaraHilError
 
 KINDS = ("drop", "delay", "corrupt", "silence", "bus_off", "drive_fault", "encoder_glitch", "stuck_joint")

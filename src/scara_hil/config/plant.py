@@ -11,7 +11,7 @@ import numpy as np
 from ..model.parameters import LINK_KEYS, Arm, Link
 from ..model.trajectory import Trajectory, TrajectoryError
 from .bus import BusSpec, read_bus
-from .reader import ConfigError, Section, load_yaml
+from .yaml_reader import ConfigError, Section, load_yaml
 
 
 @dataclass(frozen=True)

@@ -4,7 +4,7 @@ from __future__ import annotations
 import itertools
 import numpy as np
 
-from ..model import kernels
+from ..model import dynamics
 from .spec import ControlProblem
 from .sampled_loop import boundary_layer_floor, gain_budget, robust_gain_bound
 
@@ -22,7 +22,7 @@ def condition_failure(experiment: ControlProblem) -> tuple[str, str] | None:
     margin = 2 * spec.lam / spec.beta
     base = np.eye(2) + spec.L
     for q2 in (0.0, np.pi):
-        d = kernels.inertia(theta, np.array([0.0, q2]))
+        d = dynamics.inertia(theta, np.array([0.0, q2]))
         smallest = np.linalg.eigvalsh(base - margin * d).min()
         if smallest <= 0:
             return ("controller.L", f"Proposition 1 needs L̄ = I + L − (2λ/β) D > 0; at q2 = {q2:g} its "
@@ -33,7 +33,7 @@ def condition_failure(experiment: ControlProblem) -> tuple[str, str] | None:
             return failure
     if spec.lam > 0:
         table = experiment.trajectory.sampled(experiment.sample_period)
-        peak = max(np.linalg.norm(kernels.inverse_dynamics(theta, *row)) for row in table)
+        peak = max(np.linalg.norm(dynamics.inverse_dynamics(theta, *row)) for row in table)
         needed = peak + spec.d0_initial
         if spec.sigma0 < needed:
             return ("controller.sigma0", f"λ > 0 needs σ0 ≥ |τ_d| + d0; the nominal model gives "
@@ -76,8 +76,8 @@ def _adaptive_failure(experiment: ControlProblem, theta, base, margin):
     for j, (q_d, qd_d, qdd_d) in enumerate(experiment.trajectory.sampled(experiment.sample_period)):
         for off in offsets:
             q, qd = q_d - off[:2], qd_d - off[2:]
-            ye = kernels.error_regressor(q, qd, q_d, qd_d, qdd_d, spec.a)
-            lbar = base - ye @ s_inv @ ye.T - margin * kernels.inertia(theta, q)
+            ye = dynamics.error_regressor(q, qd, q_d, qd_d, qdd_d, spec.a)
+            lbar = base - ye @ s_inv @ ye.T - margin * dynamics.inertia(theta, q)
             smallest = np.linalg.eigvalsh(lbar).min()
             if smallest < worst[0]:
                 worst = (smallest, (j, off))

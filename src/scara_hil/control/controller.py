@@ -5,13 +5,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..model import kernels as model_kernels
-from . import kernels
-from .kernels import Gains
+from ..model import dynamics
+from . import law
+from .law import Gains
 from .sampled_loop import boundary_layer_floor
 from .spec import ControlProblem
 
-MODES = {"pd": kernels.PD, "learning": kernels.LEARNING, "adaptive": kernels.ADAPTIVE}
+MODES = {"pd": law.PD, "learning": law.LEARNING, "adaptive": law.ADAPTIVE}
 
 
 @dataclass(frozen=True)
@@ -79,7 +79,7 @@ class LearningMemory:
         theta_nominal = experiment.nominal.theta()
         if spec.initial_feedforward == "nominal":
             # The paper starts from τ_d − d1; the nominal model's inverse dynamics is what we know of it.
-            tau_o = np.array([model_kernels.inverse_dynamics(theta_nominal, *row) for row in table])
+            tau_o = np.array([dynamics.inverse_dynamics(theta_nominal, *row) for row in table])
         else:
             tau_o = np.zeros((len(table), 2))
         self.tau_o = np.clip(tau_o, -gains.tau_o_bound, gains.tau_o_bound)
@@ -100,7 +100,7 @@ class Controller:
     def step(self, k: int, q, qd, q_des, qd_des, qdd_des) -> TorqueComponents:
         """Torque for sample k from the measured state (q, q̇) and the desired (q_d, q̇_d, q̈_d)."""
         m = self.memory
-        z = kernels.controller_step(self.gains, k, np.asarray(q, float), np.asarray(qd, float),
+        z = law.controller_step(self.gains, k, np.asarray(q, float), np.asarray(qd, float),
                                     np.asarray(q_des, float), np.asarray(qd_des, float),
                                     np.asarray(qdd_des, float), m.tau_o, m.d0_hat, m.theta_hat, m.ye_buffer, self._out)
         out = self._out.copy()

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 import numpy as np
 
-from ..model import kernels
+from ..model import dynamics
 from .spec import ControlProblem
 
 LOOP_GAIN_SHARE = 0.9    # of the stability limit, with the nominal D̂; measured clean at 0.65 of the true one
@@ -31,7 +31,7 @@ def gain_limit(delay: int) -> float:
 def max_inverse_inertia(theta: np.ndarray) -> np.ndarray:
     """max over q of each diagonal entry of D(q)⁻¹ (D depends on q2 alone)."""
     q2 = np.linspace(0.0, np.pi, 181)
-    inverse = np.linalg.inv(np.array([kernels.inertia(theta, np.array([0.0, a])) for a in q2]))
+    inverse = np.linalg.inv(np.array([dynamics.inertia(theta, np.array([0.0, a])) for a in q2]))
     return inverse.diagonal(axis1=1, axis2=2).max(axis=0)
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..config import Plant
-from ..model.plant import HeldTorquePlant
+from ..model.simulated_plant import HeldTorquePlant
 from .base import Device, JointState
 
 

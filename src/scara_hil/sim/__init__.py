@@ -1,4 +1,4 @@
 """Direct simulation: no bus, as fast as the machine allows."""
-from .simulate import SimulationResult, simulate, simulate_batch
+from .simulator import SimulationResult, simulate, simulate_batch
 
 __all__ = ["SimulationResult", "simulate", "simulate_batch"]

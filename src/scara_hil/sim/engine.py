@@ -14,8 +14,8 @@ import numpy as np
 from numba import prange
 
 from .._numba_cache import njit
-from ..control.kernels import TAU_O, TAU_TOTAL, controller_step, copy_into
-from ..model.plant import advance
+from ..control.law import TAU_O, TAU_TOTAL, controller_step, copy_into
+from ..model.simulated_plant import advance
 from ..trial.columns import HF_TAU, HF_TAU_O, MAX_E, MAX_Z, PEAK_TAU, RMS_E, SATURATED
 from ..trial.spectrum import high_frequency_rms
 

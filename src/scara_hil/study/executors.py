@@ -14,7 +14,7 @@ from collections.abc import Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
 from ..config import ConfigError, load_experiment
-from ..config.reader import ReadConfiguration
+from ..config.yaml_reader import ReadConfiguration
 from .evaluate import run_chunk
 
 Chunk = list[tuple[str, dict]]          # (point id, overrides)

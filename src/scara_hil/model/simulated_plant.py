@@ -6,7 +6,7 @@ held; d1 is taken at each RK4 stage time. The step is checked against scipy's so
 import numpy as np
 from .._numba_cache import njit
 
-from .kernels import acceleration
+from .dynamics import acceleration
 
 
 def periodic_disturbance(t, period, d_cos, d_sin) -> np.ndarray:

@@ -10,7 +10,7 @@ from ..control.controller import LearningMemory, gains_for
 from ..config import Experiment
 from . import engine
 from ..trial.columns import N_METRICS
-from ..model.plant import disturbance_table, random_disturbance
+from ..model.simulated_plant import disturbance_table, random_disturbance
 from .rig_model import rig_model
 from ..trial.spectrum import first_hf_bin
 

@@ -24,7 +24,7 @@ import numpy as np
 
 from ..log import LogError, read_trial, trial_files
 from .drawing import Drawing
-from ..model import kernels
+from ..model import dynamics
 from ..model.parameters import Arm, Link
 
 THETA_NAMES = ("m1·lc1²", "m2·l1²", "m2·lc2²", "m2·l1·lc2", "I1", "I2", "k1", "k2", "p1", "p2")
@@ -91,7 +91,7 @@ def identify(run: Path, *, cutoff_hz: float = 20.0, input_delay: int | None = No
     applied = np.roll(tau, delay, axis=0)[:-1]  # what acted over [t_k, t_k+1): the command of cycle k − d
     q_mid, qd_mid = (q[:-1] + q[1:]) / 2, (qd[:-1] + qd[1:]) / 2
     qdd = np.diff(qd, axis=0) / period
-    Y = np.array([kernels.regressor(q_mid[k], qd_mid[k], qd_mid[k], qdd[k]) for k in range(len(qdd))])
+    Y = np.array([dynamics.regressor(q_mid[k], qd_mid[k], qd_mid[k], qdd[k]) for k in range(len(qdd))])
     # Both sides through the same filter: the regressor's columns (Coulomb's sign steps as the
     # torque's do) and the torque, so that filtering changes neither the equation nor its timing.
     b, a = scipy.signal.butter(4, cutoff_hz, fs=1.0 / period)

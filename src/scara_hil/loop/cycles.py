@@ -29,7 +29,7 @@ from ..errors import Fault
 from ..safety.limits import MissPolicy, SoftLimits, StaleCommandHold, TorqueGuard
 from ..trial.spectrum import first_hf_bin
 from . import realtime
-from .approach import Move, MoveController, move_gains, on_goal, plan_approach, plan_park
+from .moves import Move, MoveController, move_gains, on_goal, plan_approach, plan_park
 from .clock import ReleaseClock
 from .trials import TrialBuffer, TrialFigures, TrialRecord
 
@@ -66,7 +66,7 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
     park: after the last trial, move to approach.park (as approach.park_after does);
     say: gets one line before arming if real-time scheduling was asked and not granted.
     Before trial 1 an approach brings the arm from where it is to the trajectory's start
-    (loop/approach.py), unless it is there already or approach.enabled is false."""
+    (loop/moves.py), unless it is there already or approach.enabled is false."""
     m = experiment.samples_per_trial
     controller = controller or make_controller(experiment, device.input_delay)
     _warm_up(experiment, device, m)

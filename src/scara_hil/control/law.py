@@ -9,7 +9,7 @@ from collections import namedtuple
 import numpy as np
 from .._numba_cache import njit
 
-from ..model.kernels import error_regressor_into
+from ..model.dynamics import error_regressor_into
 
 PD, LEARNING, ADAPTIVE = 0, 1, 2
 
