@@ -83,6 +83,20 @@ def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
     return out
 
 
+def layers(graph: dict[str, set[str]], nodes: set[str]) -> dict[int, list[str]]:
+    """Layer 1: what imports nothing of the project; each other one above all that it imports."""
+    layer: dict[str, int] = {}
+
+    def of(node: str) -> int:
+        if node not in layer:
+            layer[node] = 1 + max((of(t) for t in graph.get(node, ())), default=0)
+        return layer[node]
+    out = defaultdict(list)
+    for node in nodes:
+        out[of(node)].append(node)
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--top", type=int, default=5)
@@ -107,6 +121,10 @@ def main() -> None:
                 packages[subpackage(m)].add(subpackage(t))
     package_cycles = cycles(packages)
     print(f"subpackage import cycles: {len(package_cycles)}" + "".join(f"\n  {' <-> '.join(c)}" for c in package_cycles))
+    if not package_cycles:
+        print("layers (each imports only from those below it):")
+        for number, names in sorted(layers(packages, {subpackage(m) for m in mods}).items(), reverse=True):
+            print(f"  {number}  {', '.join(sorted(names))}")
     for place in ("scara_hil.loop", "scara_hil.analysis"):
         reached = sorted({subpackage(t) for m, ts in graph.items() if subpackage(m) == place for t in ts} - {place})
         print(f"{place} imports: {', '.join(reached)}")

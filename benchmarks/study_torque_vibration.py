@@ -19,7 +19,7 @@ import numpy as np
 
 from scara_hil.config import FaultSpec, load_experiment
 from scara_hil.sim import simulate
-from scara_hil.analysis.summary import trial_rows
+from scara_hil.trial.columns import trial_rows
 from scara_hil.sim.rig_model import rig_model
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "paper.yaml"

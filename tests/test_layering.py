@@ -67,3 +67,11 @@ def test_only_the_composition_root_starts_the_emulator(graph):
 def test_each_file_of_the_package_has_a_name_of_its_own():
     names = Counter(p.name for p in (ROOT / "src" / "scara_hil").rglob("*.py") if p.name != "__init__.py")
     assert [n for n, count in names.items() if count > 1] == []
+
+
+def test_the_loop_reaches_neither_the_simulator_nor_the_analysis(graph):
+    """A trial's figures and timing live in trial/, below both: the loop needs no simulator to
+    compute them and no plotting package to run."""
+    loop = {m for m in graph if m.startswith("scara_hil.loop")}
+    reached = _reached(graph, loop)
+    assert sorted(m for m in reached if m.startswith(("scara_hil.sim", "scara_hil.analysis", "scara_hil.app"))) == []

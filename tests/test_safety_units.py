@@ -6,7 +6,7 @@ from scara_hil.config import FaultSpec, FaultSpecError
 from scara_hil.can.bus_load import cycle_load, frame_bits
 from scara_hil.drive import cia402
 from scara_hil.drive.cia402 import State
-from scara_hil.analysis.timing import TrialTiming, histogram
+from scara_hil.trial.timing import TrialTiming, histogram
 from scara_hil.errors import Fault
 from scara_hil.safety.limits import MissPolicy, SoftLimits, TorqueGuard
 

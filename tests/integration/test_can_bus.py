@@ -17,9 +17,8 @@ from scara_hil.device import DeviceFault
 from scara_hil.drive import cob_id
 from scara_hil.drive.cia402 import State
 from scara_hil.loop.cycles import run_trials
-from scara_hil.analysis.summary import trial_rows
+from scara_hil.trial.columns import RMS_E, trial_rows
 from scara_hil.sim import simulate
-from scara_hil.trial.columns import RMS_E
 
 
 class LockstepSyncBus(VirtualBus):

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from scara_hil.analysis.log_replay import replay
-from scara_hil.analysis.summary import read_summary, trial_rows
+from scara_hil.analysis.summary import read_summary
+from scara_hil.trial.columns import trial_rows
 from scara_hil.control.controller import gains_for
 from scara_hil.device.can_device import CanDevice
 from scara_hil.log import FrameTap, RunLog, read_trial, run_metadata, trial_files

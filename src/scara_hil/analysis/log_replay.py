@@ -20,12 +20,12 @@ from tqdm import tqdm
 from ..log import LogError, TrialLog, read_trial, run_paths
 from ..log.reader import segment_of
 from ..log.files import MOVES
-from .timing import TrialTiming
+from ..trial.timing import TrialTiming
 from .drawing import TRACKING_PLOT, Drawing, lent
 from ..trial.metrics import trial_metrics
-from ..trial.columns import N_METRICS
+from ..trial.columns import N_METRICS, metrics_array, trial_rows
 from ..trial.spectrum import first_hf_bin
-from .summary import decay_settings, make_summary, metrics_array, trial_rows, write_summary
+from .summary import decay_settings, make_summary, write_summary
 
 DEFAULT_HF_CUTOFF_HZ = 20.0      # logs written before the figure existed carry no cutoff
 

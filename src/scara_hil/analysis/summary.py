@@ -3,32 +3,11 @@ from __future__ import annotations
 
 import json
 import math
-from itertools import accumulate
 from pathlib import Path
 
 import numpy as np
 
-from ..trial.columns import METRIC_COLUMNS, N_METRICS
-
-
-def trial_rows(metrics: np.ndarray) -> list[dict]:
-    """One dict per trial from the engine's metrics array (trials, N_METRICS)."""
-    def value(row, start, width):
-        return int(row[start]) if width == 1 else [float(v) for v in row[start:start + width]]
-    starts = accumulate([0] + [width for _, width in METRIC_COLUMNS])
-    layout = [(name, start, width) for (name, width), start in zip(METRIC_COLUMNS, starts)]
-    return [{"index": k + 1, **{name: value(row, start, width) for name, start, width in layout}}
-            for k, row in enumerate(metrics)]
-
-
-def metrics_array(rows) -> np.ndarray:
-    """(trials, N_METRICS) from a sequence of metric rows (possibly none)."""
-    return np.array(rows, dtype=float).reshape(-1, N_METRICS)
-
-
-def metrics_from_rows(rows: list[dict]) -> np.ndarray:
-    """(trials, N_METRICS) back from named trial rows (trial_rows' inverse)."""
-    return metrics_array([np.hstack([row[name] for name, _ in METRIC_COLUMNS]) for row in rows])
+from ..trial.columns import trial_rows
 
 
 TRIAL_ROWS = "trials.jsonl"     # beside summary.json: each trial's row, appended as the trial ends

@@ -17,7 +17,7 @@ import numpy as np
 from ..can.bus_load import cycle_load
 from ..config import Experiment
 from ..control import Controller
-from ..analysis.timing import TrialTiming
+from ..trial.timing import TrialTiming
 from ..loop import realtime
 from ..loop.clock import ReleaseClock
 from ..analysis.drawing import Drawing
@@ -102,7 +102,7 @@ def floor(experiment: Experiment, rate: float, seconds: int) -> dict:
             woke = time.perf_counter()
             latency[k] = woke - release
             clock.advance()
-    # each second as the loop's trials are counted (analysis/timing.py: wake-up latency of the
+    # each second as the loop's trials are counted (trial/timing.py: wake-up latency of the
     # cycles that slept; an overrun is a wake-up a period late that is not catching up on one)
     summaries = []
     for chunk in latency.reshape(seconds, per_second):

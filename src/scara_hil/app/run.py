@@ -15,7 +15,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ..analysis.drawing import Drawing, lent
-from ..analysis.summary import TRIAL_ROWS, decay_settings, make_summary, metrics_from_rows, read_trial_rows, trial_rows, write_summary
+from ..analysis.summary import TRIAL_ROWS, decay_settings, make_summary, read_trial_rows, write_summary
+from ..trial.columns import metrics_from_rows, trial_rows
 from ..config import config_files
 from ..control.controller import gains_for
 from ..config import Experiment

@@ -13,7 +13,8 @@ from ..sim import simulate
 from ..analysis import claims
 from ..analysis.drawing import TRACKING_PLOT, Drawing, lent
 from ..config import ConfigError
-from ..analysis.summary import decay_settings, make_summary, metrics_array, write_summary
+from ..analysis.summary import decay_settings, make_summary, write_summary
+from ..trial.columns import metrics_array
 from ..device.direct import DirectDevice
 from ..loop.cycles import run_trials
 from .arguments import command_time, experiment_from

@@ -18,7 +18,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ..trial.metrics import trial_metrics
-from ..analysis.timing import TrialTiming
+from ..trial.timing import TrialTiming
 from ..config import Experiment
 from ..control import Controller
 from ..control.plugin import make_controller

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..trial.metrics import trial_metrics
-from ..analysis.timing import TrialTiming
+from ..trial.timing import TrialTiming
 
 
 @dataclass

@@ -9,7 +9,7 @@ from tqdm import tqdm
 from ..control.controller import LearningMemory, gains_for
 from ..config import Experiment
 from . import engine
-from ..trial.columns import N_METRICS
+from ..trial.columns import N_METRICS, trial_rows
 from ..model.simulated_plant import disturbance_table, random_disturbance
 from .rig_model import rig_model
 from ..trial.spectrum import first_hf_bin
@@ -42,7 +42,6 @@ class SimulationResult:
     @property
     def rows(self) -> list[dict]:
         """The per-trial figures named as in summary.json's "trials" (what the plots take)."""
-        from ..analysis.summary import trial_rows
         return trial_rows(self.metrics)
 
     @property

@@ -8,10 +8,9 @@ import traceback
 
 import numpy as np
 
-from ..analysis.summary import trial_rows
+from ..trial.columns import RMS_E, trial_rows
 from ..config import Experiment
 from ..sim import simulate
-from ..trial.columns import RMS_E
 
 TARGET_IMPROVEMENT = 100.0      # the paper's "two orders of magnitude" over PD
 
