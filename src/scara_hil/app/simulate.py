@@ -15,8 +15,6 @@ from ..analysis.drawing import TRACKING_PLOT, Drawing, lent
 from ..config import ConfigError
 from ..analysis.summary import decay_settings, make_summary, write_summary
 from ..trial.columns import metrics_array
-from ..device.direct import DirectDevice
-from ..loop.cycles import run_trials
 from .arguments import command_time, experiment_from
 from .output import output_folder
 
@@ -24,6 +22,8 @@ from .output import output_folder
 def run_custom(experiment: Experiment, out: Path, *, progress: bool, drawing: Drawing | None = None) -> dict:
     """A user's controller (controller.class) has no compiled form: it runs through the loop on
     the direct rig, unpaced, and gets the same summary.json and by-trial plots as simulate."""
+    from ..device.direct import DirectDevice      # the loop: only for a user's controller
+    from ..loop.cycles import run_trials
     spec = experiment.controller
     records = []
     started = time.perf_counter()

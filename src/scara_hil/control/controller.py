@@ -96,11 +96,12 @@ class Controller:
         self.gains = gains_for(experiment, input_delay)
         self.memory = LearningMemory(experiment, self.gains)
         self._out = np.zeros((4, 2))
+        self._gains = tuple(self.gains)        # what law.controller_step_from_python takes
 
     def step(self, k: int, q, qd, q_des, qd_des, qdd_des) -> TorqueComponents:
         """Torque for sample k from the measured state (q, q̇) and the desired (q_d, q̇_d, q̈_d)."""
         m = self.memory
-        z = law.controller_step(self.gains, k, np.asarray(q, float), np.asarray(qd, float),
+        z = law.controller_step_from_python(self._gains, k, np.asarray(q, float), np.asarray(qd, float),
                                     np.asarray(q_des, float), np.asarray(qd_des, float),
                                     np.asarray(qdd_des, float), m.tau_o, m.d0_hat, m.theta_hat, m.ye_buffer, self._out)
         out = self._out.copy()

@@ -174,3 +174,11 @@ def controller_step(g, k, q, qd, q_des, qd_des, qdd_des, tau_o, d0_hat, theta_ha
     if g.lead == 0 and not g.current_error:
         _learn_into(g, j, z, ye, tau_o, d0_hat, theta_hat, share)
     return z
+
+
+@njit(cache=True)
+def controller_step_from_python(gains, k, q, qd, q_des, qd_des, qdd_des, tau_o, d0_hat, theta_hat, ye_buffer, out):
+    """controller_step for a caller in Python, `gains` as a plain tuple of Gains' fields: numba
+    types a plain tuple's arguments in C but a namedtuple's field by field in Python, ~2 µs of
+    the ~5 µs a call from Python cost (compiled callers pass the Gains themselves)."""
+    return controller_step(Gains(*gains), k, q, qd, q_des, qd_des, qdd_des, tau_o, d0_hat, theta_hat, ye_buffer, out)

@@ -74,6 +74,7 @@ class CanDevice(Device):
         self._heartbeat = None
         self._events: list[dict] = []         # EMCY, CiA 402 state changes and bus errors, in order
         self._states: list = [None] * len(self.drives)
+        self._all_enabled = [cia402.State.OPERATION_ENABLED] * len(self.drives)
         self._identities: list[dict] = []
         self.last_state = JointState(np.zeros(2), np.zeros(2), np.zeros(2), 0.0, True)
         self._predictor = StatePredictor(rig.sample_period)
@@ -160,13 +161,28 @@ class CanDevice(Device):
     def exchange(self, tau: np.ndarray) -> JointState:
         """RPDOs (clamped to the wire's range) → SYNC → TPDOs; a drive fault or a drive that left
         Operation Enabled is a DeviceFault; a stale cycle's state is predicted, marked stale."""
-        wire = [max(-INT16, min(INT16, d.scaling.torque_to_wire(t))) for d, t in zip(self.drives, tau)]
+        wire = [max(-INT16, min(INT16, d.scaling.torque_to_wire(t))) for d, t in zip(self.drives, tau.tolist())]
         try:
             fb = self.exchange_path.cycle(wire, cia402.ENABLE_OPERATION if self.armed else cia402.SHUTDOWN)
         except can.CanError as exc:
             raise DeviceFault(f"the bus refused a frame: {exc}", "bus") from exc
         if not fb.stale and fb.states != self._states:
             self._note_state_changes(fb.states, fb.timestamp)
+        if fb.states != self._all_enabled:        # the usual cycle (every drive enabled) skips both
+            self._check_states(fb)
+        if fb.stale:     # predicted from the last measurements: a held state would read as an error
+            predicted = self._predictor.predict()
+            if predicted is None:
+                raise DeviceFault("no feedback in the first cycle and no state read before it")
+            q, qd = predicted
+            self.last_state = JointState(q, qd, self.last_state.tau, fb.timestamp, True)
+        else:
+            self._predictor.measured(fb.q, fb.qd)
+            self.last_state = JointState(fb.q, fb.qd, fb.tau, fb.timestamp, False)
+        return self.last_state
+
+    def _check_states(self, fb) -> None:
+        """A drive in fault, or (armed, fresh feedback) one that left Operation Enabled: DeviceFault."""
         if any_fault(fb.states):
             self.check_emergencies()
             faulted = [d.name() for d, s in zip(self.drives, fb.states) if s in (cia402.State.FAULT,)]
@@ -179,16 +195,6 @@ class CanDevice(Device):
                 d, st = left[0]
                 raise DeviceFault(f"{d.name()} left operation enabled: now '{st.value if st else 'unknown'}' "
                                   f"(its own watchdog or a local stop)")
-        if fb.stale:     # predicted from the last measurements: a held state would read as an error
-            predicted = self._predictor.predict()
-            if predicted is None:
-                raise DeviceFault("no feedback in the first cycle and no state read before it")
-            q, qd = predicted
-            self.last_state = JointState(q, qd, self.last_state.tau, fb.timestamp, True)
-        else:
-            self._predictor.measured(fb.q, fb.qd)
-            self.last_state = JointState(fb.q, fb.qd, fb.tau, fb.timestamp, False)
-        return self.last_state
 
     def recover(self, hold_torque: np.ndarray | None = None, max_cycles: int = 100) -> JointState:
         """After a fault, in cyclic operation (SYNC keeps coming, so no drive's watchdog trips):

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from pathlib import Path
 
 import canopen
@@ -144,11 +144,12 @@ class Scaling:
         if self.sign not in (1, -1):
             raise ValueError(f"sign must be 1 or -1, got {self.sign}")
 
-    @property
+    # computed once: both ends convert six values a cycle (a property cost ~0.4 µs each time)
+    @cached_property
     def _counts_per_rad(self) -> float:
         return self.counts_per_rev * self.gear_ratio / (2 * math.pi)
 
-    @property
+    @cached_property
     def _nm_per_mille(self) -> float:
         return self.rated_torque_nm * self.gear_ratio / 1000.0
 
