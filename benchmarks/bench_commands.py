@@ -3,7 +3,7 @@ cached), the compute it reports doing, and their ratio, as medians of several ru
 
     python benchmarks/bench_commands.py [--runs 5] [--src DIR] [--only NAME,NAME] [--cold]
 
---src DIR runs another checkout's sources (PYTHONPATH=DIR/src) with this interpreter: the same
+--src DIR runs another checkout's sources (PYTHONPATH=DIR/src:DIR, firmware_sim too) with this interpreter: the same
 table for a revision before a change (`git worktree add /tmp/before REV`). --cold adds a first
 `simulate paper --trials 3` into an empty kernel cache (one run: it is the once-per-machine
 case). Each command's output goes to a folder of its own under a temporary directory.
@@ -61,7 +61,11 @@ def main() -> None:
     parser.add_argument("--only", help="comma-separated command names (default: all)")
     parser.add_argument("--cold", action="store_true", help="also a first run into an empty kernel cache")
     args = parser.parse_args()
-    env = {**os.environ, "PYTHONPATH": str(args.src.resolve() / "src"), "MPLBACKEND": "agg"}
+    env = {**os.environ, "PYTHONPATH": f"{args.src.resolve() / 'src'}:{args.src.resolve()}", "MPLBACKEND": "agg"}
+    # the sources' bytecode, as an installed wheel (or `make`) has it: with PYTHONDONTWRITEBYTECODE
+    # no command writes it, and each would compile the package again (~0.3 s)
+    subprocess.run([sys.executable, "-m", "compileall", "-q", str(args.src / "src"), str(args.src / "firmware_sim")],
+                   check=True)
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         table = commands(work)

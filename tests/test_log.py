@@ -174,6 +174,29 @@ def test_unwritable_folder_and_full_disk_are_refused_before_the_run(tmp_path, mo
         RunLog(tmp_path / "run", M, META).open()
 
 
+def test_a_writer_that_cannot_start_refuses_the_run_before_anything_is_enabled(tmp_path, paper, monkeypatch):
+    """The writer process starts while the drives come up; the loop waits for it before arming,
+    and one that died is a LogError with no torque ever commanded."""
+    from scara_hil.log import child as writer_process
+
+    wrapper = tmp_path / "python"
+    wrapper.write_text("#!/bin/sh\nexit 7\n")
+    wrapper.chmod(0o755)
+    monkeypatch.setattr(writer_process.sys, "executable", str(wrapper))
+    exp = replace(paper, trials=1)
+    armed = []
+
+    class Recording(DirectDevice):
+        def arm(self):
+            armed.append(True)
+            super().arm()
+    log = RunLog(tmp_path / "run", exp.samples_per_trial, META).open()
+    with pytest.raises(LogError, match=re.escape("did not start (exit status 7)")):
+        run_trials(exp, Recording(exp), 1, pace=False, log=log)
+    log.close()
+    assert armed == []
+
+
 @pytest.mark.parametrize("in_thread", [False, True], ids=["writer process", "writer thread"])
 def test_a_disk_that_fills_during_the_run_is_a_fault_and_the_rig_stops(tmp_path, paper, in_thread):
     """/dev/full answers every write with ENOSPC, as a full disk does."""
@@ -271,6 +294,8 @@ def test_the_writer_process_is_waited_for_while_it_lives(tmp_path, monkeypatch, 
         assert [p.name for p in sorted((tmp_path / "run").glob("trial_*.mcap"))] == ["trial_0001.mcap"]
         assert time.monotonic() - started >= 3.0        # it did wait for the slow child
     else:
+        log = RunLog(tmp_path / "run", M, META).open()       # the process starts: the host goes on
         with pytest.raises(LogError, match=re.escape(outcome)):
-            RunLog(tmp_path / "run", M, META).open()
+            log.ready()                                      # what the loop asks before arming
+        log.close()
         assert time.monotonic() - started < guard + 10

@@ -30,22 +30,31 @@ class ProcessSink:
         self.process.stdin.close()
         self.process.stdout.close()
         self.error = None
+        self.started_error = None       # set when it never started: close() then waits for nothing
         try:
             self.out.send(files_args)
-        except OSError:         # the child died already: the wait below says how (its exit status)
+        except OSError:         # the child died already: wait_ready says how (its exit status)
             pass
-        # A slow machine makes a slow start, not a failure: the child's imports took over a
-        # minute in CI's emulated-CPU VM beside other work. It is waited for while it lives;
-        # the bound only guards a hang.
+
+    def wait_ready(self) -> None:
+        """Until the child has opened its files (its imports: ~0.3 s, run while the host starts
+        the drives). A slow machine makes a slow start, not a failure: the child's imports took
+        over a minute in CI's emulated-CPU VM beside other work. It is waited for while it lives;
+        the bound only guards a hang."""
         started = time.monotonic()
         while ((reply := self._receive(timeout=1.0)) is None and self.error is None
                and self.process.poll() is None):
             if time.monotonic() - started > WRITER_START_HANG_S:
-                self.process.kill()
-                raise LogError(f"the log's writer process did not start in {WRITER_START_HANG_S:.0f} s")
+                self._refuse(f"the log's writer process did not start in {WRITER_START_HANG_S:.0f} s")
         if reply != ("ready",):
             self.process.kill()
-            raise LogError(f"the log's writer process did not start (exit status {self.process.wait()})")
+            self._refuse(f"the log's writer process did not start (exit status {self.process.wait()})")
+
+    def _refuse(self, reason: str):
+        """Killed: nothing more is said to it or waited for (a grandchild may hold its pipes)."""
+        self.process.kill()
+        self.error = self.started_error = reason
+        raise LogError(reason)
 
     def write(self, batch: list, until: float | None) -> str | None:
         if batch and not self.error:
@@ -59,6 +68,10 @@ class ProcessSink:
 
     def close(self) -> tuple[dict, str | None]:
         counts = {"messages": 0, "trials": 0, "moves": []}
+        if self.started_error is not None:
+            self.out.close()
+            self.back.close()
+            return counts, self.error
         try:
             self.out.send_bytes(b"")
             while (reply := self._receive(timeout=120)) is not None:

@@ -68,6 +68,8 @@ class RunLog:
         self._stop = False
         self._thread: threading.Thread | None = None
         self._sink: FileSink | ProcessSink | None = None
+        self._ready = threading.Event()      # set by the writer thread once its sink can write
+        self._start_error: LogError | None = None
         self._reported_drops = 0
 
     def open(self, min_free_bytes: int = 64 << 20) -> RunLog:
@@ -90,9 +92,17 @@ class RunLog:
         self._sink = (FileSink(TrialFiles(**self._files_args, live=self.live)) if self.in_thread
                       else ProcessSink(self._files_args))
         self._stop = False
+        self._ready.clear()
         self._thread = threading.Thread(target=self._work, name="mcap-writer", daemon=True)
         self._thread.start()
         return self
+
+    def ready(self) -> None:
+        """Return once the writer can write (its process started: the loop asks before arming,
+        so the process's start runs beside the drives'); a writer that cannot is a LogError."""
+        self._ready.wait()
+        if self._start_error is not None:
+            raise self._start_error
 
     @property
     def process_id(self) -> int | None:
@@ -142,6 +152,14 @@ class RunLog:
 
     def _work(self) -> None:
         pending, sink = self._pending, self._sink
+        try:
+            if isinstance(sink, ProcessSink):
+                sink.wait_ready()           # here: only this thread talks to the process
+        except LogError as exc:
+            self._start_error, self.error = exc, str(exc)
+            return
+        finally:
+            self._ready.set()
         behind = self.queue_size // 4       # this much pending: write on, whatever the deadline
         next_note = time.monotonic() + self.flush_interval
         while True:

@@ -89,6 +89,8 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
             # planned before anything is enabled: a move that cannot be made is refused here
             approach = plan_approach(experiment, device.read_state())
             parking = plan_park(experiment) if park or experiment.approach.park_after else None
+            if log is not None:
+                log.ready()         # its writer started beside the drives; one that cannot refuses the run
             with realtime.collector_frozen(experiment.safety.rt_gc_freeze):
                 device.arm()
                 rt.cover()          # the threads started since (trial figures, progress bar)
