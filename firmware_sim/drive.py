@@ -26,6 +26,8 @@ ABORT_VALUE_RANGE = 0x06090030    # value range of parameter exceeded
 POLARITY_REVERSED = 0xC0          # 0x607E: position and velocity polarity
 ABORT_NOT_MAPPABLE = 0x06040041   # object cannot be mapped to the PDO
 ABORT_PDO_LENGTH = 0x06040042     # the mapped objects exceed the PDO length
+ABORT_UNSUPPORTED_ACCESS = 0x06010000   # here: a mapping written out of CiA 301's order
+PDO_NOT_VALID = 0x80000000        # COB-ID bit 31: the PDO does not exist
 # What the drive measures or decides now, not a stored parameter: read live by SDO and TPDO.
 PROCESS_VALUES = (0x6041, 0x6061, 0x6064, 0x606C, 0x6077, 0x603F)
 NMT_START, NMT_STOP, NMT_PRE_OP, NMT_RESET_NODE, NMT_RESET_COMM = 1, 2, 128, 129, 130
@@ -186,8 +188,19 @@ class JointDrive:
             if data[0]:
                 raise SdoAbortedError(ABORT_VALUE_RANGE)
             self.errors = []
-        elif (0x1600 <= index <= 0x1603 or 0x1A00 <= index <= 0x1A03) and subindex == 0 and data[0]:
-            self._check_mapping(index, data[0])
+        elif 0x1600 <= index <= 0x1603 or 0x1A00 <= index <= 0x1A03:
+            self._check_remap(index, subindex, data[0])
+
+    def _check_remap(self, index: int, subindex: int, first_byte: int) -> None:
+        """A mapping changes in CiA 301's order only: the PDO made invalid (its COB-ID's bit 31),
+        the count (sub 0) set to 0, the entries written, then the count; a write out of that
+        order is refused (0x06010000), so a PDO never runs on a half-written mapping."""
+        if not self.value(index - 0x200, 1) & PDO_NOT_VALID:        # 0x16xx → 0x14xx, 0x1Axx → 0x18xx
+            raise SdoAbortedError(ABORT_UNSUPPORTED_ACCESS)
+        if subindex > 0 and self.value(index, 0) != 0:
+            raise SdoAbortedError(ABORT_UNSUPPORTED_ACCESS)
+        if subindex == 0 and first_byte:
+            self._check_mapping(index, first_byte)
 
     def _check_mapping(self, index: int, count: int) -> None:
         """A PDO mapping is checked when its count (sub 0) is written and refused by SDO abort,
@@ -261,6 +274,8 @@ class JointDrive:
         if old is State.FAULT and self.state is not State.FAULT:
             self.error_code = 0
             self._store(0x1001, 0, 0)
+            if self.powered:                         # CiA 301: the error cleared, said on the bus
+                self.node.emcy.reset()             # EMCY 0x0000, error register 0
         if old is not self.state:
             log.info("node %d: %s -> %s", self.node_id, old.value, self.state.value)
 

@@ -355,6 +355,7 @@ def test_a_mapping_the_drive_cannot_send_is_refused_by_sdo_abort(rig):
     master = r.master()
     sdo = master.node.sdo
     master.reset()
+    sdo[0x1801][1].raw = sdo[0x1801][1].raw | 0x80000000     # CiA 301: the PDO invalid first
     sdo[0x1A01][0].raw = 0
     for sub, word in enumerate((0x60640020, 0x606C0020, 0x60410010), start=1):   # 80 bits
         sdo[0x1A01][sub].raw = word
@@ -366,3 +367,48 @@ def test_a_mapping_the_drive_cannot_send_is_refused_by_sdo_abort(rig):
         sdo[0x1A01][0].raw = 1
     assert refused.value.code == 0x06040041
     assert sdo[0x1A01][0].raw == 0
+
+
+def test_a_mapping_changes_only_in_cia_301_order(rig):
+    """Invalid PDO, count 0, entries, count: a write out of that order is refused (0x06010000)
+    and the PDO keeps the mapping it had."""
+    r = rig()
+    r.emulator.start()
+    master = r.master()
+    sdo = master.node.sdo
+    master.reset()
+    before = [sdo[0x1A01][sub].raw for sub in range(sdo[0x1A01][0].raw + 1)]
+    assert not sdo[0x1801][1].raw & 0x80000000                # TPDO2 valid, as the EDS has it
+    for sub, value in ((0, 0), (1, 0x60770010)):              # count or entry while valid
+        with pytest.raises(SdoAbortedError) as refused:
+            sdo[0x1A01][sub].raw = value
+        assert refused.value.code == 0x06010000
+    sdo[0x1801][1].raw |= 0x80000000
+    with pytest.raises(SdoAbortedError) as refused:           # invalid, but its count still set
+        sdo[0x1A01][1].raw = 0x60770010
+    assert refused.value.code == 0x06010000
+    assert [sdo[0x1A01][sub].raw for sub in range(sdo[0x1A01][0].raw + 1)] == before
+    sdo[0x1A01][0].raw = 0                                    # the order: count 0, entry, count
+    sdo[0x1A01][1].raw = 0x60770010
+    sdo[0x1A01][0].raw = 1
+    assert [sdo[0x1A01][sub].raw for sub in range(2)] == [1, 0x60770010]
+
+
+def test_a_cleared_fault_is_said_with_an_error_reset_emcy(rig):
+    """CiA 301: when the error goes, EMCY 0x0000 with the error register cleared."""
+    r = rig()
+    r.emulator.start()
+    master = r.master()
+    master.reset()
+    master.bring_up()
+    master.cycle(TORQUE)
+    r.drive.emergency(0x2310, fault=True)                     # over-current: the drive faults
+    assert master.emergency(0x2310).register & 0x03 == 0x03
+    assert state_of(master.cycle(0)[0x6041]) is State.FAULT  # the master sees the fault
+    assert not any(e.code == 0x0000 for e in master.node.emcy.log)       # no reset said before the reset
+    with BusClock(master):
+        master.node.state = "OPERATION ENABLED"               # canopen's 402 machine: fault reset first
+    reset = master.emergency(0x0000)
+    assert reset.register == 0 and master.node.sdo[0x1001].raw == 0 and master.node.sdo[0x603F].raw == 0
+    codes = [e.code for e in master.node.emcy.log]
+    assert codes.index(0x0000) > codes.index(0x2310)
