@@ -217,3 +217,29 @@ def test_a_run_refused_before_its_trials_leaves_no_thread_reading_a_shut_bus(pap
         run_and_report(paper.with_plant(bus=bus), tmp_path / "run", pace=False)
     assert not died, [f"{d.thread.name}: {d.exc_type.__name__}: {d.exc_value}" for d in died]
     assert not [t.name for t in set(threading.enumerate()) - before if t.is_alive()]
+
+
+def test_the_simulation_reference_uses_the_units_the_drives_report(bus_config, tmp_path):
+    """A lab's drives with other units than the emulator values its configuration inherited:
+    summary.json's simulation_reference models the drives the host read, not those values."""
+    from scara_hil.config import load_experiment
+    from scara_hil.sim import simulate
+    from scara_hil.trial.columns import trial_rows
+
+    data = yaml.safe_load(bus_config.read_text())
+    data["bus"].setdefault("emulator", {}).update(rated_torque=[50.0, 10.0], encoder_counts=[1024, 1024])
+    lab = tmp_path / "lab-drives.yaml"              # what the drives on the bus really are
+    lab.write_text(yaml.safe_dump(data))
+    emulator = start_emulator(lab)
+    try:
+        proc = run_host(bus_config, tmp_path / "run")     # the host's file: the inherited values
+    finally:
+        emulator.send_signal(signal.SIGTERM)
+        emulator.wait(10)
+    assert proc.returncode == 0, proc.stderr
+    reference = json.loads((tmp_path / "run" / "summary.json").read_text())["simulation_reference"]
+
+    def predicted(config):
+        return trial_rows(simulate(load_experiment(config), trials=2, record=False, rig="can").metrics)[-1]
+    assert reference == predicted(lab)
+    assert reference != predicted(bus_config)          # the inherited values predict another run

@@ -24,6 +24,7 @@ from ..log import FrameTap, LogError, RunLog, run_metadata
 from ..viz.urdf import experiment_urdf
 from ..rig import drives_running, open_rig
 from ..sim import simulate
+from ..sim.rig_model import drives_model
 from ..loop.cycles import run_trials
 from ..loop.trials import TrialRecord
 from ..errors import NOT_READY, UsageError
@@ -79,6 +80,7 @@ def _run_and_report(experiment: Experiment, out: Path, figures: Drawing, *, rig:
                             say=lambda line: print(f"scara-hil run: {line}", file=sys.stderr, flush=True))
         identities = device.identities()
         events = list(device.events())
+        units = [d.scaling for d in getattr(device, "drives", ())]     # as the drives reported them
     rows = read_trial_rows(out / TRIAL_ROWS)
     metrics = metrics_from_rows(rows)
     summary = make_summary(spec.name, spec.lam, experiment.trajectory.period, metrics,
@@ -95,14 +97,14 @@ def _run_and_report(experiment: Experiment, out: Path, figures: Drawing, *, rig:
     # what simulate predicts for this run: the same rig modelled between controller and plant (the
     # compiled engine runs the paper's controllers only: none for a user's)
     reference = None if spec.custom else trial_rows(
-        simulate(experiment, trials=max(1, len(metrics)), record=False, rig=_modelled(rig)).metrics)
+        simulate(experiment, trials=max(1, len(metrics)), record=False, rig=_modelled(rig, units)).metrics)
     summary["simulation_reference"] = reference[-1] if reference else None
     summary["exit_code"] = result.fault.exit_status if result.fault else 0
     write_summary(out / "summary.json", summary)
     if len(metrics):
         runs = {f"{spec.name} ({rig})": summary}
         if reference:
-            runs[f"simulate ({_modelled(rig)} model)"] = {"trials": reference}
+            runs[f"simulate ({'direct' if rig == 'direct' else 'can'} model)"] = {"trials": reference}
         figures.add("plot_rms", out / "rms_by_trial.png", runs)
         figures.add("plot_hf_torque", out / "hf_torque_by_trial.png", runs, experiment.hf_cutoff_hz)
         figures.draw()
@@ -156,8 +158,13 @@ def _unpaced(experiment: Experiment) -> Experiment:
     return experiment.with_plant(bus=replace(bus, feedback_timeout=timeout))
 
 
-def _modelled(rig: str) -> str:
-    return "direct" if rig == "direct" else "can"
+def _modelled(rig: str, units: list | None = None):
+    """What simulate puts between controller and plant to predict this run: nothing for the
+    direct rig; for drives, the units the host read from them where it did (a lab's drives, not
+    the emulator values its configuration inherited), else the configuration's."""
+    if rig == "direct":
+        return "direct"
+    return drives_model(units) if units and all(s is not None for s in units) else "can"
 
 
 def _rig_name(experiment: Experiment, rig: str) -> str:

@@ -7,11 +7,10 @@ increments (0x608F), both through the joint's gear (0x6091).
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from ..config import RIG_DELAY, Experiment
+from ..drive.description import Scaling
 from .engine import RigModel
 
 
@@ -23,7 +22,14 @@ def rig_model(experiment: Experiment, kind: str | None = None) -> RigModel:
     if kind not in RIG_DELAY:
         raise ValueError(f"rig model must be one of {', '.join(RIG_DELAY)}, got {kind!r}")
     drives = experiment.bus.emulator
-    gear = np.asarray(drives.gear_ratio, float)
-    increment = 2 * math.pi / (np.asarray(drives.encoder_counts, float) * gear)       # at the joint
-    return RigModel(RIG_DELAY[kind], np.asarray(drives.rated_torque, float) * gear / 1000.0, increment,
-                    increment.copy())
+    return drives_model([Scaling(rated, counts, gear) for rated, counts, gear in
+                         zip(drives.rated_torque, drives.encoder_counts, drives.gear_ratio)], kind)
+
+
+def drives_model(scalings: list[Scaling], kind: str = "can") -> RigModel:
+    """The rig as its drives' units make it: each joint's Scaling as the host read it from the
+    drives (0x6076, 0x608F, 0x6091), so a real rig's run is compared with its own drives, not
+    with the emulator values its configuration inherited."""
+    resolution = np.array([s.joint_resolution() for s in scalings], float)   # (rad per increment, N·m per ‰)
+    increment = resolution[:, 0].copy()
+    return RigModel(RIG_DELAY[kind], resolution[:, 1].copy(), increment, increment.copy())
