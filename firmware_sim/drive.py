@@ -104,6 +104,8 @@ class JointDrive:
         self.aborted_at = None                       # when a watchdog tripped (monotonic)
         self._rpdos: dict[int, PdoLayout] = {}
         self._tpdos: list[tuple[int, PdoLayout]] = []
+        self._rpdo_deadlines: dict[int, float] = {}  # COB-ID -> s: its event timer 0x14xx:5 (deadline monitoring)
+        self._rpdo_seen: dict[int, float] = {}       # COB-ID -> when it last came (monotonic)
         self._refresh_parameters()
 
     def _store(self, index, subindex, value) -> None:
@@ -232,14 +234,18 @@ class JointDrive:
         self.last_host_heartbeat = time.monotonic()
 
     def watchdog(self, now: float, sync_timeout: float, dt: float) -> None:
-        """Called every few ms, SYNC or not: communication lost while enabled (SYNC, RPDO or
-        host heartbeat, each watched from its first arrival) → EMCY, then 0x6007; and a quick
+        """Called every few ms, SYNC or not: communication lost while enabled (SYNC, RPDO, an
+        RPDO's own event timer or the host heartbeat, each watched from its first arrival) →
+        EMCY, then 0x6007; and a quick
         stop keeps ramping the torque down even when no SYNC comes any more. A drive that is
         off the bus (bus-off) still runs this: its power stage is on."""
         if self.state is State.OPERATION_ENABLED:
             lost = None
             if any(t is not None and now - t > sync_timeout for t in (self.last_sync, self.last_rpdo)):
                 lost = EMCY_RPDO_TIMEOUT, "SYNC/RPDO timeout"
+            elif any(now - self._rpdo_seen[cob] > limit for cob, limit in self._rpdo_deadlines.items()
+                     if cob in self._rpdo_seen):
+                lost = EMCY_RPDO_TIMEOUT, "RPDO event timer (0x14xx:5) expired"
             elif (self.consumer_time and self.last_host_heartbeat is not None
                   and now - self.last_host_heartbeat > self.consumer_time):
                 lost = EMCY_HEARTBEAT, "host heartbeat lost"
@@ -282,7 +288,7 @@ class JointDrive:
     # -- PDOs --------------------------------------------------------------------------------
     def _build_pdos(self) -> None:
         """Layouts from this drive's own mapping parameters, as the master left them."""
-        self._rpdos, self._tpdos = {}, []
+        self._rpdos, self._tpdos, self._rpdo_deadlines, self._rpdo_seen = {}, [], {}, {}
         for kind, base_comm, base_map in (("rpdo", 0x1400, 0x1600), ("tpdo", 0x1800, 0x1A00)):
             for n in range(4):
                 cob = self.value(base_comm + n, 1)
@@ -294,6 +300,9 @@ class JointDrive:
                 if kind == "rpdo":
                     self._rpdos[cob & 0x7FF] = layout
                     self.network.subscribe(cob & 0x7FF, self._on_rpdo)
+                    timer_ms = self.value(base_comm + n, 5) if 5 in self.node.object_dictionary[base_comm + n] else 0
+                    if timer_ms:
+                        self._rpdo_deadlines[cob & 0x7FF] = timer_ms / 1000.0
                 else:
                     self._tpdos.append((cob & 0x7FF, layout))
 
@@ -307,7 +316,7 @@ class JointDrive:
             self.emergency(EMCY_PDO_LENGTH, fault=False)
             return
         self.counters["rpdo"] += 1
-        self.last_rpdo = time.monotonic()
+        self.last_rpdo = self._rpdo_seen[can_id] = time.monotonic()
         for obj, value in zip(layout.objects, layout.unpack(bytes(data[:layout.size]))):
             if obj.index == 0x6040:
                 self._controlword(value)

@@ -412,3 +412,33 @@ def test_a_cleared_fault_is_said_with_an_error_reset_emcy(rig):
     assert reset.register == 0 and master.node.sdo[0x1001].raw == 0 and master.node.sdo[0x603F].raw == 0
     codes = [e.code for e in master.node.emcy.log]
     assert codes.index(0x0000) > codes.index(0x2310)
+
+
+def test_an_rpdo_that_stops_past_its_event_timer_is_an_emcy(rig):
+    """0x1400:5, deadline monitoring: RPDO1 set to 50 ms; with SYNC still coming the drive
+    reports the RPDO timeout well before its SYNC watchdog (SYNC_TIMEOUT) would."""
+    r = rig()
+    r.emulator.start()
+    master = r.master()
+    node = master.node
+    master.reset()
+    node.sdo[0x1400][5].raw = 50
+    master.bring_up()
+    master.cycle(TORQUE)
+    stop = threading.Event()
+
+    def sync_only():                                   # SYNC every 5 ms, no RPDO
+        while not stop.wait(0.005):
+            master.network.sync.transmit()
+    clock = threading.Thread(target=sync_only, daemon=True)
+    stopped = time.monotonic()
+    clock.start()
+    try:
+        master.emergency(0x8250)
+        waited = time.monotonic() - stopped
+    finally:
+        stop.set()
+        clock.join(DEADLINE)
+    assert waited < SYNC_TIMEOUT                       # the event timer, not the SYNC watchdog
+    assert node.sdo[0x603F].raw == 0x8250
+    wait_for(lambda: r.drive.state is not State.OPERATION_ENABLED, "the drive to leave operation enabled")
