@@ -155,6 +155,11 @@ def _experiment_arguments(exp: argparse.ArgumentParser) -> None:
 
 
 # name, its arguments, the line `scara-hil -h` gives it; in the order -h lists them
+def _drive_info_arguments(info: argparse.ArgumentParser) -> None:
+    info.add_argument("file", type=Path, help="a drive description (drivers/NAME.yaml) or a vendor's EDS or DCF")
+    info.add_argument("--node", type=int, default=1, help="the node id the file's $NODEID defaults take (default 1)")
+
+
 SUBCOMMANDS = [
     ("init", _init_arguments,
      "editable copies of the bundled configurations and drive files in DIR (DIR/configs, "
@@ -169,6 +174,10 @@ SUBCOMMANDS = [
     ("doctor", _doctor_arguments,
      "is the rig ready to arm? interface, drives, heartbeats, limits, real-time set-up, "
      "each explained"),
+    ("drive-info", _drive_info_arguments,
+     "what the host would take from a drive's file, offline: identity, the object behind each "
+     "role, each unit and where it comes from, modes, default and cyclic mapping, what a "
+     "profile must still supply"),
     ("dbc", _dbc_arguments,
      "the rig's cyclic frames (SYNC, RPDOs, TPDOs) as a DBC file for CAN tools"),
     ("bench", _bench_arguments,
@@ -209,7 +218,7 @@ def _rates(text: str) -> list[int]:
 COMMANDS = {"init": ("init", "command", None), "simulate": ("simulate", "simulate_command", 0),
             "experiment": ("simulate", "experiment_command", 0), "run": ("run", "command", None),
             "replay": ("replay", "command", 0), "doctor": ("doctor", "command", None),
-            "dbc": ("doctor", "dbc_command", None), "bench": ("bench", "command", None),
+            "dbc": ("doctor", "dbc_command", None), "drive-info": ("drive_info", "command", None), "bench": ("bench", "command", None),
             "sweep": ("sweep", "command", 1), "identify": ("identify", "command", 0)}
 COMPILING = ("simulate", "run", "experiment", "sweep", "bench", "identify", "replay", "doctor", "dbc")   # load kernels
 

@@ -38,7 +38,7 @@ class DescriptionError(ScaraHilError, ValueError):
     """A drive description or mapping the loop cannot run on; `key` is where, under cyclic."""
 
     def __init__(self, key: str, message: str):
-        self.key = key
+        self.key, self.reason = key, message
         super().__init__(f"{key}: {message}")
 
 
@@ -85,7 +85,15 @@ class DriveDescription:
         return description
 
     def object_dictionary(self, node_id: int) -> canopen.ObjectDictionary:
-        return canopen.import_od(str(self.eds), node_id)
+        return import_eds(self.eds, node_id)
+
+
+def import_eds(path: Path, node_id: int | None = None) -> canopen.ObjectDictionary:
+    """An EDS or DCF whatever its file is called (vendors ship `.EDS`, `.dcf`, or no extension,
+    and canopen's import_od goes by the extension); an EPF by canopen's own reader."""
+    if Path(path).suffix.lower() == ".epf":
+        return canopen.import_od(str(path), node_id)
+    return canopen.objectdictionary.eds.import_eds(str(path), node_id)
 
 
 def _read_eds(eds: Path) -> canopen.ObjectDictionary:
@@ -97,7 +105,11 @@ def _read_eds(eds: Path) -> canopen.ObjectDictionary:
 
 @lru_cache(maxsize=32)
 def _parsed_eds(path: str, _mtime_ns: int, _size: int) -> canopen.ObjectDictionary:
-    return canopen.import_od(path)
+    try:
+        return import_eds(Path(path))
+    except Exception as exc:        # canopen's parser raises what it met: configparser's errors, ValueError, KeyError
+        raise DescriptionError("eds", f"{Path(path).name} is not a readable EDS or DCF ({type(exc).__name__}: "
+                               f"{' '.join(str(exc).split())})") from None
 
 
 def _pdos(od, eds: Path, cyclic: dict, kind: str) -> tuple[PdoSpec, ...]:
