@@ -115,9 +115,32 @@ def test_a_drive_with_the_wrong_identity_is_refused(rig):
         r.device.open()
 
 
-def test_an_sdo_abort_names_the_object_and_the_abort(rig):
-    r = rig(supported_modes=(8,))                  # a drive without CST
-    with pytest.raises(DeviceFault, match=r"0x6060.*Modes of operation.*refused.*0x06090030"):
+def test_a_drive_without_cst_is_refused_before_its_mode_is_written(rig):
+    r = rig(supported_modes=(8,))                  # 0x6502 says: cyclic synchronous position alone
+    with pytest.raises(DeviceFault, match=r"joint 1 .*does not support mode 10 \(0x6502 = 0x80: modes \[8\]\)"):
+        r.device.open()
+    assert all(d.mode != 10 for d in r.emulator.drives)
+
+
+def test_an_sdo_abort_names_the_object_and_the_abort(rig, paper):
+    """A profile's sdo: entry the drive refuses (0x1003:0 takes only 0, CiA 301)."""
+    from scara_hil.drive.profile import SdoWrite
+
+    profiles = list(paper.bus.drives)
+    profiles[1] = replace(profiles[1], sdo=(SdoWrite(0x1003, 0, 1),))
+    r = rig(paper.with_plant(bus=replace(paper.bus, drives=tuple(profiles))))
+    with pytest.raises(DeviceFault, match=r"joint 2 .*0x1003:0.*= 1 was refused.*0x06090030.*sdo: list"):
+        r.device.open()
+
+
+def test_a_drive_that_takes_the_mode_but_reports_another_is_refused(rig, monkeypatch):
+    """0x6060 written and read back, but 0x6061 (what the drive does) says otherwise."""
+    from firmware_sim.drive import JointDrive
+
+    shown = JointDrive._process_values
+    monkeypatch.setattr(JointDrive, "_process_values", lambda self: {**shown(self), 0x6061: 8})
+    r = rig()
+    with pytest.raises(DeviceFault, match=r"took mode 10 \(0x6060\) but reports mode 8 \(0x6061\)"):
         r.device.open()
 
 

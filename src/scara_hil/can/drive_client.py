@@ -76,7 +76,7 @@ class DriveClient:
             raise DriveError(f"{self.name()}: torque limit {torque_limit_nm:g} N·m is {max_torque} ‰ of its "
                              f"rated {self.scaling.rated_torque_nm:g} N·m × gear {self.scaling.gear_ratio:g}, "
                              f"outside 0x6072's range")
-        self.write(0x6060, 0, self.description.mode_of_operation)
+        self._set_mode(self.description.mode_of_operation)
         self.write(0x6072, 0, max_torque)
         self.write(0x1006, 0, int(round(sample_period * 1e6)))
         if 0x1007 in self.node.object_dictionary:    # a TPDO later than the host waits is discarded, not misread
@@ -90,6 +90,21 @@ class DriveClient:
         self._map(self.node.rpdo, "rpdo", self.description.rpdos)
         self._map(self.node.tpdo, "tpdo", self.description.tpdos)
         return self.scaling
+
+    def _set_mode(self, mode: int) -> None:
+        """The mode of operation: refused up front where the drive says (0x6502) it lacks it,
+        and confirmed by what it reports (0x6061) where it does not say: a drive that takes
+        the write but stays in another mode would read our torques as something else."""
+        od = self.node.object_dictionary
+        if 0x6502 in od and 1 <= mode <= 32:
+            supported = self.read(0x6502)
+            if not supported >> (mode - 1) & 1:
+                modes = [m for m in range(1, 33) if supported >> (m - 1) & 1]
+                raise DriveError(f"{self.name()} does not support mode {mode} (0x6502 = 0x{supported:X}: modes "
+                                 f"{modes or 'none'}); the loop needs cyclic synchronous torque (10)")
+        self.write(0x6060, 0, mode)
+        if 0x6061 in od and (shown := self.read(0x6061)) != mode:
+            raise DriveError(f"{self.name()} took mode {mode} (0x6060) but reports mode {shown} (0x6061)")
 
     def read_scaling(self) -> Scaling:
         """Joint-side units: the configuration's overrides, else the drive's own 0x6076, 0x608F,
