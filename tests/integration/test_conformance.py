@@ -240,12 +240,18 @@ def test_cst_sequence_with_base_node402_and_live_sdo_values(rig):
     assert drive.applied_torque == 0 and node.sdo[0x6077].raw == 0
 
 
-def test_a_lost_sync_is_an_emcy_and_a_restarted_host_reads_why(rig):
+def enabled(rig):
+    """The emulator started and its drive brought up to Operation Enabled by a master."""
     r = rig()
     r.emulator.start()
     master = r.master()
     master.reset()
     master.bring_up()
+    return r, master
+
+
+def test_a_lost_sync_is_an_emcy_and_a_restarted_host_reads_why(rig):
+    r, master = enabled(rig)
     for _ in range(3):
         master.cycle(TORQUE)
     stopped = time.monotonic()                         # no SYNC, no RPDO from here on
@@ -396,11 +402,7 @@ def test_a_mapping_changes_only_in_cia_301_order(rig):
 
 def test_a_cleared_fault_is_said_with_an_error_reset_emcy(rig):
     """CiA 301: when the error goes, EMCY 0x0000 with the error register cleared."""
-    r = rig()
-    r.emulator.start()
-    master = r.master()
-    master.reset()
-    master.bring_up()
+    r, master = enabled(rig)
     master.cycle(TORQUE)
     r.drive.emergency(0x2310, fault=True)                     # over-current: the drive faults
     assert master.emergency(0x2310).register & 0x03 == 0x03
