@@ -328,12 +328,26 @@ NODE = 2
 # 0x6076 = 20 000 mN·m, 0x608F = 2^20 increments per 4 revolutions
 SCALING_READS = (sdo_read(NODE, 0x6076, 0, 20000, 4) + sdo_read(NODE, 0x608F, 1, 2**20, 4)
                  + sdo_read(NODE, 0x608F, 2, 4, 4))
+# CST: 0x6502 says the drive has it (bit 9), 0x6060 written and read back, 0x6061 reports it
+MODE_SET = sdo_read(NODE, 0x6502, 0, 0x200, 4) + sdo_write_verified(NODE, 0x6060, 0, 10, 1) + sdo_read(
+    NODE, 0x6061, 0, 10, 1)
+
+
 def test_a_value_that_reads_back_different_is_a_drive_error(network, bus, description):
     drive = make_drive(network, description, NODE)
-    bus.expect(SCALING_READS, sdo_write_verified(NODE, 0x6060, 0, 10, 1),
+    bus.expect(SCALING_READS, MODE_SET,
                sdo_write_verified(NODE, 0x6072, 0, 10000, 2, reads_back=5000))
     with pytest.raises(DriveError, match=r"^joint 2 \(node 2\): 0x6072:0 \(Max torque\) reads back 5000, "
                                          r"written 10000$"):
+        drive.configure(200.0, 0.0025, 50)
+    bus.assert_done()
+
+
+def test_a_drive_without_cst_is_sent_no_mode(network, bus, description):
+    """0x6502 says cyclic synchronous position alone: nothing is written after reading it."""
+    drive = make_drive(network, description, NODE)
+    bus.expect(SCALING_READS, sdo_read(NODE, 0x6502, 0, 0x80, 4))
+    with pytest.raises(DriveError, match=r"does not support mode 10 \(0x6502 = 0x80: modes \[8\]\)"):
         drive.configure(200.0, 0.0025, 50)
     bus.assert_done()
 
