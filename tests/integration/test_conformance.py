@@ -417,30 +417,31 @@ def test_a_cleared_fault_is_said_with_an_error_reset_emcy(rig):
 
 
 def test_an_rpdo_that_stops_past_its_event_timer_is_an_emcy(rig):
-    """0x1400:5, deadline monitoring: RPDO1 set to 50 ms; with SYNC still coming the drive
-    reports the RPDO timeout well before its SYNC watchdog (SYNC_TIMEOUT) would."""
+    """0x1400:5, deadline monitoring: RPDO1 set to 250 ms (a loaded machine's gap between two
+    RPDOs stays below it); with SYNC still coming the drive reports the RPDO timeout well
+    before its SYNC watchdog (SYNC_TIMEOUT) would."""
     r = rig()
     r.emulator.start()
     master = r.master()
     node = master.node
     master.reset()
-    node.sdo[0x1400][5].raw = 50
+    node.sdo[0x1400][5].raw = 250
     master.bring_up()
-    master.cycle(TORQUE)
+    before_last_rpdo = time.monotonic()
+    master.cycle(TORQUE)                               # the last RPDO
     stop = threading.Event()
 
     def sync_only():                                   # SYNC every 5 ms, no RPDO
         while not stop.wait(0.005):
             master.network.sync.transmit()
     clock = threading.Thread(target=sync_only, daemon=True)
-    stopped = time.monotonic()
     clock.start()
     try:
         master.emergency(0x8250)
-        waited = time.monotonic() - stopped
+        waited = time.monotonic() - before_last_rpdo
     finally:
         stop.set()
         clock.join(DEADLINE)
-    assert waited < SYNC_TIMEOUT                       # the event timer, not the SYNC watchdog
+    assert 0.25 <= waited < SYNC_TIMEOUT               # the event timer: not before it, nor the SYNC watchdog
     assert node.sdo[0x603F].raw == 0x8250
     wait_for(lambda: r.drive.state is not State.OPERATION_ENABLED, "the drive to leave operation enabled")
