@@ -184,3 +184,12 @@ def test_a_bundled_name_is_read_even_beside_a_folder_of_that_name(tmp_path, monk
     monkeypatch.chdir(tmp_path)
     (tmp_path / "paper").mkdir()
     assert load_experiment("paper").trials == load_experiment(PAPER).trials
+
+
+def test_a_unit_may_name_the_drives_own_object_and_one_not_in_its_eds_is_refused(write_config):
+    from scara_hil.drive.profile import ObjectRef
+
+    named = load_experiment(write_config({"bus.defaults.units": {"counts_per_rev": "0x608F:1"}}))
+    assert all(d.units.counts_per_rev == ObjectRef(0x608F, 1) for d in named.bus.drives)
+    refused(write_config({"bus.defaults.units": {"rated_torque_nm": "0x3001:5"}}), "rated_torque_nm",
+            "'0x3001:5'", "an object of the drive's EDS")

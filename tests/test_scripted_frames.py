@@ -489,3 +489,24 @@ def test_feedback_queued_while_the_host_was_preempted_past_its_timeout_is_fresh(
     np.testing.assert_allclose(fb.q, [math.pi / 2, -math.pi / 2], rtol=1e-12)
     counters(exchange, frames_sent=3, frames_received=4)
     bus.shutdown()
+
+
+def test_a_unit_from_a_manufacturer_object_is_read_there(network, bus, tmp_path):
+    """units: {rated_torque_nm: "0x3001:5"}: the rated torque is read from the vendor's object
+    (mN·m, as 0x6076 holds it), not from 0x6076; the rest as before."""
+    from scara_hil.drive.profile import ObjectRef, UnitOverrides
+
+    eds = tmp_path / "vendor.eds"
+    subs = "".join(f"\n[3001sub{s}]\nParameterName=motor data {s}\nObjectType=0x7\nDataType=0x0007\n"
+                   f"AccessType=ro\nDefaultValue={5 if s == 0 else 0}\nPDOMapping=0\n" for s in range(6))
+    eds.write_text(DRIVE_YAML.with_name("scara_joint_drive.eds").read_text()
+                   + "\n[3001]\nParameterName=Motor data\nObjectType=0x9\nSubNumber=6\n" + subs)
+    vendor = DriveDescription.load(DRIVE_YAML, eds=eds)
+    drive = DriveClient(network, DriveProfile(NODE, NODE, vendor, 0x539, 0x5CA1,
+                                              units=UnitOverrides(rated_torque_nm=ObjectRef(0x3001, 5))))
+    drive.node.sdo.RESPONSE_TIMEOUT = 0.05
+    bus.expect(sdo_read(NODE, 0x3001, 5, 12500, 4), sdo_read(NODE, 0x608F, 1, 2**20, 4),
+               sdo_read(NODE, 0x608F, 2, 4, 4))
+    scaling = drive.read_scaling()
+    bus.assert_done()
+    assert scaling.rated_torque_nm == 12.5 and scaling.counts_per_rev == 2**18

@@ -12,7 +12,7 @@ from canopen.sdo.exceptions import SdoAbortedError, SdoCommunicationError
 from ..drive import cia402, cob_id
 from ..drive.cia402 import State
 from ..drive.description import Scaling
-from ..drive.profile import DriveProfile
+from ..drive.profile import DriveProfile, ObjectRef
 from ..errors import RIG, ScaraHilError
 
 NMT_RESET_NODE = 0x81
@@ -111,11 +111,13 @@ class DriveClient:
         0x6091, 0x607E and 0x607C (an EDS without one: CiA 402's default, 1 or 0)."""
         units = self.profile.units
 
-        def value(override, index, read, default):
+        def value(override, index, read, default, per_unit=1.0):
+            if isinstance(override, ObjectRef):          # a manufacturer's object holds it
+                return self.read(override.index, override.subindex) / per_unit
             if override is not None:
                 return override
             return read() if index in self.node.object_dictionary else default
-        rated = value(units.rated_torque_nm, 0x6076, lambda: self.read(0x6076) / 1000.0, None)
+        rated = value(units.rated_torque_nm, 0x6076, lambda: self.read(0x6076) / 1000.0, None, per_unit=1000.0)
         counts = value(units.counts_per_rev, 0x608F, lambda: self.read(0x608F, 1) / self.read(0x608F, 2), None)
         gear = value(units.gear_ratio, 0x6091, lambda: self.read(0x6091, 1) / self._nonzero(0x6091, 2), 1.0)
         sign = value(units.polarity, 0x607E, self._polarity, 1)

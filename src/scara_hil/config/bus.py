@@ -16,7 +16,7 @@ import numpy as np
 
 from ..drive.description import DescriptionError, DriveDescription
 from ..drive.pdo import lookup
-from ..drive.profile import DriveProfile, SdoWrite, UnitOverrides
+from ..drive.profile import DriveProfile, ObjectRef, SdoWrite, UnitOverrides
 from .bundled import bundled_drive
 from .fault_injection import FaultSpec, parse_faults
 from .yaml_reader import ConfigError, Section, _merged, did_you_mean
@@ -122,7 +122,7 @@ def _read_profile(s: Section, joint: int, base: Path) -> DriveProfile:
     profile = DriveProfile(joint, node_id, description,
                            identity.integer("vendor_id", 0x539, minimum=0),
                            identity.integer("product_code", 0x5CA1, minimum=0),
-                           _read_sdo(s, description.od, node_id), _read_units(s.section("units", default={})))
+                           _read_sdo(s, description.od, node_id), _read_units(s.section("units", default={}), description.od))
     identity.finish()
     s.finish()
     return profile
@@ -160,9 +160,19 @@ def _read_sdo(s: Section, od, node_id: int) -> tuple[SdoWrite, ...]:
     return tuple(writes)
 
 
-def _read_units(u: Section) -> UnitOverrides:
+def _read_units(u: Section, od) -> UnitOverrides:
     def optional(name, **checks):
-        return u.number(name, **checks) if u.has(name) else None
+        """A number, or "0xINDEX[:SUB]": the drive's object that holds it (in the EDS)."""
+        if not u.has(name):
+            return None
+        value = u.raw(name)
+        if not isinstance(value, str):
+            return u.number(name, **checks)
+        try:
+            obj = lookup(od, value)
+        except KeyError:
+            raise u.error(name, f"{value!r}: a number, or an object of the drive's EDS as \"0xINDEX:SUB\"") from None
+        return ObjectRef(obj.index, obj.subindex)
     polarity = u.integer("polarity") if u.has("polarity") else None
     if polarity not in (None, 1, -1):
         raise u.error("polarity", f"must be 1 or -1, got {polarity}")

@@ -19,12 +19,25 @@ class SdoWrite:
 
 
 @dataclass(frozen=True)
+class ObjectRef:
+    """A drive's own object (a manufacturer's, 0x2000-0x5FFF) that holds a unit in place of the
+    CiA 402 one, in that object's unit: mN·m for the rated torque, increments per motor
+    revolution, motor revolutions per joint revolution."""
+    index: int
+    subindex: int = 0
+
+    def __str__(self) -> str:
+        return f"0x{self.index:04X}:{self.subindex}"
+
+
+@dataclass(frozen=True)
 class UnitOverrides:
-    """Joint-side units given in the configuration; None: read from the drive's own object
-    (0x6076, 0x608F, 0x6091, 0x607E, 0x607C), or the CiA 402 default where the EDS has none."""
-    rated_torque_nm: float | None = None
-    counts_per_rev: float | None = None
-    gear_ratio: float | None = None
+    """Joint-side units given in the configuration: a value, or the drive's object that holds
+    it (ObjectRef); None: read from the drive's own CiA 402 object (0x6076, 0x608F, 0x6091,
+    0x607E, 0x607C), or the CiA 402 default where the EDS has none."""
+    rated_torque_nm: float | ObjectRef | None = None
+    counts_per_rev: float | ObjectRef | None = None
+    gear_ratio: float | ObjectRef | None = None
     polarity: int | None = None          # 1 or −1
     zero_offset: int | None = None       # position actual value (increments) at the joint's zero
 
