@@ -11,7 +11,7 @@ STAMP  := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[test,vcan,notebook,live,study]'
+	$(BIN)/pip install --quiet -e '.[test,vcan,notebook,study]'
 	@# bytecode now, as pip writes it for an installed wheel: an editable install has none, and
 	@# where PYTHONDONTWRITEBYTECODE is set no command writes it, so each compiled the package
 	@# again (~0.3 s a command)

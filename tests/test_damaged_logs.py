@@ -7,7 +7,6 @@ The logs are a real run's (the paper's experiment through the direct device, unp
 with a flush after every batch so that each trial file holds many chunks; the damage is done
 to the bytes afterwards: a cut at about half, a cut to a small prefix, garbage over a middle
 chunk of a finished file."""
-import functools
 import io
 import json
 import re
@@ -40,7 +39,7 @@ def write_run(folder: Path, experiment, trials: int) -> int:
     device = DirectDevice(experiment)
     metadata = run_metadata(experiment, folder.name, "direct", gains_for(experiment, device.input_delay))
     with pytest.MonkeyPatch.context() as patch:
-        patch.setattr(files, "Writer", functools.partial(files.Writer, chunk_size=CHUNK_BYTES))
+        patch.setattr(files, "CHUNK_BYTES", CHUNK_BYTES)
         with RunLog(folder, experiment.samples_per_trial, metadata, flush_interval=1e9, in_thread=True) as log:
             result = run_trials(experiment, device, trials, pace=False, log=log)
     return result.cycles

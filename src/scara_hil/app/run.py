@@ -216,10 +216,7 @@ def _run(args, experiment: Experiment, drawing: Drawing) -> int:
     with contextlib.ExitStack() as stack:
         live = None
         if args.live is not None:
-            try:
-                from ..log.live import LiveServer
-            except ModuleNotFoundError as exc:
-                raise UsageError(f"--live needs {exc.name}: pip install 'scara-hil[live]'") from None
+            from ..log.live import LiveServer
             from ..viz.layout import LAYOUT_FILE
             live = stack.enter_context(LiveServer(args.live))
             print(f"live: {live.url} (Foxglove: {live.server.app_url()}; layout {LAYOUT_FILE})", flush=True)

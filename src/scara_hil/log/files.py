@@ -5,17 +5,20 @@ everything up to its last flush (`scara-hil replay` recovers it). Used by the wr
 (child.py), or by the writer thread itself in a live run (writer.py)."""
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 from pathlib import Path
 
-from mcap.writer import CompressionType, Writer
+import foxglove
+from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 
 from ..errors import ScaraHilError
 from . import schemas
 from .schemas import APPROACH_CYCLES
 
 PROFILE = "scara-hil"
+CHUNK_BYTES = 1 << 20       # uncompressed; a chunk also closes at each flush
 
 
 class LogError(ScaraHilError, RuntimeError):
@@ -27,48 +30,109 @@ def trial_path(folder: Path, trial: int) -> Path:
 
 
 class TrialFile:
-    """One trial's MCAP file: registered channels, the run's metadata and configuration."""
+    """One trial's MCAP file: registered channels, the run's metadata and configuration.
+
+    Written by foxglove-sdk's MCAP writer (Rust): ~3 µs a message where the mcap package's
+    pure-Python Writer took ~9, and the writer process shares the CPUs with the loop. Each file
+    has its own foxglove Context (the approach's file is open beside a trial's). A channel's
+    records are written with its first message, so a file holds only the channels it uses."""
 
     def __init__(self, path: Path, metadata: dict[str, str], attachments: dict[str, bytes],
                  first: tuple[tuple[str, int, bytes], ...] = ()):
         self.path, self.part = path, path.with_name(path.name + ".part")
-        self._stream = open(self.part, "wb")
-        self._writer = Writer(self._stream, compression=CompressionType.ZSTD)
-        self._writer.start(profile=PROFILE, library="scara-hil")
-        self._channels = {}
-        for topic in (*schemas.CHANNELS, *schemas.VIEWS):
-            name, data = schemas.schema(topic)
-            self._channels[topic] = self._writer.register_channel(
-                topic, "json", self._writer.register_schema(name, "jsonschema", data))
-        self._sequence = dict.fromkeys(self._channels, 0)
-        self._writer.add_metadata("scara_hil.trial", metadata)
-        now = time.time_ns()
-        for name, data in attachments.items():
-            self._writer.add_attachment(now, now, name, "application/yaml", data)
+        self._stream = _File(self.part)
+        self._context = foxglove.Context()
+        self._channels = channels(self._context)
+        with self._stream.checked():
+            self._writer = foxglove.open_mcap(self._stream, context=self._context, writer_options=MCAPWriteOptions(
+                profile=PROFILE, compression=MCAPCompression.Zstd, chunk_size=CHUNK_BYTES,
+                compression_threads=0))   # no threads of its own
+            self._writer.write_metadata("scara_hil.trial", metadata)
+            now = time.time_ns()
+            for name, data in attachments.items():
+                self._writer.attach(log_time=now, create_time=now, name=name, media_type="application/yaml", data=data)
         self.messages = 0
         for message in first:
             self.write(*message)
         self.flush()
 
     def write(self, topic: str, log_time: int, data: bytes) -> None:
-        self._sequence[topic] += 1
-        self._writer.add_message(self._channels[topic], log_time, data, log_time, self._sequence[topic])
+        self._channels[topic].log(data, log_time=log_time)
         self.messages += 1
+        if self._stream.error is not None:         # a chunk written inside log() failed: log() does not say
+            raise self._stream.error
 
     def flush(self) -> None:
-        self._writer.flush()
+        """Close the chunk and write it out: the .part is readable up to here after a crash."""
+        with self._stream.checked():
+            self._writer.flush()
+            self._stream.flush()
 
     def finish(self) -> None:
-        self._writer.finish()
-        self._stream.flush()
-        os.fsync(self._stream.fileno())
-        self._stream.close()
+        with self._stream.checked():
+            self._writer.close()
+        for channel in self._channels.values():
+            channel.close()
+        self._stream.close()        # flushed and fsynced
         self.part.replace(self.path)
         directory = os.open(self.path.parent, os.O_RDONLY)
         try:
             os.fsync(directory)
         finally:
             os.close(directory)
+
+
+class _File:
+    """A trial file as foxglove-sdk's writer sees it (write, seek, flush), keeping the first
+    OSError: the sdk reports a failed write as a RuntimeError without its errno ("No space left
+    on device" is what the operator needs to read), and one inside Channel.log not at all."""
+
+    def __init__(self, path: Path):
+        self.raw = open(path, "wb")
+        self.error: OSError | None = None
+
+    def write(self, data) -> int:
+        return self._kept(self.raw.write, data)
+
+    def seek(self, offset: int, whence: int = 0) -> int:
+        return self._kept(self.raw.seek, offset, whence)        # flushes the buffer: it may fail too
+
+    def flush(self) -> None:
+        self._kept(self.raw.flush)
+
+    def _kept(self, call, *args):
+        try:
+            return call(*args)
+        except OSError as exc:
+            self.error = self.error or exc
+            raise
+
+    def close(self) -> None:
+        self.flush()
+        os.fsync(self.raw.fileno())
+        self.raw.close()
+
+    @contextlib.contextmanager
+    def checked(self):
+        """The sdk's calls in the block: a write that failed is raised as its OSError."""
+        try:
+            yield
+        except RuntimeError:
+            if self.error is None:
+                raise
+        if self.error is not None:
+            raise self.error
+
+
+def channels(context: foxglove.Context) -> dict[str, foxglove.Channel]:
+    """Every log topic as a foxglove Channel in `context`, JSON with its JSON Schema: a trial
+    file's, or the live server's."""
+    out = {}
+    for topic in (*schemas.CHANNELS, *schemas.VIEWS):
+        name, data = schemas.schema(topic)
+        out[topic] = foxglove.Channel(topic, schema=foxglove.Schema(name=name, encoding="jsonschema", data=data),
+                                      message_encoding="json", context=context)
+    return out
 
 
 MOVES = ("approach", "park")     # the files of the moves before and after the trials (not trials)

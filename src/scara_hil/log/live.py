@@ -11,8 +11,7 @@ from __future__ import annotations
 
 import foxglove
 
-from . import schemas
-from .files import LogError
+from .files import LogError, channels
 
 
 class LiveServer:
@@ -21,12 +20,7 @@ class LiveServer:
     def __init__(self, port: int = 8765, host: str = "127.0.0.1", *, backlog: int = 4096):
         """backlog: messages buffered per client (~0.6 s of the log at 400 Hz) before its oldest are dropped."""
         self.context = foxglove.Context()
-        self.channels = {}
-        for topic in (*schemas.CHANNELS, *schemas.VIEWS):
-            name, data = schemas.schema(topic)
-            self.channels[topic] = foxglove.Channel(topic, schema=foxglove.Schema(name=name, encoding="jsonschema",
-                                                                                  data=data),
-                                                    message_encoding="json", context=self.context)
+        self.channels = channels(self.context)
         try:
             self.server = foxglove.start_server(name="scara-hil", host=host, port=port, context=self.context,
                                                 message_backlog_size=backlog)

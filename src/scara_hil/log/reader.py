@@ -26,7 +26,9 @@ from .files import PROFILE, LogError
 
 REQUIRED_METADATA = ("run_id", "rig", "controller", "lambda", "trial", "samples_per_trial", "sample_period",
                      "trajectory_period", "config", "git_revision")
-REQUIRED_CHANNELS = ("/joint_state", "/error", "/torque", "/timing")
+# what every cycle writes together; the writer puts a channel in the file with its first message,
+# so a file of ours holds all of these or, with no cycle in it, none
+REQUIRED_CHANNELS = ("/joint_state", "/error", "/torque")
 TRIAL_FILE = re.compile(r"trial_(\d{4,})\.mcap(\.part)?$")
 _READ_ERRORS = (McapError, orjson.JSONDecodeError, struct.error, zstandard.ZstdError, CRCValidationError, ValueError,
                 EOFError,
@@ -117,14 +119,13 @@ def read_trial(path: Path) -> TrialLog:
     if lacking:
         raise LogError(f"{path}: its metadata lacks {', '.join(lacking)}; not a complete scara-hil trial log")
     finished = damage is None and not path.name.endswith(".part")
-    if not finished and not any(t in messages for t in REQUIRED_CHANNELS):
-        for topic in CHANNELS:               # cut before its first chunk: a trial with no cycles
-            messages.setdefault(topic, [])
-            log_times.setdefault(topic, [])
     missing = [t for t in REQUIRED_CHANNELS if t not in messages]
-    if missing:
+    if missing and len(missing) < len(REQUIRED_CHANNELS):
         raise LogError(f"{path}: no {', '.join(missing)} channel{'s' if len(missing) > 1 else ''}; "
                        f"a trial log needs them to compute its figures")
+    for topic in CHANNELS:          # not in the file: no message of it (none: a trial with no cycle)
+        messages.setdefault(topic, [])
+        log_times.setdefault(topic, [])
     written = _cycles_written(path) if damage is not None else None
     return TrialLog(path, metadata, messages, finished, damage, log_times, written)
 

@@ -153,20 +153,21 @@ def pack(record):
 
 
 def unpack(item):
-    """pack's inverse."""
+    """pack's inverse; a CycleRecord's arrays come back as lists (orjson writes a list of floats
+    in half the time of a numpy array, and the writer process only encodes them)."""
     if type(item) is not tuple:
         return item
     tag = item[0]
     if tag != _CYCLE:
         return _PLAIN_KINDS[tag](*item[1:])
     cycle, t_ns, stale, saturated, d0_hat, n_theta, buffer = item[1:]
-    values = np.frombuffer(buffer)
-    arrays, at = [], 0
+    values = np.frombuffer(buffer).tolist()
+    fields, at = {}, 0
     for i in _CYCLE_ARRAYS:
-        size = n_theta if CycleRecord._fields[i] == "theta_hat" else 2
-        arrays.append(values[at:at + size])
+        name = CycleRecord._fields[i]
+        size = n_theta if name == "theta_hat" else 2
+        fields[name] = values[at:at + size]
         at += size
-    fields = dict(zip((CycleRecord._fields[i] for i in _CYCLE_ARRAYS), arrays))
     return CycleRecord(cycle=cycle, t_ns=t_ns, stale=stale, saturated=saturated, d0_hat=d0_hat, **fields)
 
 
@@ -192,40 +193,42 @@ class Encoder:
         self.lengths = link_lengths
 
     def encode(self, record) -> list[tuple[str, int, bytes]]:
-        """(topic, log time in ns, JSON bytes) for each message of one record."""
-        kind = type(record)
-        if kind is CycleRecord:
+        """(topic, log time in ns, JSON bytes) for each message of one record. Its fields are
+        numpy arrays (the loop's records) or lists (unpacked in the writer process)."""
+        kind, k, t_ns = type(record), record.cycle, record.t_ns
+        if kind is FrameRecord:         # the commonest: seven a cycle
             r = record
+            messages = (("/can", {"cycle": k, "timestamp": t_ns / 1e9, "id": r.can_id, "dlc": len(r.data),
+                                  "data": r.data.hex(), "direction": "rx" if r.is_rx else "tx",
+                                  "error_frame": r.is_error_frame, "extended": r.is_extended_id}),)
+        elif kind is CycleRecord:
+            r = record
+            q, qd, q_d, qd_d = r.q, r.qd, r.q_d, r.qd_d
             messages = [
-                ("/joint_state", {"q": r.q, "qd": r.qd, "tau_measured": r.tau_measured, "stale": r.stale}),
-                ("/reference", {"q_d": r.q_d, "qd_d": r.qd_d, "qdd_d": r.qdd_d}),
-                ("/error", {"e": r.q_d - r.q, "ed": r.qd_d - r.qd, "z": r.z}),
-                ("/torque", {"tau_fb": r.tau_fb, "tau_ce": r.tau_ce, "tau_o": r.tau_o, "total": r.total,
+                ("/joint_state", {"cycle": k, "q": q, "qd": qd, "tau_measured": r.tau_measured, "stale": r.stale}),
+                ("/reference", {"cycle": k, "q_d": q_d, "qd_d": qd_d, "qdd_d": r.qdd_d}),
+                ("/error", {"cycle": k, "e": [q_d[0] - q[0], q_d[1] - q[1]], "ed": [qd_d[0] - qd[0], qd_d[1] - qd[1]],
+                            "z": r.z}),
+                ("/torque", {"cycle": k, "tau_fb": r.tau_fb, "tau_ce": r.tau_ce, "tau_o": r.tau_o, "total": r.total,
                              "command": r.command, "saturated": r.saturated}),
-                ("/learning", {"d0_hat": r.d0_hat, "theta_hat": r.theta_hat, "tau_o_memory": r.tau_o_memory}),
-                ("/joint_states", joint_states(r.t_ns, r.q, r.qd, r.tau_measured)),
+                ("/learning", {"cycle": k, "d0_hat": r.d0_hat, "theta_hat": r.theta_hat, "tau_o_memory": r.tau_o_memory}),
+                ("/joint_states", {"cycle": k, **joint_states(t_ns, q, qd, r.tau_measured)}),
             ]
             if self.lengths is not None:
-                messages.append(("/tf", frame_transforms(r.t_ns, r.q, self.lengths)))
+                messages.append(("/tf", {"cycle": k, **frame_transforms(t_ns, q, self.lengths)}))
         elif kind is TimingRecord:
             exchange, control, checks, log = record.phases
-            messages = [("/timing", {"latency_us": record.latency * 1e6, "interval_us": record.interval * 1e6,
-                                     "exchange_us": exchange * 1e6, "control_us": control * 1e6,
-                                     "checks_us": checks * 1e6, "log_us": log * 1e6,
-                                     "slack_us": record.slack * 1e6, "overrun": record.overrun})]
+            messages = (("/timing", {"cycle": k, "latency_us": record.latency * 1e6,
+                                     "interval_us": record.interval * 1e6, "exchange_us": exchange * 1e6,
+                                     "control_us": control * 1e6, "checks_us": checks * 1e6, "log_us": log * 1e6,
+                                     "slack_us": record.slack * 1e6, "overrun": record.overrun}),)
         elif kind is EventRecord:
-            messages = [("/events", {"timestamp": _time(record.t_ns), "level": LOG_LEVELS.get(record.kind, 2),
+            messages = (("/events", {"cycle": k, "timestamp": _time(t_ns), "level": LOG_LEVELS.get(record.kind, 2),
                                      "message": record.message, "name": "scara-hil", "kind": record.kind,
-                                     "fields": record.fields})]
-        elif kind is FrameRecord:
-            messages = [("/can", {"timestamp": record.t_ns / 1e9, "id": record.can_id, "dlc": len(record.data),
-                                  "data": record.data.hex(), "direction": "rx" if record.is_rx else "tx",
-                                  "error_frame": record.is_error_frame, "extended": record.is_extended_id})]
+                                     "fields": record.fields}),)
         else:
             raise ValueError(f"unknown log record {record!r}")
-        return [(topic, record.t_ns, orjson.dumps({"cycle": record.cycle, **body},
-                                                  option=orjson.OPT_SERIALIZE_NUMPY))
-                for topic, body in messages]
+        return [(topic, t_ns, orjson.dumps(body, option=orjson.OPT_SERIALIZE_NUMPY)) for topic, body in messages]
 
 
 encode = Encoder().encode
