@@ -40,7 +40,7 @@ MAX_CATCH_UP = 40          # periods a realtime plant integrates at once; furthe
 class ArmEmulator:
     def __init__(self, plant: Plant, bus: can.BusABC, *, clock: str | None = None,
                  product_codes: tuple[int | None, int | None] = (None, None),
-                 supported_modes: tuple[int, ...] = (10,), boot: tuple[bool, bool] = (True, True),
+                 supported_modes: tuple[int, ...] | None = None, boot: tuple[bool, bool] = (True, True),
                  faults: list[FaultSpec] = (), wall_clock=time.perf_counter, lockstep: bool = False):
         """lockstep: no thread reads the bus; answer() does, called by the host's LockstepBus
         after each frame it sends (the drives in the host's process, answering in its thread)."""
@@ -56,7 +56,8 @@ class ArmEmulator:
         emulated = plant.bus.emulator
         self.drives = [JointDrive(profile.node_id, profile.description, self.network, emulated.rated_torque[j],
                                   emulated.encoder_counts[j], product_code=product, supported_modes=supported_modes,
-                                  mounting=(emulated.gear_ratio[j], emulated.polarity[j], emulated.zero_offset[j]))
+                                  mounting=(emulated.gear_ratio[j], emulated.polarity[j], emulated.zero_offset[j]),
+                                  units=profile.units)
                        for j, (profile, product) in enumerate(zip(plant.bus.drives, product_codes))]
         self._boot = boot
         self.physics = HeldTorquePlant(plant)

@@ -14,6 +14,7 @@ from canopen.sdo import SdoAbortedError
 from scara_hil.drive import cia402, cob_id
 from scara_hil.drive.cia402 import State
 from scara_hil.drive.description import DriveDescription, Scaling
+from scara_hil.drive.profile import ObjectRef, UnitOverrides
 from scara_hil.drive.pdo import PdoLayout
 
 log = logging.getLogger("firmware_sim")
@@ -28,8 +29,9 @@ ABORT_NOT_MAPPABLE = 0x06040041   # object cannot be mapped to the PDO
 ABORT_PDO_LENGTH = 0x06040042     # the mapped objects exceed the PDO length
 ABORT_UNSUPPORTED_ACCESS = 0x06010000   # here: a mapping written out of CiA 301's order
 PDO_NOT_VALID = 0x80000000        # COB-ID bit 31: the PDO does not exist
-# What the drive measures or decides now, not a stored parameter: read live by SDO and TPDO.
-PROCESS_VALUES = (0x6041, 0x6061, 0x6064, 0x606C, 0x6077, 0x603F)
+NUMERIC_TYPES = frozenset(canopen.objectdictionary.INTEGER_TYPES) | frozenset(canopen.objectdictionary.FLOAT_TYPES)
+CST = 10                          # cyclic synchronous torque: 0x6060's value
+INT16_MAX, INT32_MAX = 0x7FFF, 0x7FFFFFFF
 NMT_START, NMT_STOP, NMT_PRE_OP, NMT_RESET_NODE, NMT_RESET_COMM = 1, 2, 128, 129, 130
 
 
@@ -38,13 +40,22 @@ class JointDrive:
 
     def __init__(self, node_id: int, description: DriveDescription, network: canopen.Network,
                  rated_torque_nm: float, counts_per_rev: int, *, product_code: int | None = None,
-                 supported_modes: tuple[int, ...] = (10,), mounting: tuple[float, int, int] = (1.0, 1, 0)):
+                 supported_modes: tuple[int, ...] | None = None, mounting: tuple[float, int, int] = (1.0, 1, 0),
+                 units: UnitOverrides = UnitOverrides()):
+        """The motor (rated torque, encoder, mounting) is kept where the drive's EDS has its
+        object: CiA 402's (0x6076, 0x608F, 0x6091, 0x607E, 0x607C), else the manufacturer object
+        the profile's `units:` names; an EDS with neither leaves it to the master's profile.
+        supported_modes: what 0x6060 accepts (default: what the EDS declares in 0x6502, else CST)."""
         self.node_id = node_id
         self.description = description
         self.node = canopen.LocalNode(node_id, description.object_dictionary(node_id))
+        # each role's object as this drive's EDS has it (a vendor's may keep one elsewhere)
+        self._at = at = {role: index for index, role in description.roles.items()}
+        self._process = {at["statusword"], 0x6061, at["position"], at["velocity"], at["torque"], 0x603F}
         self._motor = (rated_torque_nm, counts_per_rev, product_code)
         self._mounting = mounting                    # gear ratio, polarity, zero offset (increments)
-        self.supported_modes = supported_modes
+        self._units = units
+        self.supported_modes = supported_modes or _declared_modes(self.node.object_dictionary) or (CST,)
         network.add_node(self.node)
         # NMT and SDO pass through this drive first: silent until boot() and while unpowered.
         network.unsubscribe(0, self.node.nmt.on_command)
@@ -80,20 +91,23 @@ class JointDrive:
         """Power-on values: OD defaults plus this motor's rated torque and encoder."""
         self.node.data_store.clear()
         rated, counts, product = self._motor
-        self._store(0x6076, 0, int(round(rated * 1000)))
-        self._store(0x608F, 1, int(counts))
+        od, units = self.node.object_dictionary, self._units
+        self._store_unit(0x6076, 0, units.rated_torque_nm, int(round(rated * 1000)))    # mN·m
+        self._store_unit(0x608F, 1, units.counts_per_rev, int(counts))
         if product is not None:
             self._store(0x1018, 2, product)
         gear, polarity, zero = self._mounting
-        if 0x6091 in self.node.object_dictionary:    # 0x6091: motor / shaft revolutions
+        if 0x6091 in od:                             # 0x6091: motor / shaft revolutions
             revolutions = Fraction(gear).limit_denominator(1000)
             self._store(0x6091, 1, revolutions.numerator)
             self._store(0x6091, 2, revolutions.denominator)
-        if 0x607E in self.node.object_dictionary:
+        elif isinstance(units.gear_ratio, ObjectRef):
+            self._store(units.gear_ratio.index, units.gear_ratio.subindex, gear)
+        if 0x607E in od:
             self._store(0x607E, 0, POLARITY_REVERSED if polarity < 0 else 0)
-        if 0x607C in self.node.object_dictionary:
+        if 0x607C in od:
             self._store(0x607C, 0, zero)
-        if 0x6502 in self.node.object_dictionary:    # bit m - 1: mode m accepted by 0x6060
+        if 0x6502 in od:                             # bit m - 1: mode m accepted by 0x6060
             self._store(0x6502, 0, sum(1 << (m - 1) for m in self.supported_modes if 1 <= m <= 32))
         self.state = State.SWITCH_ON_DISABLED        # NOT READY passes on its own after self-test
         self.controlword = 0
@@ -108,6 +122,20 @@ class JointDrive:
         self._rpdo_seen: dict[int, float] = {}       # COB-ID -> when it last came (monotonic)
         self._refresh_parameters()
 
+    def _store_unit(self, index: int, subindex: int, ref, value) -> None:
+        if index in self.node.object_dictionary:
+            self._store(index, subindex, value)
+        elif isinstance(ref, ObjectRef):
+            self._store(ref.index, ref.subindex, value)
+
+    def _unit(self, index: int, read, ref, motor: float, per_unit: float = 1.0) -> float:
+        """A motor parameter as the drive computes with it: from where it is kept (_store_unit)."""
+        if index in self.node.object_dictionary:
+            return read()
+        if isinstance(ref, ObjectRef):
+            return self.value(ref.index, ref.subindex) / per_unit
+        return motor
+
     def _store(self, index, subindex, value) -> None:
         obj = self._od(index, subindex)
         self.node.data_store.setdefault(index, {})[subindex] = obj.encode_raw(value)
@@ -121,16 +149,21 @@ class JointDrive:
 
     def _refresh_parameters(self) -> None:
         """Parameters the cyclic path uses, read from the OD once per change, not per SYNC."""
-        od = self.node.object_dictionary
-        gear = self.value(0x6091, 1) / self.value(0x6091, 2) if 0x6091 in od else 1.0
+        od, units, (rated, counts, _) = self.node.object_dictionary, self._units, self._motor
+        gear = self._unit(0x6091, lambda: self.value(0x6091, 1) / self.value(0x6091, 2), units.gear_ratio,
+                          self._mounting[0])
         sign = -1 if 0x607E in od and self.value(0x607E) & POLARITY_REVERSED else 1
         zero = self.value(0x607C) if 0x607C in od else 0
-        self.scaling = Scaling(self.value(0x6076) / 1000.0, self.value(0x608F, 1) / self.value(0x608F, 2),
+        self.scaling = Scaling(self._unit(0x6076, lambda: self.value(0x6076) / 1000.0, units.rated_torque_nm, rated,
+                                          per_unit=1000.0),
+                               self._unit(0x608F, lambda: self.value(0x608F, 1) / self.value(0x608F, 2),
+                                          units.counts_per_rev, counts),
                                gear, sign, zero)
-        self.max_torque = self.value(0x6072)
-        self.torque_slope = self.value(0x6087)
-        self.quick_stop_option = self.value(0x605A)
-        self.mode = self.value(0x6060)
+        # an EDS without one: the drive's own limit (the wire's range), an immediate stop, CiA 402's defaults
+        self.max_torque = self.value(0x6072) if 0x6072 in od else INT16_MAX
+        self.torque_slope = self.value(0x6087) if 0x6087 in od else INT32_MAX
+        self.quick_stop_option = self.value(0x605A) if 0x605A in od else 2
+        self.mode = self.value(0x6060) if 0x6060 in od else 0
         self.sync_window = self.value(0x1007) / 1e6 if 0x1007 in od else 0.0   # s; 0: none
 
     @property
@@ -184,7 +217,7 @@ class JointDrive:
             mode = struct.unpack("<b", data)[0]
             if mode not in self.supported_modes:
                 raise SdoAbortedError(ABORT_VALUE_RANGE)
-        elif index == 0x6040:
+        elif index == self._at["controlword"]:
             self._controlword(struct.unpack("<H", data)[0])
         elif index == 0x1003:                        # sub 0 (the rest is read-only): 0 clears it
             if data[0]:
@@ -258,13 +291,18 @@ class JointDrive:
             self.latch_torque(dt)
 
     def _process_values(self) -> dict[int, int]:
-        """PROCESS_VALUES now: state, mode, torque and error as they are, the encoder as sampled."""
-        return {0x6041: cia402.statusword_of(self.state), 0x6061: self.mode, 0x6064: self.position,
-                0x606C: self.velocity, 0x6077: self.applied_torque, 0x603F: self.error_code}
+        """What the drive measures or decides now, not a stored parameter (read live by SDO and
+        TPDO): state, mode, torque and error as they are, the encoder as sampled."""
+        at = self._at
+        return {at["statusword"]: cia402.statusword_of(self.state), 0x6061: self.mode, at["position"]: self.position,
+                at["velocity"]: self.velocity, at["torque"]: self.applied_torque, 0x603F: self.error_code}
 
     def _on_read(self, index, subindex, od):
-        if index in PROCESS_VALUES:
+        if index in self._process:
             return self._process_values()[index]
+        if (od.value is None and od.default is None and od.data_type in NUMERIC_TYPES
+                and subindex not in self.node.data_store.get(index, {})):
+            return 0            # a number the EDS gives no default (a mapping's count): a drive still holds one
         if index == 0x1003:
             if subindex == 0:
                 return len(self.errors)
@@ -318,9 +356,9 @@ class JointDrive:
         self.counters["rpdo"] += 1
         self.last_rpdo = self._rpdo_seen[can_id] = time.monotonic()
         for obj, value in zip(layout.objects, layout.unpack(bytes(data[:layout.size]))):
-            if obj.index == 0x6040:
+            if obj.index == self._at["controlword"]:
                 self._controlword(value)
-            elif obj.index == 0x6071:
+            elif obj.index == self._at["target_torque"]:
                 self.target_torque = value
 
     def latch_torque(self, dt: float) -> int:
@@ -393,3 +431,11 @@ class JointDrive:
             self.state = State.SWITCH_ON_DISABLED
         elif option == 3:
             self.state = State.QUICK_STOP_ACTIVE
+
+
+def _declared_modes(od) -> tuple[int, ...]:
+    """The modes 0x6502's default in the EDS declares (bit m − 1: mode m); () where it gives none."""
+    default = od[0x6502].default if 0x6502 in od else None
+    if not isinstance(default, int):
+        return ()
+    return tuple(m for m in range(1, 33) if default >> (m - 1) & 1)

@@ -54,20 +54,32 @@ def test_a_file_without_the_rated_torque_says_which_unit_to_give(capsys, tmp_pat
     assert "units.rated_torque_nm" in section(out, "a profile must still supply:")
 
 
-def test_vendor_names_for_standard_objects_are_named_as_the_fix(capsys, tmp_path):
+def test_vendor_names_for_standard_objects_are_found_by_their_index(capsys, tmp_path):
     eds = tmp_path / "snake_case.eds"
-    eds.write_text(EDS.read_text().replace("ParameterName=Target torque", "ParameterName=target_torque"))
+    eds.write_text(EDS.read_text().replace("ParameterName=Target torque", "ParameterName=target_torque")
+                   .replace("ParameterName=Controlword", "ParameterName=control_word"))
     out = report(capsys, eds)
-    assert "target_torque  not found under CiA 402's name 'Target torque'" in section(out, "roles")
+    roles = section(out, "roles")
+    assert "target_torque  0x6071 'target_torque'" in roles and "controlword    0x6040 'control_word'" in roles
+    assert "RPDO1, transmission 1, 4 bytes: control_word 0x6040 (16 bit), target_torque 0x6071" in section(
+        out, "cyclic mapping")
+    assert section(out, "a profile must still supply:").strip() == "nothing"
+
+
+def test_a_role_kept_outside_cia_402s_index_is_named_as_the_fix(capsys, tmp_path):
+    eds = tmp_path / "manufacturer_index.eds"           # the target torque at 0x2071, under the vendor's name
+    eds.write_text(EDS.read_text().replace("[6071]", "[2071]").replace("=0x6071", "=0x2071")
+                   .replace("ParameterName=Target torque", "ParameterName=target_torque"))
+    out = report(capsys, eds)
+    assert "target_torque  not found: no 0x6071, no object named 'Target torque'" in section(out, "roles")
     must = section(out, "a profile must still supply:")
-    assert "cyclic.roles.target_torque: no object 'Target torque'" in must
+    assert "cyclic.roles.target_torque: no object 0x6071 (Target torque)" in must
     description = tmp_path / "vendor.yaml"           # the fix it names: the role under the vendor's name
     description.write_text(f"eds: {eds.name}\nmode_of_operation: 10\ncyclic:\n  roles: {{target_torque: target_torque}}\n"
-                           "  rpdo: [{number: 1, objects: [Controlword, target_torque]}]\n"
-                           "  tpdo: [{number: 1, objects: [Statusword, Position actual value]},\n"
-                           "         {number: 2, objects: [Velocity actual value, Torque actual value]}]\n")
+                           "  rpdo: [{number: 1, objects: [controlword, target_torque]}]\n"
+                           "  tpdo: [{number: 1, objects: [statusword, position]}, {number: 2, objects: [velocity, torque]}]\n")
     fixed = report(capsys, description)
-    assert "target_torque  0x6071 'target_torque'" in section(fixed, "roles")
+    assert "target_torque  0x2071 'target_torque'" in section(fixed, "roles")
     assert section(fixed, "a profile must still supply:").strip() == "nothing"
 
 

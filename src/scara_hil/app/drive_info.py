@@ -14,7 +14,7 @@ from pathlib import Path
 import canopen
 
 from ..config.bundled import DRIVERS
-from ..drive.description import (CIA402_NAMES, COMMAND_ROLES, FEEDBACK_ROLES, DescriptionError,
+from ..drive.description import (CIA402_OBJECTS, COMMAND_ROLES, FEEDBACK_ROLES, DescriptionError,
                                  DriveDescription, import_eds)
 from ..errors import UsageError
 
@@ -85,14 +85,17 @@ def _identity(od) -> list[str]:
 
 
 def _roles(od, description: DriveDescription | None) -> list[str]:
-    by_role = {role: index for index, role in description.roles.items()} if description is not None else {}
+    if description is not None:
+        by_role = {role: index for index, role in description.roles.items()}
+    else:                               # what find_roles would take, role by role
+        by_role = {role: index if index in od else od[name].index
+                   for role, (index, name) in CIA402_OBJECTS.items() if index in od or name in od}
     lines = []
     for role in (*COMMAND_ROLES, *FEEDBACK_ROLES):
         index = by_role.get(role)
-        if index is None and CIA402_NAMES[role] in od:
-            index = od[CIA402_NAMES[role]].index
         if index is None:
-            lines.append(f"  {role:14s} not found under CiA 402's name {CIA402_NAMES[role]!r}")
+            cia_index, name = CIA402_OBJECTS[role]
+            lines.append(f"  {role:14s} not found: no 0x{cia_index:04X}, no object named {name!r}")
             continue
         obj = od[index]
         lines.append(f"  {role:14s} 0x{index:04X} {obj.name!r}, {_type(obj)}, {obj.access_type}")

@@ -10,7 +10,7 @@ import canopen
 import yaml
 
 from ..errors import ScaraHilError
-from .pdo import PdoLayout
+from .pdo import PdoLayout, lookup
 
 SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)     # libyaml's where PyYAML has it
 
@@ -22,13 +22,14 @@ class PdoSpec:
     transmission: int = 1    # 0x1400/0x1800 sub 2: 1 = synchronous, every SYNC
 
 
-# What the host writes and reads each cycle, and the CiA 402 names of those objects; a vendor's
-# EDS may name them otherwise (`cyclic.roles:` in the description says which is which).
+# What the host writes and reads each cycle, and the CiA 402 object of each. A vendor's EDS keeps
+# the index and may rename the object (`target_torque`), so a role is found by its index first,
+# by CiA 402's name second, or where `cyclic.roles:` names it (an EDS name or "0xINDEX").
 COMMAND_ROLES = ("controlword", "target_torque")
 FEEDBACK_ROLES = ("statusword", "position", "velocity", "torque")
-CIA402_NAMES = {"controlword": "Controlword", "target_torque": "Target torque", "statusword": "Statusword",
-                "position": "Position actual value", "velocity": "Velocity actual value",
-                "torque": "Torque actual value"}
+CIA402_OBJECTS = {"controlword": (0x6040, "Controlword"), "target_torque": (0x6071, "Target torque"),
+                  "statusword": (0x6041, "Statusword"), "position": (0x6064, "Position actual value"),
+                  "velocity": (0x606C, "Velocity actual value"), "torque": (0x6077, "Torque actual value")}
 # Synchronous transmission types (CiA 301): the loop needs feedback after every SYNC.
 TPDO_TRANSMISSIONS = (1,)
 RPDO_TRANSMISSIONS = tuple(range(0, 241)) + (254, 255)
@@ -66,18 +67,12 @@ class DriveDescription:
         eds = Path(eds) if eds is not None else path.parent / data["eds"]
         od = _read_eds(eds)
         cyclic = {**data["cyclic"], **(cyclic or {})}
-        names = {**CIA402_NAMES, **cyclic.get("roles", {})}
-        roles = {}
-        for role, name in names.items():
-            if name not in od:
-                raise DescriptionError(f"cyclic.roles.{role}", f"no object {name!r} in {eds.name}; "
-                                       f"name the object that holds the {role} in this EDS")
-            roles[od[name].index] = role
-        rpdos, tpdos = (_pdos(od, eds, cyclic, kind) for kind in ("rpdo", "tpdo"))
+        roles = find_roles(od, cyclic.get("roles") or {}, eds.name)
+        rpdos, tpdos = (_pdos(od, eds, cyclic, kind, roles) for kind in ("rpdo", "tpdo"))
         description = cls(path, eds, int(data["mode_of_operation"]), rpdos, tpdos, roles, od)
         for kind, wanted in (("rpdo", COMMAND_ROLES), ("tpdo", FEEDBACK_ROLES)):
             mapped = {r for spec in getattr(description, kind + "s") for r in description.roles_of(spec.layout)}
-            missing = [names[r] for r in wanted if r not in mapped]
+            missing = [od[index].name for index, r in roles.items() if r in wanted and r not in mapped]
             if missing:
                 raise DescriptionError(f"cyclic.{kind}", f"maps no {', '.join(missing)}: the loop "
                                        f"{'writes' if kind == 'rpdo' else 'reads'} it every cycle; add it to a "
@@ -86,6 +81,26 @@ class DriveDescription:
 
     def object_dictionary(self, node_id: int) -> canopen.ObjectDictionary:
         return import_eds(self.eds, node_id)
+
+
+def find_roles(od, named: dict[str, str], eds_name: str) -> dict[int, str]:
+    """Object index -> role for every role the loop uses; `named`: role -> EDS name or "0xINDEX"
+    (`cyclic.roles:`), else the CiA 402 index, else the CiA 402 name (DescriptionError: none)."""
+    roles = {}
+    for role, (index, name) in CIA402_OBJECTS.items():
+        key = f"cyclic.roles.{role}"
+        if role in named:
+            try:
+                obj = lookup(od, named[role])
+            except KeyError:
+                raise DescriptionError(key, f"no object {named[role]!r} in {eds_name}") from None
+        elif index in od or name in od:
+            obj = od[index] if index in od else od[name]
+        else:
+            raise DescriptionError(key, f"no object 0x{index:04X} ({name}) in {eds_name}; name the object that "
+                                   f"holds the {role} in this EDS (its ParameterName or \"0xINDEX\")")
+        roles[obj.index] = role
+    return roles
 
 
 def import_eds(path: Path, node_id: int | None = None) -> canopen.ObjectDictionary:
@@ -112,7 +127,10 @@ def _parsed_eds(path: str, _mtime_ns: int, _size: int) -> canopen.ObjectDictiona
                                f"{' '.join(str(exc).split())})") from None
 
 
-def _pdos(od, eds: Path, cyclic: dict, kind: str) -> tuple[PdoSpec, ...]:
+def _pdos(od, eds: Path, cyclic: dict, kind: str, roles: dict[int, str]) -> tuple[PdoSpec, ...]:
+    """Each entry's objects by EDS name, "0xINDEX[:SUB]", or role (`target_torque`: whatever
+    object holds it in this EDS)."""
+    by_role = {role: f"0x{index:04X}" for index, role in roles.items()}
     allowed = TPDO_TRANSMISSIONS if kind == "tpdo" else RPDO_TRANSMISSIONS
     specs = []
     for i, entry in enumerate(cyclic.get(kind) or ()):
@@ -127,10 +145,10 @@ def _pdos(od, eds: Path, cyclic: dict, kind: str) -> tuple[PdoSpec, ...]:
                                    + ("synchronous every SYNC (1): the loop reads all feedback each cycle"
                                       if kind == "tpdo" else "0..240 (synchronous) or 254/255 (event)"))
         try:
-            layout = PdoLayout.from_names(od, entry["objects"])
+            layout = PdoLayout.from_names(od, [by_role.get(name, name) for name in entry["objects"]])
         except KeyError as exc:
-            raise DescriptionError(f"{key}.objects", f"no object {exc.args[0]} in {eds.name} (EDS ParameterName, "
-                                   f"or \"0xINDEX:SUB\")") from None
+            raise DescriptionError(f"{key}.objects", f"no object {exc.args[0]} in {eds.name} (a role, an EDS "
+                                   f"ParameterName, or \"0xINDEX:SUB\")") from None
         except ValueError as exc:
             raise DescriptionError(f"{key}.objects", f"{exc}; split it over two {kind.upper()}s") from None
         specs.append(PdoSpec(number, layout, transmission))

@@ -5,12 +5,14 @@ mode_of_operation: 10            # 0x6060: cyclic synchronous torque (CST)
 
 # The cyclic exchange the host configures by SDO at start-up (0x1400-0x1A03), every PDO
 # synchronous (transmission type 1). Each PDO fits 8 bytes; COB-IDs are the CiA 301 defaults.
+# Objects by role (the CiA 402 object that holds it: 0x6040, 0x6071, 0x6041, 0x6064, 0x606C,
+# 0x6077, whatever the EDS calls it), so the mapping fits another vendor's EDS as it is.
 cyclic:
   rpdo:
-    - {number: 1, objects: [Controlword, Target torque]}                          # 4 bytes
+    - {number: 1, objects: [controlword, target_torque]}          # 4 bytes
   tpdo:
-    - {number: 1, objects: [Statusword, Position actual value]}                   # 6 bytes
-    - {number: 2, objects: [Velocity actual value, Torque actual value]}          # 6 bytes
+    - {number: 1, objects: [statusword, position]}                # 6 bytes
+    - {number: 2, objects: [velocity, torque]}                    # 6 bytes
 
 # Units on the wire (CiA 402):
 #   torque (0x6071, 0x6072, 0x6077): 0.1 % (per mille) of the motor rated torque 0x6076 (mN·m)
