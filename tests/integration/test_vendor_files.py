@@ -63,8 +63,8 @@ QUIRKS = [
     Quirk("0x608F's subs as INTEGER32", lambda t: re.sub(r"(\[608Fsub[12]\][^\[]*?DataType=)0x0007", r"\g<1>0x0004", t)),
     Quirk("0x6502 without a default", lambda t: re.sub(r"(\[6502\][^\[]*?)DefaultValue=[^\n]*\n", r"\1", t)),
     Quirk("a default mapping without torque, TPDOs on transmission 255", lambda t: re.sub(
-        r"(\[180\dsub2\][^\[]*?DefaultValue=)1\b", r"\g<1>255", t).replace("DefaultValue=0x60770010",
-                                                                           "DefaultValue=0x00000000")),
+        r"(\[1A01sub0\][^\[]*?DefaultValue=)2", r"\g<1>1", re.sub(r"(\[180\dsub2\][^\[]*?DefaultValue=)1\b",
+                                                                r"\g<1>255", t))),
     Quirk("no 0x6076: the rated torque in a manufacturer object", with_manufacturer_rated_torque,
           units='units: {rated_torque_nm: "0x3001:5"}'),
     Quirk("no 0x6076: the rated torque given by the profile", lambda t: without(t, 0x6076),   # the motors' own

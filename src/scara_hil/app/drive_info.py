@@ -107,7 +107,8 @@ def _units(od) -> tuple[list[str], list[str]]:
     for key, index, sub, what in UNITS:
         if index not in od:
             if key in REQUIRED_UNITS:
-                lines.append(f"  {key:16s} 0x{index:04X} not in the file: the profile must give units.{key}")
+                lines.append(f"  {key:16s} 0x{index:04X} not in the file: the profile must give units.{key} "
+                             f"(a value, or the drive's object that holds it, as \"0xINDEX:SUB\")")
                 missing.append(f"units.{key} ({what}): the file has no 0x{index:04X}")
             else:
                 lines.append(f"  {key:16s} 0x{index:04X} not in the file: CiA 402's default, {DEFAULTS[key]}")
