@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from scara_hil.app.drive_info import drive_info
+from scara_hil.cli import main
 from scara_hil.config import load_experiment
 from scara_hil.drive.description import DriveDescription
 from tests.conftest import ROOT
@@ -119,3 +120,21 @@ def test_the_emulated_drive_keeps_its_rated_torque_where_its_file_does(rig, tmp_
     stored = [d.value(0x3001, 5) for d in r.emulator.drives]
     assert stored == [round(t * 1000) for t in experiment.bus.emulator.rated_torque]
     assert 0x6076 not in r.emulator.drives[0].node.object_dictionary
+
+
+def test_drive_info_reads_the_same_from_a_live_drive_by_sdo(rig, paper, capsys):
+    """The emulated drives answer on a private virtual channel: identity, units, modes and the
+    mapping they hold, each as the drive answers it; a node nobody answers for is one line."""
+    r = rig(paper)
+    channel = r.experiment.bus.channel
+    args = [str(DRIVERS / "scara_joint_drive.yaml"), "--interface", "virtual", "--channel", channel]
+    assert main(["drive-info", *args, "--node", "2"]) == 0
+    live = capsys.readouterr().out.split("live (node 2 on virtual:")[1]
+    drive = r.emulator.drives[1]
+    assert f"vendor 0x{drive.value(0x1018, 1):X}, product 0x{drive.value(0x1018, 2):X}" in live
+    assert f"rated_torque_nm  0x6076: {round(paper.bus.emulator.rated_torque[1] * 1000)}" in live     # mN·m
+    assert f"counts_per_rev   0x608F: {paper.bus.emulator.encoder_counts[1]} / 1" in live
+    assert "0x6502 supported modes 0x200: [10]; CST supported" in live
+    assert "RPDO1: COB-ID 0x202, transmission 1: Controlword 0x6040, Target torque 0x6071" in live
+    assert main(["drive-info", *args, "--node", "9"]) == 0
+    assert "live: no answer from node 9 on virtual:" in capsys.readouterr().out

@@ -1,16 +1,19 @@
-"""`scara-hil drive-info FILE`: what the host would use from a drive's file, offline.
+"""`scara-hil drive-info FILE [--interface I --channel C]`: what the host would use from a drive's
+file, offline, and with --interface what the live drive answers.
 
 FILE is a drive description (drivers/NAME.yaml) or a vendor's EDS or DCF alone, which is read
 with the project's own drive's cyclic mapping and the CiA 402 names. Said in sections: the
 identity the file declares, the object behind each role the loop uses, each unit and where it
 would come from at start-up (the drive's object, or a value the profile must give), the modes,
 the default mapping the file declares and the cyclic mapping the host would write, and what a
-profile must still supply before a run.
+profile must still supply before a run. Live, by SDO through canopen (nothing is written, no
+NMT command sent): its identity, each unit's object, its modes and the mapping it holds now.
 """
 from __future__ import annotations
 
 from pathlib import Path
 
+import can
 import canopen
 
 from ..config.bundled import DRIVERS
@@ -32,8 +35,73 @@ DEFAULTS = {"gear_ratio": "1", "polarity": "+1", "zero_offset": "0"}
 
 def command(args, drawing) -> int:
     """`scara-hil drive-info`."""
-    print("\n".join(drive_info(args.file, args.node)))
+    if (args.interface is None) != (args.channel is None):
+        raise UsageError("--interface and --channel go together: the bus the live drive is on")
+    lines = drive_info(args.file, args.node)
+    if args.interface is not None:
+        lines += ["", *live(args.file, args.node, args.interface, args.channel)]
+    print("\n".join(lines))
     return 0
+
+
+def live(path: Path, node: int, interface: str, channel: str) -> list[str]:
+    """What the drive at `node` answers by SDO, read through the file's object dictionary."""
+    description, _ = _describe(Path(path))
+    od = import_eds(description.eds if description is not None else Path(path), node)
+    network = canopen.Network()
+    try:
+        network.connect(interface=interface, channel=channel)
+    except (can.CanError, OSError, ValueError) as exc:
+        raise UsageError(f"cannot open {interface}:{channel}: {exc}") from None
+    try:
+        remote = network.add_node(node, od)
+        try:
+            read = _reader(remote)
+            identity = [read(0x1018, sub) for sub in (1, 2, 3, 4)]
+        except canopen.SdoCommunicationError as exc:
+            return [f"live: no answer from node {node} on {interface}:{channel} ({exc})"]
+        lines = [f"live (node {node} on {interface}:{channel}, by SDO):",
+                 "  identity 0x1018: vendor {}, product {}, revision {}, serial {}".format(*map(_hex, identity))]
+        for key, index, sub, _ in UNITS:
+            if index in od:
+                subs = (1, 2) if index in (0x608F, 0x6091) else (sub,)
+                lines.append(f"  {key:16s} 0x{index:04X}: {' / '.join(str(read(index, s)) for s in subs)}")
+        if 0x6502 in od:
+            supported = read(0x6502)
+            modes = [m for m in range(1, 33) if isinstance(supported, int) and supported >> (m - 1) & 1]
+            lines.append(f"  0x6502 supported modes {_hex(supported)}: {modes or 'none'}; "
+                         f"{'CST supported' if CST in modes else 'no CST'}")
+        if 0x6061 in od:
+            lines.append(f"  0x6061 mode now: {read(0x6061)}")
+        lines.append("  mapping it holds now:")
+        for kind, comm, mapping in (("RPDO", 0x1400, 0x1600), ("TPDO", 0x1800, 0x1A00)):
+            for n in range(4):
+                if comm + n in od and mapping + n in od:
+                    cob, count = read(comm + n, 1), read(mapping + n, 0)
+                    words = [read(mapping + n, s) for s in range(1, count + 1)] if isinstance(count, int) else []
+                    names = [_mapped_name(od, w) for w in words if isinstance(w, int)]
+                    disabled = isinstance(cob, int) and cob & PDO_NOT_VALID
+                    lines.append(f"    {kind}{n + 1}: COB-ID {_hex(cob)}{' (disabled)' if disabled else ''}, "
+                                 f"transmission {read(comm + n, 2)}: {', '.join(names) or 'nothing mapped'}")
+        return lines
+    finally:
+        network.disconnect()
+
+
+def _reader(remote):
+    """read(index, sub): the value, or what the drive answered instead (an SDO abort's text)."""
+    def read(index: int, sub: int = 0):
+        entry = remote.sdo[index] if isinstance(remote.object_dictionary[index], canopen.objectdictionary.ODVariable) \
+            else remote.sdo[index][sub]
+        try:
+            return entry.raw
+        except canopen.SdoAbortedError as exc:
+            return f"refused ({exc})"
+    return read
+
+
+def _hex(value) -> str:
+    return f"0x{value:X}" if isinstance(value, int) else str(value)
 
 
 def drive_info(path: Path, node: int = 1) -> list[str]:

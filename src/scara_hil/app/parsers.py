@@ -150,7 +150,11 @@ def _experiment_arguments(exp: argparse.ArgumentParser) -> None:
 # name, its arguments, the line `scara-hil -h` gives it; in the order -h lists them
 def _drive_info_arguments(info: argparse.ArgumentParser) -> None:
     info.add_argument("file", type=Path, help="a drive description (drivers/NAME.yaml) or a vendor's EDS or DCF")
-    info.add_argument("--node", type=int, default=1, help="the node id the file's $NODEID defaults take (default 1)")
+    info.add_argument("--node", type=int, default=1, help="the node id the file's $NODEID defaults take, and the "
+                      "drive read with --interface (default 1)")
+    info.add_argument("--interface", help="python-can interface (socketcan, virtual, …): also read the same "
+                      "from the live drive by SDO")
+    info.add_argument("--channel", help="python-can channel, with --interface (e.g. can0)")
 
 
 SUBCOMMANDS = [
