@@ -227,3 +227,13 @@ def test_bench_measures_both_rigs_against_the_floor(tmp_path):
         p["with"]["latency_p99_us"] / p["without"]["latency_p99_us"] for p in pairs), nan_ok=True)
     if shutil.which("cyclictest"):
         assert 0 < f["floor"]["400"]["cyclictest"]["p99_us"] and f["floor"]["400"]["cyclictest"]["samples"] > 300
+
+
+def test_an_unpaced_run_on_a_plant_that_keeps_the_wall_clock_is_refused_before_anything_starts(tmp_path, capsys):
+    """Unpaced, the reference would run ahead of an arm that moves in wall time and the tracking
+    limit would stop the run as if the arm ran away: said up front, no drive process started."""
+    status = main(["run", "rig-process", "--no-pacing", "--out", str(tmp_path / "run")])
+    assert status == 2
+    err = capsys.readouterr().err
+    assert "--no-pacing: the emulated drives' plant keeps the wall clock (bus.emulator.clock: realtime" in err
+    assert not (tmp_path / "run").exists()

@@ -180,6 +180,11 @@ def command(args, drawing: Drawing) -> int:
     experiment = experiment_from(args).with_controller(args.controller, args.lam)
     if args.rig == "direct":
         return _run(args, experiment, drawing)
+    emulated = experiment.bus.emulator
+    if args.no_pacing and emulated.clock == "realtime" and (emulated.spawn or experiment.bus.interface == "virtual"):
+        raise UsageError(f"--no-pacing: the emulated drives' plant keeps the wall clock (bus.emulator.clock: realtime "
+                         f"in {args.config}), so an unpaced loop would run the reference ahead of the arm until "
+                         f"the tracking limit stops it; run paced, or give the emulator clock: sync")
     with drives_running(experiment) as experiment:     # one child process for doctor and run alike
         bus = experiment.bus
         if bus.emulator.process_id:
