@@ -115,6 +115,7 @@ class JointDrive:
         self.applied_torque = 0                      # per mille, what the motor produces
         self.last_sync = self.last_rpdo = None       # when the last one came (monotonic)
         self.consumer_time, self.last_host_heartbeat = 0.0, None     # 0x1016 back to its default
+        self.heartbeat_lost = False
         self.aborted_at = None                       # when a watchdog tripped (monotonic)
         self._rpdos: dict[int, PdoLayout] = {}
         self._tpdos: list[tuple[int, PdoLayout]] = []
@@ -265,6 +266,7 @@ class JointDrive:
 
     def _on_host_heartbeat(self, can_id, data, timestamp) -> None:
         self.last_host_heartbeat = time.monotonic()
+        self.heartbeat_lost = False
 
     def watchdog(self, now: float, sync_timeout: float, dt: float) -> None:
         """Called every few ms, SYNC or not: communication lost while enabled (SYNC, RPDO, an
@@ -272,6 +274,11 @@ class JointDrive:
         EMCY, then 0x6007; and a quick
         stop keeps ramping the torque down even when no SYNC comes any more. A drive that is
         off the bus (bus-off) still runs this: its power stage is on."""
+        if (self.consumer_time and self.last_host_heartbeat is not None and not self.heartbeat_lost
+                and now - self.last_host_heartbeat > self.consumer_time):
+            self.heartbeat_lost = True          # CiA 301: a consumer timeout in any state, said once per loss
+            if self.state is not State.OPERATION_ENABLED:
+                self.emergency(EMCY_HEARTBEAT, fault=False)
         if self.state is State.OPERATION_ENABLED:
             lost = None
             if any(t is not None and now - t > sync_timeout for t in (self.last_sync, self.last_rpdo)):

@@ -382,3 +382,31 @@ def test_stopping_the_emulator_waits_for_a_starved_reader_before_the_bus_is_shut
         release.set()
         bus.shutdown()
         other.shutdown()
+
+
+def test_a_clean_stop_ends_each_drives_watch_on_the_host_heartbeat_before_stopping_it(rig, paper):
+    """Drives consume the host's heartbeat (0x1016) in any state, as CiA 301 has it: a host that
+    stopped its heartbeat with the watch still on left every drive reporting EMCY 0x8130 after
+    doctor's check, before the run. A clean stop disables each drive, ends its watch, then stops
+    the heartbeat: nothing to report. The same drive with its watch left on reports it, once.
+    The drives' watchdog is called at a time past the timeout: no waiting on the clock."""
+    r = rig(paper)
+    r.device.open()
+    r.device.arm()
+    r.device.exchange(np.zeros(2))
+    r.device.disarm()
+    r.device.close()
+    drives = r.emulator.drives
+    later = time.monotonic() + 10 * paper.safety.host_heartbeat_timeout
+    before = [d.counters["emcy"] for d in drives]
+    for drive in drives:
+        drive.watchdog(later, 1.0, paper.sample_period)
+    assert [d.value(0x1016, 1) for d in drives] == [0, 0]
+    assert [d.counters["emcy"] for d in drives] == before
+    drive = drives[0]                                  # provoked: the watch left on, the heartbeat gone
+    drive.node.set_data(0x1016, 1, (paper.safety.host_node_id << 16 | 250).to_bytes(4, "little"))
+    drive.last_host_heartbeat = time.monotonic()
+    for _ in range(2):
+        drive.watchdog(later, 1.0, paper.sample_period)
+    assert drive.counters["emcy"] == before[0] + 1 and drive.error_code == 0x8130
+    assert drive.state is State.SWITCH_ON_DISABLED     # disabled: nothing to stop, only said

@@ -164,7 +164,8 @@ def test_a_host_whose_drives_process_dies_stops_safely(spawn_config, tmp_path):
 def test_drives_that_cannot_start_are_a_clear_error(tmp_path):
     config = tmp_path / "nowhere.yaml"
     config.write_text(yaml.safe_dump({"extends": str(ROOT / "configs" / "rig-process.yaml"),
-                                      "bus": {"interface": "socketcan", "channel": "nosuchcan0"}}))
+                                      "bus": {"interface": "socketcan", "channel": "nosuchcan0",
+                                              "emulator": {"clock": "sync"}}}))    # unpaced: its clock is SYNC's
     proc = run_host(config, tmp_path / "run", trials=1)
     assert proc.returncode == 3, proc.stderr
     assert "the emulated drives did not start: firmware-sim exited" in proc.stderr

@@ -247,6 +247,8 @@ class CanDevice(Device):
         for drive in self.drives:
             try:
                 drive.disable()
+                if self._heartbeat is not None:     # disabled: its watch on the host's heartbeat ends with it,
+                    drive.write(0x1016, 1, 0)       # or stopping the heartbeat (close) would read as a lost host
             except DriveError as exc:
                 log.warning("%s", exc)
         if self.exchange_path is not None:
