@@ -57,7 +57,8 @@ class ArmEmulator:
         self.drives = [JointDrive(profile.node_id, profile.description, self.network, emulated.rated_torque[j],
                                   emulated.encoder_counts[j], product_code=product, supported_modes=supported_modes,
                                   mounting=(emulated.gear_ratio[j], emulated.polarity[j], emulated.zero_offset[j]),
-                                  units=profile.units)
+                                  units=profile.units,
+                                  max_torque=emulated.max_torque[j] if emulated.max_torque else None)
                        for j, (profile, product) in enumerate(zip(plant.bus.drives, product_codes))]
         self._boot = boot
         self.physics = HeldTorquePlant(plant)

@@ -41,11 +41,12 @@ class JointDrive:
     def __init__(self, node_id: int, description: DriveDescription, network: canopen.Network,
                  rated_torque_nm: float, counts_per_rev: int, *, product_code: int | None = None,
                  supported_modes: tuple[int, ...] | None = None, mounting: tuple[float, int, int] = (1.0, 1, 0),
-                 units: UnitOverrides = UnitOverrides()):
+                 units: UnitOverrides = UnitOverrides(), max_torque: int | None = None):
         """The motor (rated torque, encoder, mounting) is kept where the drive's EDS has its
         object: CiA 402's (0x6076, 0x608F, 0x6091, 0x607E, 0x607C), else the manufacturer object
         the profile's `units:` names; an EDS with neither leaves it to the master's profile.
-        supported_modes: what 0x6060 accepts (default: what the EDS declares in 0x6502, else CST)."""
+        supported_modes: what 0x6060 accepts (default: what the EDS declares in 0x6502, else CST).
+        max_torque: 0x6072 as this drive keeps it in its own memory, through resets (‰)."""
         self.node_id = node_id
         self.description = description
         self.node = canopen.LocalNode(node_id, description.object_dictionary(node_id))
@@ -55,6 +56,7 @@ class JointDrive:
         self._motor = (rated_torque_nm, counts_per_rev, product_code)
         self._mounting = mounting                    # gear ratio, polarity, zero offset (increments)
         self._units = units
+        self._held_max_torque = max_torque
         self.supported_modes = supported_modes or _declared_modes(self.node.object_dictionary) or (CST,)
         network.add_node(self.node)
         # NMT and SDO pass through this drive first: silent until boot() and while unpowered.
@@ -96,6 +98,8 @@ class JointDrive:
         self._store_unit(0x608F, 1, units.counts_per_rev, int(counts))
         if product is not None:
             self._store(0x1018, 2, product)
+        if self._held_max_torque is not None:
+            self._store(0x6072, 0, self._held_max_torque)
         gear, polarity, zero = self._mounting
         if 0x6091 in od:                             # 0x6091: motor / shaft revolutions
             revolutions = Fraction(gear).limit_denominator(1000)

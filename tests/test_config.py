@@ -193,3 +193,14 @@ def test_a_unit_may_name_the_drives_own_object_and_one_not_in_its_eds_is_refused
     assert all(d.units.counts_per_rev == ObjectRef(0x608F, 1) for d in named.bus.drives)
     refused(write_config({"bus.defaults.units": {"rated_torque_nm": "0x3001:5"}}), "rated_torque_nm",
             "'0x3001:5'", "an object of the drive's EDS")
+
+
+def test_a_drives_max_torque_policy_is_read_and_a_wrong_one_named(tmp_path):
+    config = tmp_path / "keep.yaml"
+    config.write_text("extends: paper\nbus:\n  defaults: {max_torque: keep_lower}\n  emulator: {max_torque: [300, 20000]}\n")
+    experiment = load_experiment(config, figure_runs=False)
+    assert [p.max_torque for p in experiment.bus.drives] == ["keep_lower", "keep_lower"]
+    assert experiment.bus.emulator.max_torque == (300, 20000)
+    config.write_text("extends: paper\nbus:\n  defaults: {max_torque: lower}\n")
+    with pytest.raises(ConfigError, match="max_torque: 'lower' is not one of write, keep_lower"):
+        load_experiment(config, figure_runs=False)

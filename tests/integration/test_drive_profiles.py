@@ -2,6 +2,7 @@
 (configs/rig-geared.yaml), each bad description refused before anything is enabled, and the
 PDO configuration as it reaches the drive."""
 import math
+from dataclasses import replace
 import time
 
 import numpy as np
@@ -13,6 +14,8 @@ from scara_hil.can.drive_client import DriveClient
 from scara_hil.config import ConfigError, load_experiment
 from scara_hil.device import DeviceFault
 from scara_hil.drive.cia402 import State
+from scara_hil.loop.cycles import run_trials
+from scara_hil.trial.columns import PEAK_TAU, SATURATED
 from tests.conftest import ROOT
 
 GEARED = ROOT / "configs" / "rig-geared.yaml"
@@ -218,3 +221,38 @@ def test_a_tpdo_past_the_synchronous_window_is_discarded_not_sent_late(rig, gear
     r.emulator._on_sync(0x80, b"", time.time())                       # in time: sent
     assert [d.counters["tpdo"] for d in r.emulator.drives] == [n + 2 for n in sent]   # TPDO1 and TPDO2 each
     r.device.disarm()
+
+
+def keeping(paper, policy: str, held=(300, 20000)):
+    """The paper's rig whose drives keep 0x6072 = held ‰ in their own memory (a lab's
+    commissioning, through every reset), the profile's max_torque policy set."""
+    bus = paper.bus
+    drives = tuple(replace(p, max_torque=policy) for p in bus.drives)
+    return paper.with_plant(bus=replace(bus, drives=drives, emulator=replace(bus.emulator, max_torque=held)))
+
+
+def test_a_lower_max_torque_the_drive_holds_is_kept_and_the_loop_limits_at_it(rig, paper):
+    """keep_lower: joint 1's drive holds 300 ‰ (30 N·m of its 100 N·m motor) against the run's
+    400 N·m: kept, not raised; joint 2's holds more than the run's, so the run's is written. The
+    loop's guard then clamps joint 1 at 30 N·m (trial 1 asks ~49): what is sent, the motor gives."""
+    experiment = replace(keeping(paper, "keep_lower"), trials=1)
+    r = rig(experiment)
+    r.device.open()
+    one, two = r.emulator.drives
+    assert one.value(0x6072) == 300
+    assert two.value(0x6072) == two.scaling.torque_limit_to_wire(float(paper.torque_limit[1]))
+    assert r.device.torque_limit.tolist() == pytest.approx([30.0, float(paper.torque_limit[1])])
+    r.device.close()
+    records = []
+    result = run_trials(experiment, rig(experiment).device, 1, pace=False, on_trial=records.append)
+    assert result.fault is None and len(records) == 1
+    peak, saturated = records[0].metrics[PEAK_TAU:PEAK_TAU + 2], records[0].metrics[SATURATED]
+    assert peak[0] == pytest.approx(30.0) and saturated > 0
+
+
+def test_by_default_the_runs_torque_limit_is_written_whatever_the_drive_held(rig, paper):
+    r = rig(keeping(paper, "write"))
+    r.device.open()
+    written = r.device.drives[0].scaling.torque_limit_to_wire(float(paper.torque_limit[0]))
+    assert r.emulator.drives[0].value(0x6072) == written == 4000
+    assert r.device.torque_limit.tolist() == pytest.approx(paper.torque_limit.tolist())

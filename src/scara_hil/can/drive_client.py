@@ -67,7 +67,8 @@ class DriveClient:
 
     def configure(self, torque_limit_nm: float, sample_period: float, heartbeat_ms: int,
                   sync_window: float = 0.0) -> Scaling:
-        """Units from the drive's objects, CST mode, max torque, sync period and window (0x1007:
+        """Units from the drive's objects, CST mode, max torque (a lower one the drive holds kept
+        where the profile says keep_lower: torque_limit_nm is what holds), sync period and window (0x1007:
         the feedback timeout), heartbeat, the configured `sdo:` writes and the cyclic PDO mapping:
         each written value read back."""
         self.scaling = self.read_scaling()
@@ -77,7 +78,12 @@ class DriveClient:
                              f"rated {self.scaling.rated_torque_nm:g} N·m × gear {self.scaling.gear_ratio:g}, "
                              f"outside 0x6072's range")
         self._set_mode(self.description.mode_of_operation)
-        self.write(0x6072, 0, max_torque)
+        held = self.read(0x6072) if self.profile.max_torque == "keep_lower" else None
+        if held is not None and held < max_torque:
+            max_torque = held           # the drive's own lower limit (its commissioning): never raised
+        else:
+            self.write(0x6072, 0, max_torque)
+        self.torque_limit_nm = max_torque * self.scaling.joint_resolution()[1]
         self.write(0x1006, 0, int(round(sample_period * 1e6)))
         if 0x1007 in self.node.object_dictionary:    # a TPDO later than the host waits is discarded, not misread
             self.write(0x1007, 0, int(round(sync_window * 1e6)))

@@ -36,6 +36,7 @@ class EmulatorSpec:
     start_pose: np.ndarray | None    # rad: the arm at rest here (None: where the trajectory starts)
     faults: tuple[FaultSpec, ...]    # to inject (config/fault_injection.py)
     spawn: bool = False          # scara-hil starts firmware-sim as a child process on this bus
+    max_torque: tuple[int, int] | None = None   # ‰: 0x6072 as each drive keeps it (None: its EDS's default)
     process_id: int | None = None    # the child running these drives (rig.drives_running sets it)
 
 
@@ -82,7 +83,8 @@ def read_bus(section: Section, base: Path) -> BusSpec:
 
 
 # What bus.defaults and each of bus.joints may say of a drive (a joint also its node_id).
-DRIVE_KEYS = ("drive", "eds", "identity", "cyclic", "sdo", "units")
+MAX_TORQUE_POLICIES = ("write", "keep_lower")   # what the host does with the drive's 0x6072
+DRIVE_KEYS = ("drive", "eds", "identity", "cyclic", "sdo", "units", "max_torque")
 
 
 def _read_profiles(section: Section, base: Path) -> tuple[DriveProfile, DriveProfile]:
@@ -122,7 +124,8 @@ def _read_profile(s: Section, joint: int, base: Path) -> DriveProfile:
     profile = DriveProfile(joint, node_id, description,
                            identity.integer("vendor_id", 0x539, minimum=0),
                            identity.integer("product_code", 0x5CA1, minimum=0),
-                           _read_sdo(s, description.od, node_id), _read_units(s.section("units", default={}), description.od))
+                           _read_sdo(s, description.od, node_id), _read_units(s.section("units", default={}), description.od),
+                           s.choice("max_torque", MAX_TORQUE_POLICIES, "write"))
     identity.finish()
     s.finish()
     return profile
@@ -200,6 +203,8 @@ def _read_emulator(section: Section) -> EmulatorSpec:
                         gear_ratio=section.array("gear_ratio", (2,), (1.0, 1.0), positive=True),
                         polarity=polarity.astype(int), zero_offset=zero.astype(int),
                         start_pose=section.array("start_pose", (2,)) if section.has("start_pose") else None,
+                        max_torque=(tuple(int(v) for v in section.array("max_torque", (2,), positive=True))
+                                    if section.has("max_torque") else None),
                         faults=parse_faults(faults, section.source),
                         spawn=section.boolean("spawn", False))
     section.finish()

@@ -36,6 +36,7 @@ class Device(ABC):
     input_delay = 0
     name = "device"
     paced_by_bus = False
+    torque_limit: np.ndarray | None = None     # N·m per joint the rig holds, once open (None: the configuration's)
 
     @abstractmethod
     def open(self) -> None:

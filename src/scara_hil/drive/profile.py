@@ -51,6 +51,9 @@ class DriveProfile:
     product_code: int
     sdo: tuple[SdoWrite, ...] = ()
     units: UnitOverrides = field(default_factory=UnitOverrides)
+    # 0x6072: "write" the run's torque_limit, or "keep_lower": a lower limit the drive holds (its
+    # own commissioning) is kept, never raised, and the run limits that joint at it too
+    max_torque: str = "write"
 
     def name(self) -> str:
         return f"joint {self.joint} (node {self.node_id})"

@@ -76,6 +76,7 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
     with realtime.tuned_process(experiment.safety, paced=pace) as rt:
         result.realtime = rt.report
         device.open()       # refused (DeviceFault): nothing was enabled, the device closed itself
+        cycles.hold_to(device.torque_limit, events)
         rt.cover(_children(experiment, log) if pace else None)   # unpaced, their work only has to be done
         if say is not None and (missing := rt.missing()):
             say(realtime_refused(missing, pace))
@@ -176,6 +177,16 @@ class _Cycles:
         self.stale = MissPolicy("stale", safety.stale_consecutive, safety.stale_max, safety.window)
         self.clock = ReleaseClock(self.period, paced_by="bus" if device.paced_by_bus else "clock" if pace else "none")
         self.buffer = TrialBuffer(self.m)
+
+    def hold_to(self, limit, events: "_EventLog") -> None:
+        """The rig's own torque limit where it is lower than the configuration's (a drive that
+        keeps its 0x6072): the guard clamps there, so the command sent is what the motor gives."""
+        if limit is None or np.all(limit >= self.guard.limit):
+            return
+        self.guard = TorqueGuard(np.minimum(self.guard.limit, limit))
+        events.note("torque_limit", f"the drives hold a lower torque limit: {np.round(self.guard.limit, 3).tolist()} "
+                                    f"N·m, the configuration's {np.round(self.experiment.torque_limit, 3).tolist()}",
+                    limit_nm=self.guard.limit.tolist())
 
     def start(self) -> None:
         """The release grid starts here; approach, trials and park follow on it without a gap."""
