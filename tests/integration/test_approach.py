@@ -66,6 +66,9 @@ def test_the_approach_reaches_trial_1s_start_within_limits_and_hands_over_withou
     assert np.all(np.array(a["peak_velocity_rad_s"]) <= 1.15 * peak_speed)      # the limit: 1.1 × the trajectory's
     assert np.all(np.array(a["handover_step_nm"]) <= 0.1 * exp.torque_limit)
     assert len(result.trials) == 1
+    # what doctor tells beforehand: the configured arm's torque (the nominal model's was 32 % short)
+    peak, expected = np.array(a["peak_torque_nm"]), np.array(a["expected_torque_nm"])
+    assert np.all(np.abs(peak - expected) <= 0.15 * peak)
 
 
 def test_an_arm_already_at_the_start_gets_no_approach(rig):

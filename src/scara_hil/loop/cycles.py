@@ -238,7 +238,8 @@ class _Cycles:
         error = desired[0] - state.q
         figures = {"from_rad": move.start[0].tolist(), "to_rad": move.goal[0].tolist(), "duration_s": move.duration,
                    "final_error_rad": error.tolist(), "final_velocity_error_rad_s": (desired[1] - state.qd).tolist(),
-                   "peak_torque_nm": peak_torque.tolist(), "peak_velocity_rad_s": peak_velocity.tolist(),
+                   "peak_torque_nm": peak_torque.tolist(), "expected_torque_nm": move.expected.tolist(),
+                   "peak_velocity_rad_s": peak_velocity.tolist(),
                    "overruns": timing.summary()["overruns"], "stiffness": kp.tolist(), "damping": kd.tolist()}
         if not on_goal(self.experiment, state.q, state.qd, desired):
             raise Fault("approach", f"{move.name} did not arrive: error {np.round(error, 4).tolist()} rad, "

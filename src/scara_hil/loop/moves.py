@@ -43,6 +43,7 @@ class Move:
     table: np.ndarray          # (n, 3, 2): desired q, q̇, q̈ per cycle
     feedforward: np.ndarray    # (n, 2): the nominal model's torque along the table
     period: float
+    expected: np.ndarray       # (2,): the peak torque it takes on the configured arm (expected_torque)
 
     @property
     def cycles(self) -> int:
@@ -55,7 +56,8 @@ class Move:
     def describe(self) -> str:
         return (f"{self.name} from {np.round(self.start[0], 3).tolist()} rad to {np.round(self.goal[0], 3).tolist()} "
                 f"rad in {self.duration:.2f} s (peak {np.round(np.abs(self.table[:, 1]).max(axis=0), 2).tolist()} "
-                f"rad/s, predicted torque ≤ {np.round(np.abs(self.feedforward).max(axis=0), 1).tolist()} N·m)")
+                f"rad/s, torque ≈ {np.round(self.expected, 1).tolist()} N·m on the configured arm, "
+                f"{np.round(np.abs(self.feedforward).max(axis=0), 1).tolist()} of it the nominal feedforward)")
 
 
 def quintic(start: np.ndarray, goal: np.ndarray, duration: float, t: np.ndarray) -> np.ndarray:
@@ -99,7 +101,8 @@ def plan_approach(experiment: Experiment, state) -> Move | None:
     except ApproachError as exc:
         raise Fault("approach", str(exc)) from None
     return replace(move, goal=fade.goal, table=np.concatenate([move.table, fade.table]),
-                   feedforward=np.concatenate([move.feedforward, fade.feedforward]))
+                   feedforward=np.concatenate([move.feedforward, fade.feedforward]),
+                   expected=np.maximum(move.expected, fade.expected))
 
 
 def fade_in(experiment: Experiment, center: np.ndarray) -> Move:
@@ -120,7 +123,8 @@ def fade_in(experiment: Experiment, center: np.ndarray) -> Move:
                          dds * (q - center) + 2 * ds * qd + s * qdd], axis=1)
         feedforward = limits.admit(path)
         if feedforward is not None:
-            return Move("approach", np.array([center, np.zeros(2)]), goal, path, feedforward, period)
+            return Move("approach", np.array([center, np.zeros(2)]), goal, path, feedforward, period,
+                        limits.expected(path))
     raise ApproachError(f"no fade-in of the trajectory within {MAX_DURATION:g} s keeps {limits}")
 
 
@@ -148,7 +152,8 @@ def plan_move(experiment: Experiment, name: str, start: np.ndarray, goal: np.nda
         path = quintic(start, goal, cycles * period, np.arange(cycles) * period)
         feedforward = limits.admit(path)
         if feedforward is not None:
-            return Move(name, np.asarray(start[:2], float), np.asarray(goal, float), path, feedforward, period)
+            return Move(name, np.asarray(start[:2], float), np.asarray(goal, float), path, feedforward, period,
+                        limits.expected(path))
     raise ApproachError(f"no {name} from {np.round(start[0], 3).tolist()} rad to "
                         f"{np.round(goal[0], 3).tolist()} rad within {MAX_DURATION:g} s keeps {limits}")
 
@@ -169,6 +174,7 @@ class _Limits:
         self.a = spec.max_acceleration if spec.max_acceleration is not None else PEAK_MARGIN * peak[2]
         self.torque = spec.torque_share * experiment.torque_limit
         self.model = ScaraModel(experiment.nominal.theta())
+        self.arm = ScaraModel(experiment.robot.theta())
 
     def admit(self, path: np.ndarray) -> np.ndarray | None:
         """The path's feedforward, or None when it breaks a limit."""
@@ -176,6 +182,12 @@ class _Limits:
             return None
         feedforward = np.array([self.model.inverse_dynamics(*row) for row in path])
         return feedforward if np.all(np.abs(feedforward) <= self.torque) else None
+
+    def expected(self, path: np.ndarray) -> np.ndarray:
+        """The peak torque the path takes on the configured arm (robot:, its load included, which
+        the nominal feedforward leaves to the feedback): what the move's commands come to once
+        the PD tracks (doctor said the nominal 39.8 N·m of a move that peaked at 61.6)."""
+        return np.abs([self.arm.inverse_dynamics(*row) for row in path]).max(axis=0)
 
     def __str__(self) -> str:
         return (f"|q̇| ≤ {np.round(self.v, 2).tolist()} rad/s, |q̈| ≤ {np.round(self.a, 2).tolist()} rad/s² and "
