@@ -62,6 +62,9 @@ QUIRKS = [
     Quirk("mapping sub 0 without a default", lambda t: re.sub(
         r"(\[1[6A]0\dsub0\][^\[]*?)DefaultValue=[^\n]*\n", r"\1", t)),
     Quirk("0x608F's subs as INTEGER32", lambda t: re.sub(r"(\[608Fsub[12]\][^\[]*?DataType=)0x0007", r"\g<1>0x0004", t)),
+    Quirk("0x60B2 (torque offset) as INTEGER32", lambda t: t + (
+        "\n[60B2]\nParameterName=Torque offset\nObjectType=0x7\nDataType=0x0004\nAccessType=rw\nDefaultValue=0\n"
+        "PDOMapping=1\n")),
     Quirk("0x6502 without a default", lambda t: re.sub(r"(\[6502\][^\[]*?)DefaultValue=[^\n]*\n", r"\1", t)),
     Quirk("a default mapping without torque, TPDOs on transmission 255", lambda t: re.sub(
         r"(\[1A01sub0\][^\[]*?DefaultValue=)2", r"\g<1>1", re.sub(r"(\[180\dsub2\][^\[]*?DefaultValue=)1\b",
