@@ -96,7 +96,7 @@ class ArmEmulator:
             now = time.monotonic()
             with self._lock:
                 for drive in self.drives:
-                    drive.watchdog(now, timeout, tick)
+                    drive.watchdog(now, drive.sync_timeout(timeout), tick)
 
     def stop(self) -> None:
         self._stop.set()

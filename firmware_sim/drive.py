@@ -3,6 +3,7 @@ the CiA 402 state machine, and the cyclic PDOs decoded and encoded by hand."""
 from __future__ import annotations
 
 import logging
+import math
 import struct
 import threading
 import time
@@ -300,6 +301,15 @@ class JointDrive:
                 self._abort_connection(lost[0])
         if self.state is State.QUICK_STOP_ACTIVE and self.last_sync is not None and now - self.last_sync > dt:
             self.latch_torque(dt)
+
+    def sync_timeout(self, default: float) -> float:
+        """Its SYNC/RPDO watchdog: the object its description names, as the master wrote it (0:
+        off), else `default` (the configuration's safety.drive_sync_timeout)."""
+        watchdog = self.description.watchdog
+        if watchdog is None:
+            return default
+        seconds = self.value(watchdog.index, watchdog.subindex) * watchdog.seconds_per_unit
+        return seconds if seconds > 0 else math.inf
 
     def _process_values(self) -> dict[int, int]:
         """What the drive measures or decides now, not a stored parameter (read live by SDO and

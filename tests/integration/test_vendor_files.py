@@ -11,7 +11,8 @@ import pytest
 from scara_hil.app.drive_info import drive_info
 from scara_hil.cli import main
 from scara_hil.config import load_experiment
-from scara_hil.drive.description import DriveDescription
+from scara_hil.drive.cia402 import State
+from scara_hil.drive.description import DescriptionError, DriveDescription
 from tests.conftest import ROOT
 
 DRIVERS = ROOT / "src" / "scara_hil" / "drivers"
@@ -141,3 +142,39 @@ def test_drive_info_reads_the_same_from_a_live_drive_by_sdo(rig, paper, capsys):
     assert "RPDO1: COB-ID 0x202, transmission 1: Controlword 0x6040, Target torque 0x6071" in live
     assert main(["drive-info", *args, "--node", "9"]) == 0
     assert "live: no answer from node 9 on virtual:" in capsys.readouterr().out
+
+
+def test_the_drives_own_watchdog_is_written_where_its_description_names_it(rig, tmp_path):
+    """A vendor's SYNC/RPDO watchdog in its own object and unit (0x2100, ms): the host writes
+    safety.drive_sync_timeout there, and the emulated drive times its watchdog by what it was
+    written, not by the configuration. Its watchdog is called at chosen times around a 5 s
+    timeout (the drive's own thread, on the wall clock, would need a 5 s stall to act first)."""
+    (tmp_path / "vendor.eds").write_text(EDS + "\n[2100]\nParameterName=Communication watchdog\nObjectType=0x7\n"
+                                         "DataType=0x0006\nAccessType=rw\nDefaultValue=0\nPDOMapping=0\n")
+    (tmp_path / "vendor.yaml").write_text("eds: vendor.eds\nmode_of_operation: 10\nwatchdog: {object: 0x2100, unit: ms}\n"
+                                          f"cyclic:\n{MAPPING}")
+    config = tmp_path / "vendor-rig.yaml"
+    config.write_text("extends: paper\nsafety: {drive_sync_timeout: 5.0}\nbus:\n  channel: vendor-watchdog\n"
+                      "  defaults: {drive: vendor.yaml}\n")
+    experiment = load_experiment(config, figure_runs=False)
+    r = rig(experiment)
+    r.device.open()
+    drive = r.emulator.drives[0]
+    assert drive.value(0x2100) == 5000 and drive.sync_timeout(99.0) == pytest.approx(5.0)
+    r.device.arm()
+    r.device.exchange(np.zeros(2))
+    r.device.exchange(np.zeros(2))
+    with r.emulator._lock:                       # the emulator's own watchdog thread holds it too
+        last = drive.last_sync
+        drive.watchdog(last + 4.0, drive.sync_timeout(99.0), experiment.sample_period)
+        assert drive.state is State.OPERATION_ENABLED
+        drive.watchdog(last + 6.0, drive.sync_timeout(99.0), experiment.sample_period)
+        assert drive.state is not State.OPERATION_ENABLED and drive.error_code == 0x8250
+
+
+def test_a_watchdog_object_the_eds_lacks_is_refused_at_load(tmp_path):
+    (tmp_path / "vendor.eds").write_text(EDS)
+    (tmp_path / "vendor.yaml").write_text("eds: vendor.eds\nmode_of_operation: 10\nwatchdog: {object: 0x2100, unit: ms}\n"
+                                          f"cyclic:\n{MAPPING}")
+    with pytest.raises(DescriptionError, match="watchdog.object: no object 0x2100 in vendor.eds"):
+        DriveDescription.load(tmp_path / "vendor.yaml")

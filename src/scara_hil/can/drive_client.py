@@ -66,10 +66,11 @@ class DriveClient:
         return identity
 
     def configure(self, torque_limit_nm: float, sample_period: float, heartbeat_ms: int,
-                  sync_window: float = 0.0) -> Scaling:
+                  sync_window: float = 0.0, sync_timeout: float | None = None) -> Scaling:
         """Units from the drive's objects, CST mode, max torque (a lower one the drive holds kept
         where the profile says keep_lower: torque_limit_nm is what holds), sync period and window (0x1007:
-        the feedback timeout), heartbeat, the configured `sdo:` writes and the cyclic PDO mapping:
+        the feedback timeout), heartbeat, the drive's own watchdog (sync_timeout, where its
+        description names the object), the configured `sdo:` writes and the cyclic PDO mapping:
         each written value read back."""
         self.scaling = self.read_scaling()
         max_torque = self.scaling.torque_limit_to_wire(torque_limit_nm)
@@ -88,6 +89,9 @@ class DriveClient:
         if 0x1007 in self.node.object_dictionary:    # a TPDO later than the host waits is discarded, not misread
             self.write(0x1007, 0, int(round(sync_window * 1e6)))
         self.write(0x1017, 0, heartbeat_ms)
+        watchdog = self.description.watchdog
+        if watchdog is not None and sync_timeout is not None:     # the drive's own, where its description says
+            self.write(watchdog.index, watchdog.subindex, watchdog.to_wire(sync_timeout))
         for entry in self.profile.sdo:
             try:
                 self.write(entry.index, entry.subindex, entry.value)

@@ -61,8 +61,10 @@ bus:
     identity:                # <- 0x1018 of your drives: start-up refuses any other
       vendor_id: 0x539
       product_code: 0x5CA1
-    # sdo:                   # <- your drives' own SYNC/RPDO watchdog, where their EDS has one
-    #   - {index: 0x2100, subindex: 0, value: 20}   # (a vendor's object and unit; written, read back)
+    # sdo:                   # <- extra writes at start-up, each read back, e.g.
+    #   - {index: 0x605A, subindex: 0, value: 2}
+    # (your drives' own SYNC/RPDO watchdog: `watchdog: {object: 0x2100, unit: ms}` in their
+    #  description, and the host writes safety.drive_sync_timeout there)
   joints:                    # <- node ids of joint 1 and joint 2 (and what differs per joint)
     - {node_id: 1}
     - {node_id: 2}

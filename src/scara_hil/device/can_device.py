@@ -95,7 +95,8 @@ class CanDevice(Device):
             drive.reset_and_wait_for_boot(self.spec.boot_timeout)
         for drive, limit in zip(self.drives, self.rig.torque_limit):
             self._identities.append(drive.check_identity())
-            drive.configure(float(limit), self.rig.sample_period, self.spec.heartbeat_ms, self.spec.feedback_timeout)
+            drive.configure(float(limit), self.rig.sample_period, self.spec.heartbeat_ms, self.spec.feedback_timeout,
+                            self.rig.safety.drive_sync_timeout)
         self.torque_limit = np.minimum(self.rig.torque_limit, [d.torque_limit_nm for d in self.drives])
         safety = self.rig.safety
         if safety.host_heartbeat_ms:

@@ -35,6 +35,21 @@ TPDO_TRANSMISSIONS = (1,)
 RPDO_TRANSMISSIONS = tuple(range(0, 241)) + (254, 255)
 
 
+@dataclass(frozen=True)
+class WatchdogObject:
+    """The drive's own SYNC/RPDO watchdog, where its vendor keeps it (CiA 402 has no object for
+    it): the host writes safety.drive_sync_timeout there at start-up, in the object's unit."""
+    index: int
+    subindex: int
+    seconds_per_unit: float
+
+    def to_wire(self, seconds: float) -> int:
+        return int(round(seconds / self.seconds_per_unit))
+
+
+WATCHDOG_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6}
+
+
 class DescriptionError(ScaraHilError, ValueError):
     """A drive description or mapping the loop cannot run on; `key` is where, under cyclic."""
 
@@ -52,6 +67,7 @@ class DriveDescription:
     tpdos: tuple[PdoSpec, ...]
     roles: dict[int, str]            # object index -> role (COMMAND_ROLES, FEEDBACK_ROLES)
     od: canopen.ObjectDictionary = field(compare=False, repr=False)   # the EDS, no node id
+    watchdog: WatchdogObject | None = None      # `watchdog:` {object, unit}: where the drive's own is kept
 
     def roles_of(self, layout: PdoLayout) -> tuple[str | None, ...]:
         """The role of each object a PDO maps, in order (None: mapped, but not used here)."""
@@ -69,7 +85,8 @@ class DriveDescription:
         cyclic = {**data["cyclic"], **(cyclic or {})}
         roles = find_roles(od, cyclic.get("roles") or {}, eds.name)
         rpdos, tpdos = (_pdos(od, eds, cyclic, kind, roles) for kind in ("rpdo", "tpdo"))
-        description = cls(path, eds, int(data["mode_of_operation"]), rpdos, tpdos, roles, od)
+        description = cls(path, eds, int(data["mode_of_operation"]), rpdos, tpdos, roles, od,
+                          _watchdog(od, eds.name, data.get("watchdog")))
         for kind, wanted in (("rpdo", COMMAND_ROLES), ("tpdo", FEEDBACK_ROLES)):
             mapped = {r for spec in getattr(description, kind + "s") for r in description.roles_of(spec.layout)}
             missing = [od[index].name for index, r in roles.items() if r in wanted and r not in mapped]
@@ -81,6 +98,25 @@ class DriveDescription:
 
     def object_dictionary(self, node_id: int) -> canopen.ObjectDictionary:
         return import_eds(self.eds, node_id)
+
+
+def _watchdog(od, eds_name: str, entry) -> WatchdogObject | None:
+    """`watchdog: {object: "0x2100", unit: ms}`: the writable object that holds the drive's own
+    SYNC/RPDO watchdog, and its unit."""
+    if entry is None:
+        return None
+    if not isinstance(entry, dict) or sorted(entry) != ["object", "unit"]:
+        raise DescriptionError("watchdog", "needs object (\"0xINDEX[:SUB]\") and unit (s, ms or us)")
+    ref = entry["object"] if isinstance(entry["object"], str) else f"0x{entry['object']:04X}"   # YAML reads 0x2100 as a number
+    try:
+        obj = lookup(od, ref)
+    except KeyError:
+        raise DescriptionError("watchdog.object", f"no object {ref} in {eds_name}") from None
+    if not obj.writable:
+        raise DescriptionError("watchdog.object", f"{ref} ({obj.name}) is read-only in {eds_name}")
+    if entry["unit"] not in WATCHDOG_UNITS:
+        raise DescriptionError("watchdog.unit", f"{entry['unit']!r}: one of {', '.join(WATCHDOG_UNITS)}")
+    return WatchdogObject(obj.index, obj.subindex, WATCHDOG_UNITS[entry["unit"]])
 
 
 def find_roles(od, named: dict[str, str], eds_name: str) -> dict[int, str]:
