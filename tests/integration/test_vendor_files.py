@@ -154,13 +154,15 @@ def test_the_drives_own_watchdog_is_written_where_its_description_names_it(rig, 
     (tmp_path / "vendor.yaml").write_text("eds: vendor.eds\nmode_of_operation: 10\nwatchdog: {object: 0x2100, unit: ms}\n"
                                           f"cyclic:\n{MAPPING}")
     config = tmp_path / "vendor-rig.yaml"
-    config.write_text("extends: paper\nsafety: {drive_sync_timeout: 5.0}\nbus:\n  channel: vendor-watchdog\n"
+    config.write_text("extends: paper\nsafety: {drive_sync_timeout: 5.0, host_heartbeat_ms: 0}\n"   # its watch off:
+                      "bus:\n  channel: vendor-watchdog\n"      # at the times chosen below it would be lost too
                       "  defaults: {drive: vendor.yaml}\n")
     experiment = load_experiment(config, figure_runs=False)
     r = rig(experiment)
     r.device.open()
     drive = r.emulator.drives[0]
     assert drive.value(0x2100) == 5000 and drive.sync_timeout(99.0) == pytest.approx(5.0)
+    assert drive.consumer_time == 0
     r.device.arm()
     r.device.exchange(np.zeros(2))
     r.device.exchange(np.zeros(2))
