@@ -20,6 +20,7 @@ from scara_hil.device import DeviceFault
 from scara_hil.device.can_device import CanDevice
 from scara_hil.device.direct import DirectDevice
 from scara_hil.drive.cia402 import State
+from scara_hil.loop import realtime
 from scara_hil.loop.cycles import run_trials
 from tests.conftest import PAPER, ROOT, children_of, logs_after_host_kill, wait_gone
 
@@ -173,7 +174,12 @@ def udp_config(tmp_path):
     data["safety"]["stale"] = {"consecutive": 0, "max_in_window": 0}
     path = tmp_path / "udp.yaml"
     path.write_text(yaml.safe_dump(data))
-    return path
+    # The emulated drives run in this process, the host in its own: a full collection of the
+    # suite's heap here (0.3-0.6 s by the last tests, measured) held the GIL while the drives'
+    # heartbeat thread waited, and the host saw a heartbeat 366 ms late against its 350 ms
+    # timeout. Frozen as the loop freezes its own: collected once, then only what is new.
+    with realtime.collector_frozen(True):
+        yield path
 
 
 def test_host_killed_mid_trial_drives_reach_zero_torque_and_the_logs_are_finished(udp_config):
