@@ -31,7 +31,6 @@ ABORT_PDO_LENGTH = 0x06040042     # the mapped objects exceed the PDO length
 ABORT_UNSUPPORTED_ACCESS = 0x06010000   # here: a mapping written out of CiA 301's order
 PDO_NOT_VALID = 0x80000000        # COB-ID bit 31: the PDO does not exist
 NUMERIC_TYPES = frozenset(canopen.objectdictionary.INTEGER_TYPES) | frozenset(canopen.objectdictionary.FLOAT_TYPES)
-CST = 10                          # cyclic synchronous torque: 0x6060's value
 INT16_MAX, INT32_MAX = 0x7FFF, 0x7FFFFFFF
 NMT_START, NMT_STOP, NMT_PRE_OP, NMT_RESET_NODE, NMT_RESET_COMM = 1, 2, 128, 129, 130
 
@@ -58,7 +57,10 @@ class JointDrive:
         self._mounting = mounting                    # gear ratio, polarity, zero offset (increments)
         self._units = units
         self._held_max_torque = max_torque
-        self.supported_modes = supported_modes or _declared_modes(self.node.object_dictionary) or (CST,)
+        od = self.node.object_dictionary
+        declared = od[0x6502].default if 0x6502 in od else None
+        self.supported_modes = (supported_modes or (isinstance(declared, int) and cia402.supported_modes(declared))
+                                or (cia402.CST,))
         network.add_node(self.node)
         # NMT and SDO pass through this drive first: silent until boot() and while unpowered.
         network.unsubscribe(0, self.node.nmt.on_command)
@@ -113,7 +115,7 @@ class JointDrive:
         if 0x607C in od:
             self._store(0x607C, 0, zero)
         if 0x6502 in od:                             # bit m - 1: mode m accepted by 0x6060
-            self._store(0x6502, 0, sum(1 << (m - 1) for m in self.supported_modes if 1 <= m <= 32))
+            self._store(0x6502, 0, cia402.supported_modes_bits(self.supported_modes))
         self.state = State.SWITCH_ON_DISABLED        # NOT READY passes on its own after self-test
         self.controlword = 0
         self.target_torque = 0                       # per mille of rated
@@ -452,11 +454,3 @@ class JointDrive:
             self.state = State.SWITCH_ON_DISABLED
         elif option == 3:
             self.state = State.QUICK_STOP_ACTIVE
-
-
-def _declared_modes(od) -> tuple[int, ...]:
-    """The modes 0x6502's default in the EDS declares (bit m − 1: mode m); () where it gives none."""
-    default = od[0x6502].default if 0x6502 in od else None
-    if not isinstance(default, int):
-        return ()
-    return tuple(m for m in range(1, 33) if default >> (m - 1) & 1)

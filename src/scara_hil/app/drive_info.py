@@ -17,11 +17,11 @@ import can
 import canopen
 
 from ..config.bundled import DRIVERS
+from ..drive.cia402 import CST, supported_modes
 from ..drive.description import (CIA402_OBJECTS, COMMAND_ROLES, FEEDBACK_ROLES, DescriptionError,
-                                 DriveDescription, import_eds)
+                                 DriveDescription, import_eds, standard_object)
 from ..errors import UsageError
 
-CST = 10                      # 0x6060: cyclic synchronous torque
 PDO_NOT_VALID = 0x80000000    # COB-ID bit 31
 # (profile key, object, subindex, what it is): the units DriveClient.read_scaling reads, in its order
 UNITS = (("rated_torque_nm", 0x6076, 0, "motor rated torque (mN·m): the wire's torque unit is 0.1 % of it"),
@@ -68,7 +68,7 @@ def live(path: Path, node: int, interface: str, channel: str) -> list[str]:
                 lines.append(f"  {key:16s} 0x{index:04X}: {' / '.join(str(read(index, s)) for s in subs)}")
         if 0x6502 in od:
             supported = read(0x6502)
-            modes = [m for m in range(1, 33) if isinstance(supported, int) and supported >> (m - 1) & 1]
+            modes = list(supported_modes(supported)) if isinstance(supported, int) else []
             lines.append(f"  0x6502 supported modes {_hex(supported)}: {modes or 'none'}; "
                          f"{'CST supported' if CST in modes else 'no CST'}")
         if 0x6061 in od:
@@ -155,9 +155,8 @@ def _identity(od) -> list[str]:
 def _roles(od, description: DriveDescription | None) -> list[str]:
     if description is not None:
         by_role = {role: index for index, role in description.roles.items()}
-    else:                               # what find_roles would take, role by role
-        by_role = {role: index if index in od else od[name].index
-                   for role, (index, name) in CIA402_OBJECTS.items() if index in od or name in od}
+    else:
+        by_role = {role: obj.index for role in CIA402_OBJECTS if (obj := standard_object(od, role)) is not None}
     lines = []
     for role in (*COMMAND_ROLES, *FEEDBACK_ROLES):
         index = by_role.get(role)
@@ -197,7 +196,7 @@ def _modes(od, description: DriveDescription | None) -> list[str]:
     elif supported.default is None:
         lines.append("  0x6502 has no default: read from the drive at start-up")
     else:
-        modes = [m for m in range(1, 33) if supported.default >> (m - 1) & 1]
+        modes = list(supported_modes(supported.default))
         verdict = "CST declared" if CST in modes else "CST NOT declared: the drive may refuse 0x6060 = 10"
         lines.append(f"  0x6502 default 0x{supported.default:X}: modes {modes or 'none'}; {verdict}")
     return lines

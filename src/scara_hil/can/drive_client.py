@@ -109,7 +109,7 @@ class DriveClient:
         if 0x6502 in od and 1 <= mode <= 32:
             supported = self.read(0x6502)
             if not supported >> (mode - 1) & 1:
-                modes = [m for m in range(1, 33) if supported >> (m - 1) & 1]
+                modes = list(cia402.supported_modes(supported))
                 raise DriveError(f"{self.name()} does not support mode {mode} (0x6502 = 0x{supported:X}: modes "
                                  f"{modes or 'none'}); the loop needs cyclic synchronous torque (10)")
         self.write(0x6060, 0, mode)

@@ -38,6 +38,18 @@ QUICK_STOP = 0x02
 DISABLE_OPERATION = 0x07
 FAULT_RESET = 0x80
 
+CST = 10                      # 0x6060 mode of operation: cyclic synchronous torque
+
+
+def supported_modes(bits: int) -> tuple[int, ...]:
+    """The modes of operation 0x6502 declares: bit m − 1 set for mode m (1..32)."""
+    return tuple(m for m in range(1, 33) if bits >> (m - 1) & 1)
+
+
+def supported_modes_bits(modes) -> int:
+    """0x6502 for these modes (supported_modes' inverse)."""
+    return sum(1 << (m - 1) for m in modes if 1 <= m <= 32)
+
 # Cyclic synchronous modes: a target received before SYNC k acts from SYNC k on, while the
 # state reported at SYNC k was sampled before it: a command acts one cycle later than under a
 # plain zero-order hold.

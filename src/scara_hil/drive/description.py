@@ -130,13 +130,17 @@ def find_roles(od, named: dict[str, str], eds_name: str) -> dict[int, str]:
                 obj = lookup(od, named[role])
             except KeyError:
                 raise DescriptionError(key, f"no object {named[role]!r} in {eds_name}") from None
-        elif index in od or name in od:
-            obj = od[index] if index in od else od[name]
-        else:
+        elif (obj := standard_object(od, role)) is None:
             raise DescriptionError(key, f"no object 0x{index:04X} ({name}) in {eds_name}; name the object that "
                                    f"holds the {role} in this EDS (its ParameterName or \"0xINDEX\")")
         roles[obj.index] = role
     return roles
+
+
+def standard_object(od, role: str):
+    """The object that holds `role` by CiA 402 alone: at its index, else under its name; None."""
+    index, name = CIA402_OBJECTS[role]
+    return od[index] if index in od else od[name] if name in od else None
 
 
 def import_eds(path: Path, node_id: int | None = None) -> canopen.ObjectDictionary:
