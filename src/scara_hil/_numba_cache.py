@@ -50,7 +50,22 @@ def njit(*args, **kwargs):
     import numba
 
     _register_locator()
+    _answer_blas_probe()
     return numba.njit(*args, **kwargs)
+
+
+def _answer_blas_probe() -> None:
+    """numba's first compile or cache load imports numba.np.arraymath, which asks whether
+    scipy's BLAS is there by importing scipy.linalg (~0.2 s), for np.correlate / np.convolve of
+    floats alone. The kernels call neither (nor any BLAS: control/law.py's loops), so it is
+    told "no" without the import; numba's np.linalg still imports scipy where a kernel used it."""
+    if "numba.np.arraymath" in sys.modules or "scipy.linalg" in sys.modules:
+        return
+    sys.modules["scipy.linalg.cython_blas"] = None      # import → ImportError → _HAVE_BLAS False
+    try:
+        import numba.np.arraymath  # noqa: F401
+    finally:
+        del sys.modules["scipy.linalg.cython_blas"]
 
 
 _registered = False

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import sys
 import time
 from importlib import import_module
@@ -63,5 +64,14 @@ def main(argv: list[str] | None = None) -> int:
         return status
 
 
+def command_line() -> int:
+    """The console script: main(), then the heap is left to the process's exit, whose last
+    collections would walk numba's and matplotlib's objects once more (~0.1 s after every
+    command). Not in main(), which a test or a notebook calls in a process that goes on."""
+    status = main()
+    gc.freeze()
+    return status
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(command_line())

@@ -30,8 +30,11 @@ class Drawing:
         self._workers = min(workers or MAX_WORKERS, os.cpu_count() or 1)
 
     def start(self) -> Drawing:
-        """Fork the workers now: they import the plots while the caller goes on computing."""
+        """Fork the workers now: they import the plots while the caller goes on computing. numpy
+        first, which the command imports too: each worker inherits it rather than importing it
+        again (~0.1 s of CPU each, on the CPUs the command is computing on)."""
         if self._pool is None and (os.cpu_count() or 1) > 1 and "fork" in multiprocessing.get_all_start_methods():
+            import numpy  # noqa: F401
             self._pool = multiprocessing.get_context("fork").Pool(self._workers, initializer=_worker_ready)
         return self
 
