@@ -10,6 +10,7 @@ serially meanwhile (reading a run's trial files) can go to the same workers (map
 from __future__ import annotations
 
 import contextlib
+import gc
 import multiprocessing
 import os
 import signal
@@ -92,10 +93,14 @@ def lent(drawing: Drawing | None):
 def _worker_ready() -> None:
     """Ctrl-C is the command's to handle (it closes the pool), not each worker's traceback; and
     SIGTERM ends a worker, as the pool's terminate() expects, whatever handler the command had
-    when it forked it (Ray's driver keeps one of its own, the loop's raises Terminated)."""
+    when it forked it (Ray's driver keeps one of its own, the loop's raises Terminated).
+    What the worker inherited is then frozen out of its collector: a figure's allocations set
+    off collections that walked the command's whole heap (numba, canopen, the run's objects),
+    copying its pages on write: ~0.1 s of each figure drawn after a run."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     from . import plots  # noqa: F401
+    gc.freeze()
 
 
 def _draw(job: tuple) -> None:

@@ -186,8 +186,11 @@ def _fault_on_sigterm():
 
 def freeze_collector() -> None:
     """After warm-up: everything alive now is never scanned again, and no collection runs in
-    the cycle (the loop collects between trials, outside the deadlines' way)."""
-    gc.collect()
+    the cycle (the loop collects between trials, outside the deadlines' way). What warm-up left
+    is collected first, the young generations only: a full collection walked the whole heap
+    (~130 000 objects of numba, canopen, the configuration: 0.1 s of every run's start) for
+    garbage that, frozen, waits for the run's end."""
+    gc.collect(1)
     gc.freeze()
     gc.disable()
 
