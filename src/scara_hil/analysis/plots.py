@@ -21,7 +21,7 @@ def plot_trial(path: Path | None, t, error, torque, title: str) -> Figure:
     for j in range(2):
         axes[0, j].plot(t, np.degrees(error[:, j]), lw=1)
         axes[0, j].set_ylabel(f"e{j + 1} (deg)")
-        axes[0, j].set_title(f"joint {j + 1}")
+        _title(axes[0, j], f"joint {j + 1}")
         axes[1, j].plot(t, torque[:, j], lw=1, color="C1")
         axes[1, j].set_ylabel(f"τ{j + 1} (N·m)")
         axes[1, j].set_xlabel("time (s)")
@@ -42,7 +42,7 @@ def plot_tracking(path: Path | None, trials: dict[str, tuple], title: str) -> Fi
             ax.plot(t, np.degrees(measured[:, j]), lw=1.5, color="C0", label="measured q")
             ax.plot(t, np.degrees(reference[:, j]), "k--", lw=1, label="reference q_d")
             worst = np.degrees(np.max(np.abs(reference[:, j] - measured[:, j])))
-            ax.set_title(f"joint {j + 1}, {label}: max |q_d − q| = {worst:.3g} deg", fontsize=10)
+            _title(ax, f"joint {j + 1}, {label}: max |q_d − q| = {worst:.3g} deg", fontsize=10)
             ax.set_ylabel(f"q{j + 1} (deg)")
             ax.grid(alpha=0.3)
     for ax in axes[-1]:
@@ -78,7 +78,7 @@ def _plot_by_trial(path: Path | None, lines: dict[str, np.ndarray], ylabel: str,
         for j in range(2):
             axes[j].semilogy(trials, values[:, j], style, marker=".", label=label)
     for j in range(2):
-        axes[j].set_title(f"joint {j + 1}")
+        _title(axes[j], f"joint {j + 1}")
         axes[j].set_xlabel("trial")
         axes[j].set_ylabel(ylabel)
         axes[j].grid(alpha=0.3, which="both")
@@ -195,7 +195,16 @@ def _margins(fig: Figure, top: float = 0.75, bottom: float = 0.55, left: float =
                         wspace=wspace, hspace=hspace)
 
 
+def _title(ax, text: str, **kwargs) -> None:
+    """The title at the axes' top, placed once. Left to matplotlib it is placed again at every
+    draw from the extent of the tick labels (~10 % of a figure's time), which in the figures
+    with fixed margins (no ticks on top, no offset text under a centred title) leaves it there."""
+    ax.set_title(text, y=1.0, **kwargs)
+
+
 def _saved(fig: Figure, path: Path | None) -> Figure:
+    """PNG at zlib's fastest level: ~10 % of a figure's time less than its default, for files
+    ~15 % larger (a line plot compresses well at any level)."""
     if path is not None:
-        fig.savefig(path, dpi=110)
+        fig.savefig(path, dpi=110, pil_kwargs={"compress_level": 1})
     return fig
