@@ -101,10 +101,10 @@ def plot_envelope(path: Path | None, runs: dict[str, dict], period: float) -> Fi
                         color=f"C{i}", lw=1, label=f"{label}: envelope")
     ax.set_xlabel("trial")
     ax.set_ylabel("max |z| (rad/s)")
-    ax.set_title(f"Exponential convergence for {len(runs)} λ" if len(runs) > 1 else "Exponential convergence")
+    _title(ax, f"Exponential convergence for {len(runs)} λ" if len(runs) > 1 else "Exponential convergence")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
-    fig.tight_layout()
+    _margins(fig, top=0.4)
     return _saved(fig, path)
 
 
@@ -127,7 +127,7 @@ def plot_timing(path: Path | None, runs: dict[str, dict]) -> Figure:
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=8)
     fig.suptitle("Loop timing by trial")
-    fig.tight_layout()
+    _margins(fig, top=0.45)
     return _saved(fig, path)
 
 
@@ -143,13 +143,13 @@ def plot_spectrum(path: Path | None, sample_period: float, torque, tau_o, cutoff
             amplitude = np.abs(np.fft.rfft(signal)) * 2 / n
             axes[j].semilogy(freq[1:], np.maximum(amplitude[1:], 1e-6), lw=1, color=color, label=label)
         axes[j].axvline(cutoff_hz, color="k", ls="--", lw=0.8, label=f"{cutoff_hz:g} Hz")
-        axes[j].set_title(f"joint {j + 1}")
+        _title(axes[j], f"joint {j + 1}")
         axes[j].set_xlabel("frequency (Hz)")
         axes[j].set_ylabel("amplitude (N·m)")
         axes[j].grid(alpha=0.3, which="both")
     axes[0].legend()
     fig.suptitle(title)
-    fig.tight_layout()
+    _margins(fig)
     return _saved(fig, path)
 
 
