@@ -1,5 +1,8 @@
 """A command's figures drawn together in forked workers are the figures drawn one by one here."""
+import multiprocessing
+
 import numpy as np
+import pytest
 
 from scara_hil.analysis.drawing import Drawing
 
@@ -24,3 +27,19 @@ def test_figures_drawn_by_forked_workers_equal_those_drawn_in_this_process(tmp_p
     assert sorted(forked) == ["trial_0.png", "trial_1.png", "trial_2.png"]
     assert all(data.startswith(b"\x89PNG") for data in forked.values())
     assert forked == here
+
+
+def test_a_workers_exception_reaches_the_command_and_closing_leaves_no_process(tmp_path, monkeypatch):
+    monkeypatch.setattr("os.cpu_count", lambda: 2)
+    drawing = Drawing().start()
+    t = np.arange(40) * 0.0025
+    drawing.add("plot_trial", tmp_path / "drawn.png", t, np.zeros((40, 2)), np.zeros((40, 2)), "drawn")
+    drawing.add("no_such_plot", tmp_path / "never.png")
+    with pytest.raises(AttributeError, match="no_such_plot"):
+        drawing.draw()
+    assert list(drawing.map(len, ["ab", "abc", "a"])) == [2, 3, 1]      # the workers go on after it
+    server = drawing._pool._server
+    drawing.close()
+    assert server.exitcode == 0                 # it ended its pool itself: no worker is left behind
+    assert not multiprocessing.active_children()
+    assert (tmp_path / "drawn.png").read_bytes()[:4] == b"\x89PNG" and not (tmp_path / "never.png").exists()
