@@ -59,8 +59,7 @@ class JointDrive:
         self._held_max_torque = max_torque
         od = self.node.object_dictionary
         declared = od[0x6502].default if 0x6502 in od else None
-        self.supported_modes = (supported_modes or (isinstance(declared, int) and cia402.supported_modes(declared))
-                                or (cia402.CST,))
+        self.supported_modes = supported_modes or cia402.supported_modes(declared) or (cia402.CST,)
         network.add_node(self.node)
         # NMT and SDO pass through this drive first: silent until boot() and while unpowered.
         network.unsubscribe(0, self.node.nmt.on_command)

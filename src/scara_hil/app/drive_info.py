@@ -68,7 +68,7 @@ def live(path: Path, node: int, interface: str, channel: str) -> list[str]:
                 lines.append(f"  {key:16s} 0x{index:04X}: {' / '.join(str(read(index, s)) for s in subs)}")
         if 0x6502 in od:
             supported = read(0x6502)
-            modes = list(supported_modes(supported)) if isinstance(supported, int) else []
+            modes = list(supported_modes(supported))
             lines.append(f"  0x6502 supported modes {_hex(supported)}: {modes or 'none'}; "
                          f"{'CST supported' if CST in modes else 'no CST'}")
         if 0x6061 in od:

@@ -41,8 +41,11 @@ FAULT_RESET = 0x80
 CST = 10                      # 0x6060 mode of operation: cyclic synchronous torque
 
 
-def supported_modes(bits: int) -> tuple[int, ...]:
-    """The modes of operation 0x6502 declares: bit m − 1 set for mode m (1..32)."""
+def supported_modes(bits) -> tuple[int, ...]:
+    """The modes of operation 0x6502 declares: bit m − 1 set for mode m (1..32); none where it
+    gives no number (an EDS without its default, a read that returned no integer)."""
+    if not isinstance(bits, int):
+        return ()
     return tuple(m for m in range(1, 33) if bits >> (m - 1) & 1)
 
 
