@@ -7,7 +7,8 @@ that answer each SYNC at once in the sending thread, so nothing is waited for:
 - state: the rest of CanDevice.exchange (the CiA 402 state checks, the state predictor);
 - controller: the controller step, the torque guard and the stale-command hold;
 - checks: the stale policy, the soft limits, the device's watchdogs, the cycle's timing record;
-- log: the cycle's records packed as the writer thread sends them (schemas.pack, pickle).
+- log: the cycle's records built as the loop and the frame tap build them (schemas' rows),
+  pickled as the writer thread sends them.
 canopen's path: a RemoteNode per drive from the same EDS with the same PDO maps, per cycle
 `rpdo[1][...].raw = ...`, `rpdo[1].transmit()`, `network.sync.transmit()`, the TPDOs through
 canopen's own `on_message` into the maps, read back with `.raw` and scaled the same way. The
@@ -104,12 +105,12 @@ class _HostLoop:
             after_control = time.perf_counter()
             loop._finish(k, j, state, self.desired, step, saturated, self.controller, timing)
             after_checks = time.perf_counter()
-            records = [schemas.cycle_record(k, 0, state, self.desired, step, loop.tau, saturated,
-                                            self.controller.learning_state(j)),
-                       schemas.TimingRecord(k, 0, 0.0, 0.0, (0.0, 0.0, 0.0, 0.0), 0.0, False),
-                       *(schemas.FrameRecord(k, 0, 0x181, b"\x00" * 8, True, False, False)
+            records = [schemas.cycle_row(k, 0, state, self.desired, step, loop.tau, saturated,
+                                         self.controller.learning_state(j)),
+                       schemas.timing_row(k, 0, 0.0, 0.0, (0.0, 0.0, 0.0, 0.0), 0.0, False),
+                       *(schemas.frame_row(k, 0, 0x181, b"\x00" * 8, True, False, False)
                          for _ in range(FRAMES_PER_CYCLE))]
-            pickle.dumps([schemas.pack(r) for r in records], protocol=5)
+            pickle.dumps(records, protocol=5)
             ended = time.perf_counter()
             exchange = loop.t_exchange - loop.woke
             out["wire"].append(self.wire_s)

@@ -1,6 +1,6 @@
-"""The log's writer process and its protocol: each batch of records, packed (schemas.pack),
-as one message on a pipe; the child encodes, compresses and writes (files.py). If the host
-dies, the child finishes the files with what it was sent."""
+"""The log's writer process and its protocol: each batch of records, as the loop built them
+(schemas' rows), pickled as one message on a pipe; the child encodes, compresses and writes
+(files.py). If the host dies, the child finishes the files with what it was sent."""
 from __future__ import annotations
 
 import os
@@ -11,14 +11,13 @@ import sys
 import time
 from multiprocessing.connection import Connection
 
-from . import schemas
 from .files import FileSink, LogError, TrialFiles
 
 WRITER_START_HANG_S = 600.0     # the writer process not ready after this long: hung, not slow
 
 
 class ProcessSink:
-    """Each batch, packed (schemas.pack), as one message to the writer process: a child
+    """Each batch, pickled as it is, as one message to the writer process: a child
     `python -c` on pipes (not multiprocessing's spawn, which would import the user's own
     __main__ again in the child and run a script without a main guard twice)."""
 
@@ -59,7 +58,7 @@ class ProcessSink:
     def write(self, batch: list, until: float | None) -> str | None:
         if batch and not self.error:
             try:
-                self.out.send_bytes(pickle.dumps([schemas.pack(record) for record in batch], protocol=5))
+                self.out.send_bytes(pickle.dumps(batch, protocol=5))
             except OSError:
                 self.error = f"the log's writer process ended (exit status {self.process.poll()})"
         if not self.error and self.back.poll():
@@ -119,7 +118,7 @@ def write_in_child() -> None:
             break
         if not blob:
             break
-        if sink.error is None and sink.write([schemas.unpack(item) for item in pickle.loads(blob)], None):
+        if sink.error is None and sink.write(pickle.loads(blob), None):
             _tell(conn, ("error", sink.error))
     told = sink.error
     counts, error = sink.close()

@@ -225,7 +225,7 @@ class TrialFiles:
 
 
 class FileSink:
-    """Batches into the files, the first failure kept: the writer process's, or the writer
+    """Batches (records or the loop's rows, schemas) into the files, the first failure kept: the writer process's, or the writer
     thread's itself in a live run (the server is in this process)."""
 
     def __init__(self, files: TrialFiles):
@@ -236,7 +236,7 @@ class FileSink:
             return self.error
         try:
             for record in batch:
-                self.files.write(record)
+                self.files.write(schemas.unpack(record))
             if self.files.flush_due() and (until is None or time.perf_counter() < until):
                 self.files.flush()
         except OSError as exc:

@@ -10,7 +10,7 @@ import time
 
 import can
 
-from .schemas import FrameRecord
+from .schemas import frame_row
 
 ECHOING_INTERFACES = ("virtual", "socketcan", "local")
 
@@ -20,8 +20,8 @@ class FrameTap(can.Listener):
         self.run_log = run_log
 
     def on_message_received(self, msg: can.Message) -> None:
-        self.run_log.put(FrameRecord(self.run_log.cycle, int(msg.timestamp * 1e9), msg.arbitration_id,
-                                     bytes(msg.data), msg.is_rx, msg.is_error_frame, msg.is_extended_id))
+        self.run_log.put(frame_row(self.run_log.cycle, int(msg.timestamp * 1e9), msg.arbitration_id,
+                                   bytes(msg.data), msg.is_rx, msg.is_error_frame, msg.is_extended_id))
 
     def tap_sends(self, bus: can.BusABC) -> None:
         """For a bus that cannot echo: record each frame the host sends, stamped when sent."""

@@ -7,9 +7,9 @@ foxglove.JointStates (joint names as in the URDF: the 3D panel moves the arm), `
 frames from forward kinematics as foxglove.FrameTransforms, `/robot_description` the URDF as
 std_msgs/String (once per file). The rest keep our own schemas; only they are read back.
 
-The loop hands the writer records (NamedTuples: as cheap to build inside a cycle as a tuple,
-and one definition for the loop and the writer); `encode` turns each into its channels'
-messages off the cycle. Every record carries the cycle number k (the sample index since the
+The records are NamedTuples, one definition for the loop and the writer; the loop builds them
+as plain tuples (cycle_row, timing_row, frame_row) that `unpack` turns into them, and `encode`
+turns each into its channels' messages off the cycle. Every record carries the cycle number k (the sample index since the
 run's start; trial = k // M + 1) and its wall-clock time in ns.
 """
 from __future__ import annotations
@@ -89,18 +89,6 @@ class CycleRecord(NamedTuple):
     tau_o_memory: np.ndarray
 
 
-def cycle_record(cycle: int, t_ns: int, state, desired, step, command: np.ndarray, saturated: bool,
-                 learning: tuple) -> CycleRecord:
-    """A cycle's record, by name, from the loop's parts: the device's JointState, the reference
-    (q_d, q̇_d, q̈_d), the controller's step, the command sent and (d̂0, θ̂, τ_o memory)."""
-    q_d, qd_d, qdd_d = desired
-    d0_hat, theta_hat, tau_o_memory = learning
-    return CycleRecord(cycle=cycle, t_ns=t_ns, q=state.q, qd=state.qd, tau_measured=state.tau, stale=state.stale,
-                       q_d=q_d, qd_d=qd_d, qdd_d=qdd_d, tau_fb=step.tau_fb, tau_ce=step.tau_ce, tau_o=step.tau_o,
-                       total=step.total, z=step.z, command=command, saturated=saturated,
-                       d0_hat=d0_hat, theta_hat=theta_hat, tau_o_memory=tau_o_memory)
-
-
 class TimingRecord(NamedTuple):
     """One cycle's timing, s: wake-up after release, since the last wake-up, the phases, the slack."""
     cycle: int
@@ -130,31 +118,43 @@ class FrameRecord(NamedTuple):
     is_extended_id: bool
 
 
-_CYCLE = 0
-_PLAIN_KINDS = {1: TimingRecord, 2: FrameRecord}
-_PLAIN_TAGS = {kind: tag for tag, kind in _PLAIN_KINDS.items()}
-# CycleRecord's array fields, sent to the writer process as one float64 buffer (pack, unpack)
+# The records as the loop builds them: plain tuples, each starting with its kind's tag, so that
+# the writer thread pickles a batch as it is. A cycle's 14 arrays go as one float64 buffer
+# (pickling them one by one cost ~50 µs a cycle, this ~3); a NamedTuple pickles with its class
+# (a cycle's nine records took ~10 µs, as tuples ~2). Events go as EventRecords.
+_CYCLE, _TIMING, _FRAME = 0, 1, 2
+_PLAIN_KINDS = {_TIMING: TimingRecord, _FRAME: FrameRecord}
 _CYCLE_SCALARS = ("cycle", "t_ns", "stale", "saturated", "d0_hat")
-_CYCLE_ARRAYS = tuple(i for i, name in enumerate(CycleRecord._fields) if name not in _CYCLE_SCALARS)
+_CYCLE_ARRAYS = tuple(name for name in CycleRecord._fields if name not in _CYCLE_SCALARS)
 
 
-def pack(record):
-    """A record as cheap to pickle as possible: a CycleRecord's 14 arrays as one buffer (pickling
-    them one by one costs ~50 µs a cycle, this ~5), the timing and frame records as plain tuples
-    (a namedtuple pickles with its class: a cycle's nine records took ~10 µs, as tuples ~2).
-    Each packed record starts with its tag; the others (events) go as they are."""
-    kind = type(record)
-    if kind is CycleRecord:
-        r = record
-        return (_CYCLE, r.cycle, r.t_ns, bool(r.stale), bool(r.saturated), float(r.d0_hat), len(r.theta_hat),
-                np.concatenate([r[i] for i in _CYCLE_ARRAYS]).tobytes())
-    tag = _PLAIN_TAGS.get(kind)
-    return record if tag is None else (tag, *record)
+def cycle_row(cycle: int, t_ns: int, state, desired, step, command: np.ndarray, saturated: bool,
+              learning: tuple) -> tuple:
+    """A cycle's record from the loop's parts: the device's JointState, the reference
+    (q_d, q̇_d, q̈_d), the controller's step, the command sent and (d̂0, θ̂, τ_o memory);
+    `unpack` gives it back as a CycleRecord."""
+    d0_hat, theta_hat, tau_o_memory = learning
+    arrays = np.concatenate((state.q, state.qd, state.tau, *desired, step.tau_fb, step.tau_ce, step.tau_o,
+                             step.total, step.z, command, theta_hat, tau_o_memory))
+    return _CYCLE, cycle, t_ns, state.stale, saturated, float(d0_hat), len(theta_hat), arrays.tobytes()
+
+
+def timing_row(cycle: int, t_ns: int, latency: float, interval: float, phases: tuple, slack: float,
+               overrun: bool) -> tuple:
+    """A cycle's TimingRecord (its fields in order), as the loop puts it."""
+    return _TIMING, cycle, t_ns, latency, interval, phases, slack, overrun
+
+
+def frame_row(cycle: int, t_ns: int, can_id: int, data: bytes, is_rx: bool, is_error_frame: bool,
+              is_extended_id: bool) -> tuple:
+    """A FrameRecord (its fields in order), as the frame tap puts it."""
+    return _FRAME, cycle, t_ns, can_id, data, is_rx, is_error_frame, is_extended_id
 
 
 def unpack(item):
-    """pack's inverse; a CycleRecord's arrays come back as lists (orjson writes a list of floats
-    in half the time of a numpy array, and the writer process only encodes them)."""
+    """A record as the encoder takes it: a row (above) as its NamedTuple, a cycle's arrays as
+    lists (orjson writes a list of floats in half the time of a numpy array, and the writer
+    process only encodes them); a NamedTuple as it is."""
     if type(item) is not tuple:
         return item
     tag = item[0]
@@ -163,12 +163,11 @@ def unpack(item):
     cycle, t_ns, stale, saturated, d0_hat, n_theta, buffer = item[1:]
     values = np.frombuffer(buffer).tolist()
     fields, at = {}, 0
-    for i in _CYCLE_ARRAYS:
-        name = CycleRecord._fields[i]
+    for name in _CYCLE_ARRAYS:
         size = n_theta if name == "theta_hat" else 2
         fields[name] = values[at:at + size]
         at += size
-    return CycleRecord(cycle=cycle, t_ns=t_ns, stale=stale, saturated=saturated, d0_hat=d0_hat, **fields)
+    return CycleRecord(cycle=cycle, t_ns=t_ns, stale=bool(stale), saturated=bool(saturated), d0_hat=d0_hat, **fields)
 
 
 def schema(topic: str) -> tuple[str, bytes]:

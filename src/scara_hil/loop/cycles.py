@@ -24,7 +24,7 @@ from ..control import Controller
 from ..control.plugin import make_controller
 from ..device import Device
 from ..log import RunLog
-from ..log.schemas import APPROACH_CYCLES, TimingRecord, cycle_record
+from ..log.schemas import APPROACH_CYCLES, cycle_row, timing_row
 from ..errors import Fault
 from ..safety.limits import MissPolicy, SoftLimits, StaleCommandHold, TorqueGuard
 from ..trial.spectrum import first_hf_bin
@@ -272,14 +272,14 @@ class _Cycles:
         log, woke = self.log, self.woke
         t_ns = self.epoch_ns + int(woke * 1e9)
         if log is not None:
-            log.put(cycle_record(k, t_ns, state, desired, out, self.tau, saturated, controller.learning_state(j)))
+            log.put(cycle_row(k, t_ns, state, desired, out, self.tau, saturated, controller.learning_state(j)))
             self.events.flush()
         end = time.perf_counter()
         phases = (self.t_exchange - woke, self.t_control - self.t_exchange, t_checks - self.t_control, end - t_checks)
         slack = self.release + self.period - end
         missed = timing.record(woke - self.release, woke - self.woke_last, phases, slack)
         if log is not None:       # the writer works in this cycle's slack, up to shortly before the next release
-            log.end_cycle(TimingRecord(k, t_ns, woke - self.release, woke - self.woke_last, phases, slack, missed),
+            log.end_cycle(timing_row(k, t_ns, woke - self.release, woke - self.woke_last, phases, slack, missed),
                           self.release + self.period - WRITER_MARGIN_S if self.pace else None)
         if self.pace:
             self.overruns.record(missed)
