@@ -78,7 +78,7 @@ class _HostLoop:
         self.cycles = _Cycles(experiment, device, self.controller, False, None, _EventLog(device, None))
         self.cycles.start()
         state = device.exchange(np.zeros(2))
-        self.desired = (state.q.copy(), np.zeros(2), np.zeros(2))    # on the spot: the limits hold
+        self.desired = np.array([state.q, np.zeros(2), np.zeros(2)])   # on the spot: the limits hold
         self.m = experiment.samples_per_trial
         self.k = 0
         wire = self.exchange.cycle

@@ -17,7 +17,8 @@ import errno
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import NamedTuple
 
 import can
 import canopen
@@ -48,14 +49,14 @@ class Counters:
         return dict(self.__dict__)
 
 
-@dataclass
-class Feedback:
+class Feedback(NamedTuple):
+    """One cycle's decoded TPDOs (a NamedTuple: built every cycle)."""
     q: np.ndarray
     qd: np.ndarray
     tau: np.ndarray
-    states: list = field(default_factory=list)
-    timestamp: float = 0.0
-    stale: bool = False
+    states: list
+    timestamp: float
+    stale: bool
 
 
 class CyclicExchange:
@@ -71,19 +72,21 @@ class CyclicExchange:
         self.dispatch = dispatch or (lambda msg: network.notify(msg.arbitration_id, msg.data, msg.timestamp))
         self._sync_task = None
         self.counters = Counters()
-        self._rpdos = []                           # per drive: (COB-ID, layout, controlword first?)
-        self._slots: dict[int, tuple[int, object, tuple]] = {}   # TPDO COB-ID -> (drive, layout, roles)
+        self._commands = []     # per drive: (its RPDO, packed in place each cycle, controlword first?)
+        self._slots: dict[int, tuple] = {}     # TPDO COB-ID -> (drive, layout, its unpack_from, roles)
         for d, drive in enumerate(drives):
             spec = drive.description.rpdos[0]
             roles = drive.description.roles_of(spec.layout)
             if sorted(roles, key=str) != ["controlword", "target_torque"]:
                 raise ValueError(f"{drive.description.path}: RPDO{spec.number} must map the controlword and the "
                                  f"target torque alone, not {spec.layout}")
-            self._rpdos.append((cob_id.pdo("rpdo", spec.number, drive.node_id), spec.layout,
-                                roles[0] == "controlword"))
+            command = can.Message(arbitration_id=cob_id.pdo("rpdo", spec.number, drive.node_id),
+                                  is_extended_id=False, data=bytes(spec.layout.size))
+            self._commands.append((command, spec.layout.struct.pack_into, roles[0] == "controlword"))
             for tpdo in drive.description.tpdos:
                 cob = cob_id.pdo("tpdo", tpdo.number, drive.node_id)
-                self._slots[cob] = (d, tpdo.layout, drive.description.roles_of(tpdo.layout))
+                self._slots[cob] = (d, tpdo.layout, tpdo.layout.struct.unpack_from,
+                                    drive.description.roles_of(tpdo.layout))
                 network.subscribe(cob, self.on_tpdo)
         self._expected = len(self._slots)
         self._values = [dict() for _ in drives]
@@ -93,11 +96,11 @@ class CyclicExchange:
 
     def tpdo_layouts(self) -> list[tuple[int, object]]:
         """(COB-ID, layout) of every TPDO a cycle waits for."""
-        return [(cob, layout) for cob, (_, layout, _) in self._slots.items()]
+        return [(cob, layout) for cob, (_, layout, _, _) in self._slots.items()]
 
     def on_tpdo(self, can_id: int, data: bytes, timestamp: float) -> None:
         """A TPDO as canopen's network.notify hands it over (the network subscribes this)."""
-        drive, layout, roles = self._slots[can_id]
+        drive, layout, unpack_from, roles = self._slots[can_id]
         if not self._waiting:
             self.counters.late_frames += 1
             return
@@ -106,7 +109,7 @@ class CyclicExchange:
             return
         self.counters.frames_received += 1
         values = self._values[drive]
-        for role, value in zip(roles, layout.unpack(bytes(data[:layout.size]))):
+        for role, value in zip(roles, unpack_from(data)):
             values[role] = value
         values["t"] = timestamp
         self._arrived.add(can_id)
@@ -133,19 +136,27 @@ class CyclicExchange:
     def cycle(self, torque_wire: list[int], controlword: int | list[int] = cia402.ENABLE_OPERATION) -> Feedback:
         """One period: command every drive, SYNC, and wait for every TPDO (at most `timeout`).
         controlword: one for all drives, or one per drive."""
-        words = controlword if isinstance(controlword, list) else [controlword] * len(self._rpdos)
+        words = controlword if isinstance(controlword, list) else [controlword] * len(self._commands)
         self._drain()
         self._arrived.clear()
         for values in self._values:
             values.clear()
         self._waiting = True
-        commands = [can.Message(arbitration_id=cob, is_extended_id=False,
-                                data=layout.pack(word, torque) if controlword_first else layout.pack(torque, word))
-                    for (cob, layout, controlword_first), torque, word in zip(self._rpdos, torque_wire, words)]
+        commands = []       # the same Message objects every cycle: every bus copies a frame as it sends it
+        for (command, pack_into, controlword_first), torque, word in zip(self._commands, torque_wire, words):
+            if controlword_first:
+                pack_into(command.data, 0, word, torque)
+            else:
+                pack_into(command.data, 0, torque, word)
+            commands.append(command)
         if self.sync_period is not None:
             return self._cycle_on_periodic_sync(commands)
         # Every drive's command, or no SYNC: a drive must not apply a stale target as if current.
-        sent = all(self._send(msg) for msg in commands) and self._send(self._sync)
+        sent = True
+        for msg in (*commands, self._sync):
+            if not self._send(msg):
+                sent = False
+                break
         sent_at = time.time()
         if sent:
             complete = self._receive(self.timeout)
@@ -188,8 +199,7 @@ class CyclicExchange:
     def _send(self, msg: can.Message) -> bool:
         """Send, retrying while the tx queue is full (ENOBUFS): once in any case, then for up to
         TX_RETRY_S; False if it stays full. Any other bus error is raised."""
-        deadline = time.perf_counter() + TX_RETRY_S
-        retried = False
+        deadline = None
         while True:
             try:
                 self.bus.send(msg)
@@ -199,9 +209,10 @@ class CyclicExchange:
                 if exc.error_code != errno.ENOBUFS and "buffer full" not in str(exc):
                     raise
                 self.counters.tx_queue_full += 1
-                if retried and time.perf_counter() > deadline:
+                if deadline is None:
+                    deadline = time.perf_counter() + TX_RETRY_S
+                elif time.perf_counter() > deadline:
                     return False
-                retried = True
                 time.sleep(TX_RETRY_S / 10)
 
     def _decode(self, values, complete, sent_at) -> Feedback:

@@ -1,7 +1,7 @@
 """The controllers of the paper as pure objects: numbers in, torques out; no I/O, no clock."""
 from __future__ import annotations
 
-from typing import NamedTuple
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -14,9 +14,9 @@ from .spec import ControlProblem
 MODES = {"pd": law.PD, "learning": law.LEARNING, "adaptive": law.ADAPTIVE}
 
 
-class TorqueComponents(NamedTuple):
-    """τ = τ_fb + τ_ce + τ_o⁺ (eq. 2), before any actuator limit; z for the record. A NamedTuple:
-    built every cycle, at a tuple's cost (a frozen dataclass's took 1.4 µs)."""
+@dataclass(frozen=True)
+class TorqueComponents:
+    """τ = τ_fb + τ_ce + τ_o⁺ (eq. 2), before any actuator limit; z for the record."""
     tau_fb: np.ndarray
     tau_ce: np.ndarray
     tau_o: np.ndarray

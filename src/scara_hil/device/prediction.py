@@ -14,20 +14,29 @@ class StatePredictor:
     def __init__(self, sample_period: float):
         self.dt = sample_period
         self.q = self.qd = None          # the newest state, measured or predicted
-        self.acceleration = np.zeros(2)  # from the last two consecutive measurements
+        self._pair = None                # q̇ of the last two consecutive measurements
         self._measured_last = False
 
     def start_from(self, q: np.ndarray, qd: np.ndarray) -> None:
         """The state read before arming (SDO): a first cycle without feedback predicts from it,
         never from an origin the arm is not at (its feedback would command the torque limits)."""
         self.q, self.qd = np.array(q, float), np.array(qd, float)
-        self.acceleration, self._measured_last = np.zeros(2), False
+        self._pair, self._measured_last = None, False
 
     def measured(self, q: np.ndarray, qd: np.ndarray) -> None:
-        """A cycle with complete feedback."""
+        """A cycle with complete feedback (every cycle: the acceleration is worked out only when
+        a cycle needs it)."""
         if self._measured_last:
-            self.acceleration = (qd - self.qd) / self.dt
+            self._pair = (self.qd, qd)
         self.q, self.qd, self._measured_last = q, qd, True
+
+    @property
+    def acceleration(self) -> np.ndarray:
+        """From the last two consecutive measurements (zero before any)."""
+        if self._pair is None:
+            return np.zeros(2)
+        before, after = self._pair
+        return (after - before) / self.dt
 
     def predict(self) -> tuple[np.ndarray, np.ndarray] | None:
         """A cycle without feedback: one period on from the newest state at constant acceleration;

@@ -1,6 +1,7 @@
 """The CiA 402 drive state machine: statusword decoding and controlword commands (both sides)."""
 from __future__ import annotations
 
+import functools
 from enum import Enum
 
 
@@ -59,6 +60,7 @@ def supported_modes_bits(modes) -> int:
 CYCLIC_SYNC_INPUT_DELAY = 1
 
 
+@functools.cache        # every cycle, per drive: a lookup instead of walking the table
 def state_of(statusword: int) -> State | None:
     for state, (mask, value) in _STATUS.items():
         if statusword & mask == value:

@@ -120,23 +120,27 @@ class FrameRecord(NamedTuple):
 
 # The records as the loop builds them: plain tuples, each starting with its kind's tag, so that
 # the writer thread pickles a batch as it is. A cycle's 14 arrays go as one float64 buffer
-# (pickling them one by one cost ~50 µs a cycle, this ~3); a NamedTuple pickles with its class
-# (a cycle's nine records took ~10 µs, as tuples ~2). Events go as EventRecords.
+# (pickling them one by one cost ~50 µs a cycle, their bytes joined ~2); a NamedTuple pickles
+# with its class (a cycle's nine records took ~10 µs, as tuples ~2). Events go as EventRecords.
 _CYCLE, _TIMING, _FRAME = 0, 1, 2
 _PLAIN_KINDS = {_TIMING: TimingRecord, _FRAME: FrameRecord}
 _CYCLE_SCALARS = ("cycle", "t_ns", "stale", "saturated", "d0_hat")
 _CYCLE_ARRAYS = tuple(name for name in CycleRecord._fields if name not in _CYCLE_SCALARS)
 
 
-def cycle_row(cycle: int, t_ns: int, state, desired, step, command: np.ndarray, saturated: bool,
+def cycle_row(cycle: int, t_ns: int, state, desired: np.ndarray, step, command: np.ndarray, saturated: bool,
               learning: tuple) -> tuple:
     """A cycle's record from the loop's parts: the device's JointState, the reference
-    (q_d, q̇_d, q̈_d), the controller's step, the command sent and (d̂0, θ̂, τ_o memory);
-    `unpack` gives it back as a CycleRecord."""
+    (3, 2): q_d, q̇_d, q̈_d), the controller's step, the command sent and (d̂0, θ̂, τ_o memory);
+    `unpack` gives it back as a CycleRecord. The loop's own arrays are float64; what comes from
+    a controller (perhaps a user's) is made so."""
     d0_hat, theta_hat, tau_o_memory = learning
-    arrays = np.concatenate((state.q, state.qd, state.tau, *desired, step.tau_fb, step.tau_ce, step.tau_o,
-                             step.total, step.z, command, theta_hat, tau_o_memory))
-    return _CYCLE, cycle, t_ns, state.stale, saturated, float(d0_hat), len(theta_hat), arrays.tobytes()
+    floats = np.asarray
+    buffer = b"".join(map(np.ndarray.tobytes, (
+        state.q, state.qd, state.tau, desired, floats(step.tau_fb, float), floats(step.tau_ce, float),
+        floats(step.tau_o, float), floats(step.total, float), floats(step.z, float), command,
+        floats(theta_hat, float), floats(tau_o_memory, float))))
+    return _CYCLE, cycle, t_ns, state.stale, saturated, float(d0_hat), len(theta_hat), buffer
 
 
 def timing_row(cycle: int, t_ns: int, latency: float, interval: float, phases: tuple, slack: float,

@@ -16,6 +16,7 @@ class TorqueGuard:
         self._bounds = [float(x) for x in self.limit]     # per cycle on floats: np.clip costs ~8 µs
 
     def __call__(self, tau: np.ndarray) -> tuple[np.ndarray, bool]:
+        """(the command to send: a new array, the loop's own; whether it was clamped)."""
         values = tau.tolist()
         if not all(map(math.isfinite, values)):
             raise Fault("nan", f"controller output {values} is not finite; nothing was sent")
@@ -36,7 +37,7 @@ class SoftLimits:
 
     def check(self, q: np.ndarray, qd: np.ndarray, error: np.ndarray | None = None) -> None:
         if self.tracking_error is not None and error is not None:
-            size = [abs(e) for e in error.tolist()]
+            size = list(map(abs, error.tolist()))
             worst = max(size)
             if worst > self.tracking_error:
                 raise Fault("limit", f"tracking error {worst:.3f} rad exceeds {self.tracking_error:g} rad "
@@ -59,14 +60,15 @@ class MissPolicy:
 
     def __init__(self, kind: str, consecutive: int, max_in_window: int, window: int):
         self.kind, self.consecutive, self.max_in_window = kind, consecutive, max_in_window
-        self.history = np.zeros(window, bool)
+        self.history = bytearray(window)        # 0 or 1 per cycle (a bytearray: numpy's items cost more)
         self.k = 0
         self.run = 0
         self.in_window = 0
 
     def record(self, missed: bool) -> None:
         slot = self.k % len(self.history)
-        self.in_window += int(missed) - int(self.history[slot])
+        missed = 1 if missed else 0
+        self.in_window += missed - self.history[slot]
         self.history[slot] = missed
         self.k += 1
         self.run = self.run + 1 if missed else 0
@@ -87,7 +89,8 @@ class StaleCommandHold:
         self.held = np.zeros(joints)
 
     def __call__(self, tau: np.ndarray, stale: bool) -> np.ndarray:
+        """tau: the guard's command, an array no one else holds (so it is kept without a copy)."""
         if stale:
             return self.held.copy()
-        self.held = tau.copy()
+        self.held = tau
         return tau
