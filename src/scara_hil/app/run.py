@@ -95,8 +95,8 @@ def _run_and_report(experiment: Experiment, out: Path, figures: Drawing, *, rig:
                            logs=_log_counts(run_log))
     summary["trials"] = rows
     # what simulate predicts for this run: the same rig modelled between controller and plant (the
-    # compiled engine runs the paper's controllers only: none for a user's)
-    reference = None if spec.custom else trial_rows(
+    # compiled engine runs the paper's controllers only: none for a user's or a classic law)
+    reference = None if not spec.compiled else trial_rows(
         simulate(experiment, trials=max(1, len(metrics)), record=False, rig=_modelled(rig, units)).metrics)
     summary["simulation_reference"] = reference[-1] if reference else None
     summary["exit_code"] = result.fault.exit_status if result.fault else 0

@@ -19,27 +19,34 @@ from .arguments import command_time, experiment_from
 from .output import output_folder
 
 
-def run_custom(experiment: Experiment, out: Path, *, progress: bool, drawing: Drawing | None = None) -> dict:
-    """A user's controller (controller.class) has no compiled form: it runs through the loop on
-    the direct rig, unpaced, and gets the same summary.json and by-trial plots as simulate."""
-    from ..device.direct import DirectDevice      # the loop: only for a user's controller
+def run_in_loop(experiment: Experiment, out: Path, *, progress: bool, rig: str | None = None,
+                drawing: Drawing | None = None, label: str | None = None) -> dict:
+    """A controller with no compiled form (a user's class, a classic learning law) runs through
+    the loop on the direct device, unpaced, with the same rig model between it and the plant as
+    the engine would put there (rig: default the configuration's), and gets simulate's
+    summary.json and by-trial plots."""
+    from ..device.direct import DirectDevice      # the loop: only for these controllers
     from ..loop.cycles import run_trials
+    from ..sim.rig_model import rig_model
     spec = experiment.controller
+    rig = rig or experiment.rig_model
     records = []
     started = time.perf_counter()
-    result = run_trials(experiment, DirectDevice(experiment), experiment.trials, pace=False, progress=progress,
-                        on_trial=records.append)
+    result = run_trials(experiment, DirectDevice(experiment, rig_model(experiment, rig)), experiment.trials,
+                        pace=False, progress=progress, on_trial=records.append)
     elapsed = time.perf_counter() - started
     metrics = metrics_array([r.metrics.tolist() for r in records])
     summary = make_summary(spec.name, spec.lam, experiment.trajectory.period, metrics, config=experiment.source,
-                           rig="simulation (direct, through the loop)", rig_model="direct",
+                           rig=f"simulation ({rig} model, through the loop)", rig_model=rig,
                            hf_cutoff_hz=experiment.hf_cutoff_hz, wall_time_s=elapsed,
                            robot_time_s=len(metrics) * experiment.trajectory.period, stopped_by=result.stopped_by)
     write_summary(out / "summary.json", summary)
+    name = label or spec.name
     with lent(drawing) as figures:
-        figures.add("plot_rms", out / "rms_by_trial.png", {spec.name: summary})
-        figures.add("plot_hf_torque", out / "hf_torque_by_trial.png", {spec.name: summary}, experiment.hf_cutoff_hz)
-        figures.draw()
+        figures.add("plot_rms", out / "rms_by_trial.png", {name: summary})
+        figures.add("plot_hf_torque", out / "hf_torque_by_trial.png", {name: summary}, experiment.hf_cutoff_hz)
+        if drawing is None:
+            figures.draw()
     return summary
 
 
@@ -52,6 +59,8 @@ def run_one(experiment: Experiment, out: Path, *, progress: bool, label: str | N
     drawing: the figures join it (the caller draws them with others); else drawn here.
     """
     spec = experiment.controller
+    if not spec.compiled:
+        return run_in_loop(experiment, out, progress=progress, rig=rig, drawing=drawing, label=label), None
     simulate(experiment, 1, rig=rig)         # compiles (or loads) the kernels: not the run's wall time
     started = time.perf_counter()
     result = simulate(experiment, progress=progress, rig=rig)
@@ -189,12 +198,9 @@ def simulate_command(args, drawing: Drawing) -> int:
     if bad:
         raise ConfigError(str(args.config), "trials", f"--plot-trial {bad[0]} is outside 1..{experiment.trials}")
     out = output_folder(args.out, Path("logs/simulate") / spec.name.rpartition(":")[2], args.overwrite)
-    if spec.custom is not None:
-        summary = run_custom(experiment, out, progress=not args.no_progress, drawing=drawing)
-    else:
-        summary, _ = run_one(experiment, out, progress=not args.no_progress, plot_trials=tuple(args.plot_trial),
-                             rig=args.rig_model, drawing=drawing)
-        drawing.draw()
+    summary, _ = run_one(experiment, out, progress=not args.no_progress, plot_trials=tuple(args.plot_trial),
+                         rig=args.rig_model, drawing=drawing)
+    drawing.draw()
     last = summary["trials"][-1]
     print(f"{spec.name}, λ = {spec.lam:g}, {summary['rig_model']} rig model: {len(summary['trials'])} trials "
           f"({summary['robot_time_s']:g} s of robot time) simulated in {summary['wall_time_s']:.3f} s "

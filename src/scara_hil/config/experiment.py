@@ -10,7 +10,7 @@ import numpy as np
 
 from ..control.conditions import condition_failure
 from ..control.plugin import load_class
-from ..control.spec import ControllerSpec, CustomController
+from ..control.spec import ControllerSpec, CustomController, IlcSpec
 from ..drive.cia402 import CYCLIC_SYNC_INPUT_DELAY
 from ..model import dynamics
 from ..model.parameters import Arm
@@ -189,6 +189,7 @@ def _read_controller(section: Section, period: float, torque_limit: np.ndarray, 
     if theta_range[0] >= theta_range[1]:
         raise bounds.error("theta", f"lower multiple {theta_range[0]:g} must be below upper {theta_range[1]:g}")
     check = section.section("adaptation_check", default={})
+    ilc = _read_ilc(section.section("ilc", default={}))
     spec = ControllerSpec(
         kind=kind, a=section.number("a", positive=True), L=L, beta=beta, lam=lam, Gamma=Gamma,
         S=section.gain_matrix("S", 10, np.ones(10)),
@@ -207,6 +208,7 @@ def _read_controller(section: Section, period: float, torque_limit: np.ndarray, 
         check_error=check.number("error", 0.2, positive=True),
         check_error_rate=check.number("error_rate", 2.0, positive=True),
         custom=_read_custom(section),
+        ilc=ilc,
     )
     if spec.learning_filter_hz * 2 * sample_period > 1:
         raise section.error("learning_filter_hz", f"must be below the Nyquist frequency {0.5 / sample_period:g} Hz "
@@ -215,6 +217,20 @@ def _read_controller(section: Section, period: float, torque_limit: np.ndarray, 
         raise section.error("d0_initial", f"{spec.d0_initial:g} exceeds bounds.d0 = {spec.d0_bound:g}")
     bounds.finish()
     check.finish()
+    section.finish()
+    return spec
+
+
+def _read_ilc(section: Section) -> IlcSpec:
+    """controller.ilc: gains per joint, the lead, Q's cutoff, noilc's weight; "auto" or absent: designed."""
+    def pair(key: str, **bounds):
+        return None if section.raw(key, "auto") == "auto" else section.array(key, (2,), None, **bounds)
+    lead = section.raw("lead", "auto")
+    if lead != "auto" and (isinstance(lead, bool) or not isinstance(lead, int) or not 0 <= lead <= 20):
+        raise section.error("lead", f"must be auto or an integer 0..20, got {lead!r}")
+    spec = IlcSpec(gain_p=pair("gain_p", nonnegative=True), gain_d=pair("gain_d", nonnegative=True),
+                   lead=None if lead == "auto" else lead, cutoff_hz=section.number("cutoff_hz", 40.0, positive=True),
+                   gain=pair("gain", positive=True), weight_change=pair("weight_change", positive=True))
     section.finish()
     return spec
 

@@ -1,4 +1,6 @@
 """Names the command line offers before any configuration is read (kept free of imports, so that
 `scara-hil --help` does not load the numerical stack)."""
 
-CONTROLLERS = ("pd", "learning", "adaptive")
+COMPILED_CONTROLLERS = ("pd", "learning", "adaptive")     # the paper's: the compiled engine runs them
+ILC_CONTROLLERS = ("ilc-p", "ilc-pd", "ilc-q", "noilc")     # the classic learning laws (control/ilc.py)
+CONTROLLERS = COMPILED_CONTROLLERS + ILC_CONTROLLERS

@@ -16,7 +16,9 @@ def condition_failure(experiment: ControlProblem) -> tuple[str, str] | None:
     cos q2, so positive definiteness over all q follows from the two ends cos q2 = ±1.
     """
     spec = experiment.controller
-    if spec.kind == "pd":
+    if spec.kind == "ilc-q":
+        return _q_design_failure(experiment)
+    if spec.kind not in ("learning", "adaptive"):
         return None
     theta = experiment.nominal.theta()
     margin = 2 * spec.lam / spec.beta
@@ -86,4 +88,18 @@ def _adaptive_failure(experiment: ControlProblem, theta, base, margin):
         return ("controller.S", f"Proposition 2 needs L̄ = I + L − Y_e S⁻¹ Y_eᵀ − (2λ/β) D > 0; at sample "
                 f"{j} with e = {off[:2].tolist()}, ė = {off[2:].tolist()} its smallest eigenvalue is "
                 f"{worst[0]:.3g} (raise S or L, or shrink controller.adaptation_check)")
+    return None
+
+
+def _q_design_failure(experiment: ControlProblem) -> tuple[str, str] | None:
+    """ilc-q's condition, |Q(1 − γ e^{jωλ} P)| < 1 inside Q's band, for the configured or
+    designed gain and lead on the loop's model (control/ilc.py)."""
+    from .ilc import QDesign                # scipy's linear algebra: only for this law
+    from .loop_model import loop_model
+    ilc = experiment.controller.ilc
+    model = loop_model(experiment, experiment.rig_delay)
+    try:
+        QDesign(model.z_response(experiment.controller.a), model.harmonics_hz(), ilc.cutoff_hz, ilc.gain, ilc.lead)
+    except ValueError as exc:
+        return "controller.ilc", str(exc)
     return None

@@ -26,11 +26,12 @@ class TorqueComponents:
 
 def gains_for(experiment: ControlProblem, input_delay: int = 0) -> Gains:
     """The step's constants; input_delay: cycles the rig holds a command back (CAN drives: 1).
-    An auto boundary layer is chosen for that delay."""
+    An auto boundary layer is chosen for that delay. The classic learning laws (control/ilc.py)
+    get their PD loop's: their own settings are controller.ilc's."""
     spec = experiment.controller
     epsilon = spec.boundary_layer
     if epsilon is None:
-        epsilon = boundary_layer_floor(experiment, input_delay) if spec.kind != "pd" else 0.0
+        epsilon = boundary_layer_floor(experiment, input_delay) if spec.kind in ("learning", "adaptive") else 0.0
     lead = 1 + input_delay if spec.learning_lead is None else spec.learning_lead
     period = experiment.trajectory.period
     alpha = spec.alpha(period)
@@ -39,7 +40,7 @@ def gains_for(experiment: ControlProblem, input_delay: int = 0) -> Gains:
     lower, upper = (m * theta_nominal for m in spec.theta_range)
     decay_after, decay_floor = learning_decay(spec)
     return Gains(
-        mode=MODES[spec.kind], current_error=spec.current_error, lead=lead, a=spec.a,
+        mode=MODES.get(spec.kind, law.PD), current_error=spec.current_error, lead=lead, a=spec.a,
         Gamma=np.ascontiguousarray(spec.Gamma), alpha=alpha, lam=spec.lam, period=period,
         beta_bar_L=beta_bar * spec.L, beta_bar=beta_bar, beta_bar_S_inv=beta_bar * np.linalg.inv(spec.S),
         sigma0=spec.sigma0, theta_norm=float(np.linalg.norm(np.maximum(abs(lower), abs(upper)))),

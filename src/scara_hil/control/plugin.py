@@ -62,8 +62,12 @@ class _WithLearningState:
 
 
 def make_controller(experiment, input_delay: int = 0):
-    """The configured controller: the paper's, or controller.class built with its params."""
+    """The configured controller: the paper's, a classic learning law (control/ilc.py), or
+    controller.class built with its params."""
     custom = experiment.controller.custom
+    if custom is None and not experiment.controller.compiled:
+        from .ilc import make_ilc          # scipy's linear algebra: only for these laws
+        return make_ilc(experiment, input_delay)
     if custom is None:
         return Controller(experiment, input_delay=input_delay)
     controller = load_class(custom.target)(experiment, input_delay=input_delay, **custom.params)

@@ -20,8 +20,19 @@ class CustomController:
 
 
 @dataclass(frozen=True)
+class IlcSpec:
+    """controller.ilc: the classic learning laws' settings (control/ilc.py); None is auto."""
+    gain_p: np.ndarray | None = None        # (2,) ilc-p, ilc-pd: N·m per rad; auto: a β L
+    gain_d: np.ndarray | None = None        # (2,) ilc-pd: N·m per rad/s; auto: β L
+    lead: int | None = None                 # ilc-p, ilc-pd: 1 + the rig's delay; ilc-q: designed
+    cutoff_hz: float = 40.0                 # ilc-q: Q keeps the harmonics up to this
+    gain: np.ndarray | None = None          # (2,) ilc-q's γ, N·m per rad; auto: designed
+    weight_change: np.ndarray | None = None  # (2,) noilc's r, rad² per (N·m)²; auto: P(0)² / 4
+
+
+@dataclass(frozen=True)
 class ControllerSpec:
-    kind: str                    # pd | learning | adaptive
+    kind: str                    # pd | learning | adaptive | ilc-p | ilc-pd | ilc-q | noilc
     a: float                     # z = ė + a e
     L: np.ndarray                # (2, 2) learning gain
     beta: float
@@ -43,6 +54,13 @@ class ControllerSpec:
     check_error: float           # |e| region (rad) where Proposition 2's L̄ is checked
     check_error_rate: float      # |ė| region (rad/s)
     custom: CustomController | None = None   # a user's controller instead of the paper's
+    ilc: IlcSpec = IlcSpec()
+
+    @property
+    def compiled(self) -> bool:
+        """The paper's controllers: the compiled engine simulates them; the rest run through the
+        loop's Python (a user's class, the classic learning laws)."""
+        return self.custom is None and self.kind in ("pd", "learning", "adaptive")
 
     @property
     def name(self) -> str:

@@ -1,4 +1,6 @@
-"""The direct simulation as a Device: the plant stepped once per exchange, no bus, no delay."""
+"""The direct simulation as a Device: the plant stepped once per exchange, no bus; between the
+controller and the plant, what the compiled engine puts there for the same rig model
+(sim/rig_model.py): the drives' command delay and the wire's quantization, or nothing."""
 from __future__ import annotations
 
 import numpy as np
@@ -9,28 +11,41 @@ from .base import Device, JointState
 
 
 class DirectDevice(Device):
-    """The plant in-process, no bus: what `simulate` computes, through the loop's own code."""
+    """The plant in-process, no bus: what `simulate` computes, through the loop's own code.
+    rig: a sim.engine.RigModel (delay, torque, position and velocity steps); None: nothing."""
     name = "direct"
 
-    def __init__(self, plant: Plant):
-        self.plant = plant
+    def __init__(self, plant: Plant, rig=None):
+        self.plant, self.rig = plant, rig
+        self.input_delay = rig.delay if rig is not None else 0
 
     def open(self) -> None:
         """A fresh plant at the configuration's initial state."""
         self.physics = HeldTorquePlant(self.plant)
         self.started = False
+        self.pending = [np.zeros(2)] * self.input_delay      # commands on their way, oldest first
 
     def arm(self) -> None:
         """Nothing to enable: the simulated actuators take torque at once."""
 
     def exchange(self, tau: np.ndarray) -> JointState:
-        """Hold tau over the last period (the command computed from the previous state)."""
+        """Hold over the last period the command sent `input_delay` exchanges before this one
+        (the command computed from the previous state, with no delay)."""
         if self.started:
-            self.physics.step(tau)
+            self.pending.append(np.asarray(tau, float))
+            applied = self._quantized(self.pending.pop(0), "torque_step")
+            self.physics.step(applied)
         self.started = True
         state = self.physics.state
-        return JointState(state[:2].copy(), state[2:].copy(), np.asarray(tau, float),
-                          self.physics.k * self.physics.dt)
+        return JointState(self._quantized(state[:2], "position_step"), self._quantized(state[2:], "velocity_step"),
+                          np.asarray(tau, float), self.physics.k * self.physics.dt)
+
+    def _quantized(self, x: np.ndarray, step: str) -> np.ndarray:
+        """x in whole increments of the rig's step (per joint; 0: exact), as the engine rounds."""
+        steps = None if self.rig is None else getattr(self.rig, step)
+        if steps is None or not np.any(steps > 0):
+            return x.copy()
+        return np.where(steps > 0, np.round(x / np.where(steps > 0, steps, 1.0)) * steps, x)
 
     def read_state(self) -> JointState:
         state = self.physics.state

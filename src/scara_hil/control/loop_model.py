@@ -1,0 +1,86 @@
+"""The PD loop as the learning sees it: how a feedforward torque u(j), added to the PD feedback
+at sample j, moves the joints over one period of continuous, periodic motion.
+
+The nominal arm linearised about the reference's mean configuration (inertia D(q̄), viscous
+friction), discretised exactly under the zero-order hold, with the loop's own sampled PD
+(τ = Γ(ė + a e) + u) and the rig's command delay d: what the classic iterative-learning
+designs need (control/ilc.py). The motion repeats without a reset, so the response to an
+impulse is folded over the period: u repeated every period gives q repeated every period, and
+the period's maps from u to q are circulant, diagonal in the harmonics of 1/δ.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import expm
+
+from ..model.dynamics import inertia
+
+FOLDS = 8       # periods the impulse response is followed for (it has decayed long before)
+
+
+@dataclass(frozen=True)
+class LoopModel:
+    """impulse (m, 2, 2): q(j) of joint a for a unit u(0) of joint b, over one period, folded;
+    velocity (m, 2, 2): the same for q̇; period_s: δ; delay: the rig's command delay d."""
+    impulse: np.ndarray
+    velocity: np.ndarray
+    period_s: float
+    delay: int
+
+    @property
+    def samples(self) -> int:
+        return self.impulse.shape[0]
+
+    def harmonics_hz(self) -> np.ndarray:
+        """The frequencies of the rfft bins: 0, 1/δ, 2/δ, ..."""
+        return np.arange(self.samples // 2 + 1) / self.period_s
+
+    def frequency_response(self) -> np.ndarray:
+        """P(e^{jωT}) at each harmonic of 1/δ: (m//2 + 1, 2, 2) complex, q per unit u."""
+        return np.fft.rfft(self.impulse, axis=0)
+
+    def velocity_response(self) -> np.ndarray:
+        """The same for q̇."""
+        return np.fft.rfft(self.velocity, axis=0)
+
+    def z_response(self, a: float) -> np.ndarray:
+        """The same for q̇ + a q: how much a unit u takes off z = ė + a e at each harmonic."""
+        return self.velocity_response() + a * self.frequency_response()
+
+    def lifted(self) -> np.ndarray:
+        """G (2m, 2m): the period's q (samples × joints, flattened) for its u, block-circulant."""
+        m = self.samples
+        lag = (np.arange(m)[:, None] - np.arange(m)[None, :]) % m         # j − i, circularly
+        return self.impulse[lag].transpose(0, 2, 1, 3).reshape(2 * m, 2 * m)
+
+
+def loop_model(experiment, delay: int) -> LoopModel:
+    """The experiment's PD loop (Γ, a, the sample period) about its reference, from the nominal
+    arm, with `delay` cycles between a command and the drives acting on it."""
+    theta = experiment.nominal.theta()
+    spec, dt = experiment.controller, experiment.sample_period
+    table = experiment.trajectory.sampled(dt)
+    m = len(table)
+    d = inertia(theta, table[:, 0].mean(axis=0))
+    a_cont = np.zeros((4, 4))
+    a_cont[:2, 2:] = np.eye(2)
+    a_cont[2:, 2:] = -np.linalg.solve(d, np.diag(theta[6:8]))
+    b_cont = np.zeros((4, 2))
+    b_cont[2:] = np.linalg.inv(d)
+    augmented = np.zeros((6, 6))          # exact zero-order hold: expm of [[A, B], [0, 0]] T
+    augmented[:4, :4], augmented[:4, 4:] = a_cont, b_cont
+    held = expm(augmented * dt)
+    phi, gamma = held[:4, :4], held[:4, 4:]
+    feedback = -np.asarray(spec.Gamma, float) @ np.hstack([spec.a * np.eye(2), np.eye(2)])   # τ_fb = −Γ(a δq + δq̇)
+    impulse, velocity = np.zeros((FOLDS * m, 2, 2)), np.zeros((FOLDS * m, 2, 2))
+    for joint in range(2):
+        x = np.zeros(4)
+        commands = np.zeros((FOLDS * m + delay + 1, 2))
+        for j in range(FOLDS * m):
+            impulse[j, :, joint], velocity[j, :, joint] = x[:2], x[2:]
+            commands[j] = feedback @ x + (np.eye(2)[joint] if j == 0 else 0.0)
+            x = phi @ x + gamma @ (commands[j - delay] if j >= delay else np.zeros(2))
+    fold = lambda r: r.reshape(FOLDS, m, 2, 2).sum(axis=0)
+    return LoopModel(fold(impulse), fold(velocity), experiment.trajectory.period, delay)

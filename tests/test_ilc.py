@@ -1,0 +1,167 @@
+"""The classic learning laws against their theory, on a linear plant where each one's trial-to-trial
+error contraction is known in closed form: per harmonic ω of the period, in periodic operation,
+    Arimoto PD-type   e⁺ = (1 − (Γp + Γd c) P e^{jωλ}) e       (c: the velocity's factor)
+    Q-filtered        e⁺ = Q (1 − γ (c + a) P e^{jωλ}) e      inside Q's band
+    norm-optimal      e⁺ = r / (|P|² + r) e                     (Amann, Owens, Rogers)
+The laws' updates are checked there; that step() applies its law between trials, as the loop
+calls it, is checked on its own."""
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from scara_hil.config import ConfigError
+from scara_hil.control.ilc import ArimotoILC, NormOptimalILC, QFilteredILC, make_ilc
+from scara_hil.control.loop_model import LoopModel, loop_model
+
+T = 0.0025
+
+
+def first_order_plant(m: int, pole: float, gain: float, delay: int) -> LoopModel:
+    """q = P u per joint, P(z) = gain z^-(1+delay) / (1 − pole z⁻¹), folded over the period; q̇
+    the backward difference of q over T (so its factor is c = (1 − e^{−jω}) / T exactly)."""
+    n = np.arange(m)
+    h = np.zeros(m)
+    h[1 + delay:] = gain * pole ** (n[1 + delay:] - 1 - delay)
+    impulse = np.zeros((m, 2, 2))
+    impulse[:, 0, 0], impulse[:, 1, 1] = h, 0.5 * h
+    velocity = (impulse - np.roll(impulse, 1, axis=0)) / T
+    return LoopModel(impulse, velocity, m * T, delay)
+
+
+def drive(law, model: LoopModel, reference: np.ndarray, trials: int) -> list[np.ndarray]:
+    """The law's trial-to-trial update against the linear plant in periodic operation: each
+    trial's error e = reference − P u for that trial's u; the errors of every trial. (That
+    step() applies exactly this update between trials is test_step_applies_the_update_...)."""
+    m = model.samples
+    lag = (np.arange(m)[:, None] - np.arange(m)[None, :]) % m
+    p, pv = model.impulse[lag], model.velocity[lag]          # (m, m, 2, 2) circular convolutions
+    ref_d = (reference - np.roll(reference, 1, axis=0)) / T
+    u = np.zeros((m, 2))
+    errors = []
+    for _ in range(trials):
+        e, ed = reference - np.einsum("jiab,ib->ja", p, u), ref_d - np.einsum("jiab,ib->ja", pv, u)
+        errors.append(e)
+        u = law.update(u, e, ed)
+    return errors
+
+
+def ratios(errors: list[np.ndarray], joint: int) -> np.ndarray:
+    """Per harmonic: |e_{k+1}(ω)| / |e_k(ω)| for the last two trials."""
+    a, b = (np.fft.rfft(errors[i][:, joint]) for i in (-2, -1))
+    return np.abs(b) / np.abs(a)
+
+
+@pytest.fixture
+def linear(paper):
+    """The paper's experiment with no initial feedforward and wide bounds, and a linear plant."""
+    spec = replace(paper.controller, initial_feedforward="zero", feedforward_bound=np.full(2, 1e9))
+    experiment = replace(paper, controller=spec)
+    model = first_order_plant(experiment.samples_per_trial, pole=0.9, gain=2e-3, delay=1)
+    m = experiment.samples_per_trial
+    t = np.arange(m) * T
+    reference = np.stack([1e-3 * np.sin(2 * np.pi * t) + 2e-4 * np.sin(2 * np.pi * 7 * t),
+                          5e-4 * np.cos(2 * np.pi * 3 * t) + 1e-4 * np.sin(2 * np.pi * 25 * t)], axis=1)
+    return experiment, model, reference
+
+
+def harmonic_factor(model: LoopModel, joint: int) -> tuple[np.ndarray, np.ndarray]:
+    """(P, c) per harmonic for one joint: the plant's response and the velocity's factor."""
+    m = model.samples
+    w = 2 * np.pi * np.arange(m // 2 + 1) / m
+    return np.fft.rfft(model.impulse[:, joint, joint]), (1 - np.exp(-1j * w)) / T
+
+
+HARMONICS = [1, 3, 7, 25]       # the reference's own: the only ones with error to measure
+
+
+def test_pd_type_contracts_each_harmonic_by_its_closed_form_factor(linear):
+    experiment, model, reference = linear
+    law = ArimotoILC(experiment, input_delay=1, gain_p=[40.0, 20.0], gain_d=[1.0, 0.5], lead=2)
+    errors = drive(law, model, reference, 6)
+    m = model.samples
+    for joint in range(2):
+        p, c = harmonic_factor(model, joint)
+        n = np.arange(len(p))
+        predicted = np.abs(1 - (law.gain_p[joint] + law.gain_d[joint] * c) * p * np.exp(2j * np.pi * n * 2 / m))
+        measured = ratios(errors, joint)
+        inside = [h for h in HARMONICS if np.abs(np.fft.rfft(reference[:, joint]))[h] > 1e-9]
+        np.testing.assert_allclose(measured[inside], predicted[inside], rtol=1e-6)
+        assert predicted[inside].max() < 1          # and these gains do contract there
+
+
+def test_q_filtered_contracts_inside_its_band_by_the_closed_form_and_designs_a_contracting_gain(linear):
+    experiment, model, reference = linear
+    law = QFilteredILC(experiment, input_delay=1, cutoff_hz=10.0, model=model)
+    assert law.design.contraction < 1
+    errors = drive(law, model, reference, 6)
+    m, a = model.samples, experiment.controller.a
+    for joint in range(2):
+        p, c = harmonic_factor(model, joint)
+        n = np.arange(len(p))
+        predicted = np.abs(1 - law.gain[joint] * (c + a) * p * np.exp(2j * np.pi * n * law.lead / m))
+        measured = ratios(errors, joint)
+        inside = [h for h in HARMONICS if h <= 10 and np.abs(np.fft.rfft(reference[:, joint]))[h] > 1e-9]
+        outside = [h for h in HARMONICS if h > 10 and np.abs(np.fft.rfft(reference[:, joint]))[h] > 1e-9]
+        np.testing.assert_allclose(measured[inside], predicted[inside], rtol=1e-6)
+        np.testing.assert_allclose(measured[outside], 1.0, rtol=1e-9)      # Q learns nothing there
+        assert predicted[inside].max() <= law.design.contraction + 1e-12
+
+
+def test_norm_optimal_contracts_by_r_over_p_squared_plus_r_and_its_error_norm_never_grows(linear):
+    experiment, model, reference = linear
+    law = NormOptimalILC(experiment, input_delay=1, weight_change=[2e-4, 5e-5], model=model)
+    errors = drive(law, model, reference, 4)
+    norms = [np.linalg.norm(e) for e in errors]
+    assert all(b < a for a, b in zip(norms, norms[1:]))
+    assert norms[-1] < 0.5 * norms[0]
+    for joint, r in enumerate(law.weight_change):
+        p, _ = harmonic_factor(model, joint)
+        predicted = r / (np.abs(p) ** 2 + r)
+        inside = [h for h in HARMONICS if np.abs(np.fft.rfft(reference[:, joint]))[h] > 1e-9]
+        np.testing.assert_allclose(ratios(errors, joint)[inside], predicted[inside], rtol=1e-6)
+
+
+def test_the_loop_model_is_the_pd_loops_static_gain_and_decays_within_a_period(paper):
+    """At 0 Hz the PD loop holds q = (Γ a)⁻¹ u; and the folded response has settled."""
+    model = loop_model(paper, delay=1)
+    spec = paper.controller
+    np.testing.assert_allclose(model.frequency_response()[0].real, np.linalg.inv(spec.Gamma * spec.a), atol=1e-9)
+    assert np.abs(model.frequency_response()[0].imag).max() < 1e-12
+
+
+def test_a_q_filter_that_cannot_contract_is_refused_with_its_frequency(paper):
+    """The paper's own learning gain β L with lead 2 and nothing filtered below 150 Hz: the CAN
+    loop's phase past ~60 Hz makes the error there grow (what paper.yaml's Q-filter note
+    measured as the torque's build-up)."""
+    ilc = replace(paper.controller.ilc, gain=paper.controller.beta * np.diag(paper.controller.L), lead=2,
+                  cutoff_hz=150.0)
+    experiment = replace(paper, controller=replace(paper.controller, ilc=ilc))
+    with pytest.raises(ConfigError, match=r"controller\.ilc.*≥ 1 at \d+ Hz"):
+        experiment.with_controller("ilc-q")
+
+
+@pytest.mark.parametrize("kind", ["ilc-p", "ilc-pd", "ilc-q", "noilc"])
+def test_each_kind_is_built_from_the_configuration(paper, kind):
+    law = make_ilc(paper.with_controller(kind), input_delay=1)
+    assert law.lead == (law.design.lead if kind == "ilc-q" else 0 if kind == "noilc" else 2)
+    if kind == "ilc-p":
+        assert not law.gain_d.any()
+
+
+@pytest.mark.parametrize("kind", ["ilc-pd", "ilc-q", "noilc"])
+def test_step_applies_the_update_between_trials_to_what_it_was_fed(paper, kind):
+    """Over trial 1 the law is fed errors; over trial 2 it puts out update(u₁, e₁, ė₁) within the
+    feedforward bound, beside the PD feedback Γ(ė + a e) of each sample's own error."""
+    law = make_ilc(paper.with_controller(kind), input_delay=1)
+    m, table = paper.samples_per_trial, paper.trajectory.sampled(T)
+    rng = np.random.default_rng(3)
+    e, ed = rng.normal(0, 1e-3, (m, 2)), rng.normal(0, 1e-2, (m, 2))
+    first = np.array([law.step(j, table[j, 0] - e[j], table[j, 1] - ed[j], *table[j]).tau_o for j in range(m)])
+    expected = np.clip(law.update(first, e, ed), -law.bound, law.bound)
+    for j in range(m):
+        out = law.step(m + j, table[j, 0], table[j, 1], *table[j])
+        np.testing.assert_allclose(out.tau_o, expected[j], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(out.tau_fb, np.zeros(2), atol=1e-12)      # on the reference: no feedback
+        np.testing.assert_allclose(out.total, out.tau_fb + out.tau_o)
+    np.testing.assert_allclose(law.learning_state(5)[2], expected[5])
