@@ -153,6 +153,28 @@ def plot_spectrum(path: Path | None, sample_period: float, torque, tau_o, cutoff
     return _saved(fig, path)
 
 
+def plot_error_spectrum(path: Path | None, sample_period: float, errors: dict[str, np.ndarray], title: str) -> Figure:
+    """Amplitude spectrum of one trial's error per label ((M, 2) e in rad, drawn in degrees),
+    per joint: which harmonics of the period each controller has learned away, and which not."""
+    fig = Figure(figsize=(10, 4))
+    axes = fig.subplots(1, 2, sharex=True)
+    for i, (label, error) in enumerate(errors.items()):
+        n = len(error)
+        freq = np.fft.rfftfreq(n, sample_period)
+        for j in range(2):
+            amplitude = np.abs(np.fft.rfft(np.degrees(error[:, j]))) * 2 / n
+            axes[j].semilogy(freq[1:], np.maximum(amplitude[1:], 1e-9), lw=1, color=f"C{i}", label=label)
+    for j in range(2):
+        _title(axes[j], f"joint {j + 1}")
+        axes[j].set_xlabel("frequency (Hz)")
+        axes[j].set_ylabel("error amplitude (deg)")
+        axes[j].grid(alpha=0.3, which="both")
+    axes[0].legend(fontsize=8)
+    fig.suptitle(title)
+    _margins(fig)
+    return _saved(fig, path)
+
+
 def plot_identification(path: Path | None, result, truth: np.ndarray | None, title: str) -> Figure:
     """`identify`'s fit: per joint the applied torque against Y θ̂ and what is left, and each
     base parameter's error against `truth` (the configuration's arm) with ±2 standard errors."""

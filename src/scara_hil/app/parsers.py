@@ -139,6 +139,21 @@ def _identify_arguments(ide: argparse.ArgumentParser) -> None:
     ide.add_argument("--overwrite", action="store_true", help="replace an earlier identification at --out")
 
 
+def _compare_arguments(cmp: argparse.ArgumentParser) -> None:
+    cmp.add_argument("config", type=Path, help=CONFIG_HELP)
+    cmp.add_argument("--controllers", default="pd,learning,adaptive,ilc-pd,ilc-q,noilc", metavar="KIND,KIND,...",
+                     help=f"which, in order, among {', '.join(CONTROLLERS)} (default: pd,learning,adaptive,ilc-pd,"
+                          f"ilc-q,noilc)")
+    cmp.add_argument("--trials", type=int, help="default: the configuration's")
+    cmp.add_argument("--rig-model", choices=("can", "direct"), help="in simulation, as simulate's; default: the "
+                                                                    "configuration's")
+    cmp.add_argument("--rig", choices=("can",), help="through the drives on the configuration's bus instead, "
+                                                    "unpaced (virtual: emulated in-process)")
+    cmp.add_argument("--out", type=Path, help="default: logs/compare (or -2, -3, … when taken)")
+    cmp.add_argument("--overwrite", action="store_true", help="replace a comparison already in --out")
+    cmp.add_argument("--no-progress", action="store_true", help=NO_PROGRESS_HELP)
+
+
 def _experiment_arguments(exp: argparse.ArgumentParser) -> None:
     exp.add_argument("config", type=Path, help=CONFIG_HELP)
     exp.add_argument("--trials", type=int, help="default: the configuration's")
@@ -188,6 +203,9 @@ SUBCOMMANDS = [
      "least squares from a run's logs; writes a nominal: block"),
     ("experiment", _experiment_arguments,
      "every run of the configuration's `runs`, the paper's figures 4–7 and a report"),
+    ("compare", _compare_arguments,
+     "learning controllers side by side (the paper's and the classic ILC laws) on the same "
+     "plant, disturbance and seed: a table per trial, the figures, a summary per controller"),
 ]
 
 
@@ -197,5 +215,6 @@ COMMANDS = {"init": ("init", "command", None), "simulate": ("simulate", "simulat
             "experiment": ("simulate", "experiment_command", 0), "run": ("run", "command", None),
             "replay": ("replay", "command", 0), "doctor": ("doctor", "command", None),
             "dbc": ("doctor", "dbc_command", None), "drive-info": ("drive_info", "command", None), "bench": ("bench", "command", None),
-            "sweep": ("sweep", "command", 1), "identify": ("identify", "command", 0)}
-COMPILING = ("simulate", "run", "experiment", "sweep", "bench", "identify", "replay", "doctor", "dbc")   # load kernels
+            "sweep": ("sweep", "command", 1), "identify": ("identify", "command", 0),
+            "compare": ("compare", "command", 0)}
+COMPILING = ("simulate", "run", "experiment", "sweep", "bench", "identify", "replay", "doctor", "dbc", "compare")   # load kernels

@@ -20,11 +20,11 @@ from .output import output_folder
 
 
 def run_in_loop(experiment: Experiment, out: Path, *, progress: bool, rig: str | None = None,
-                drawing: Drawing | None = None, label: str | None = None) -> dict:
+                drawing: Drawing | None = None, label: str | None = None) -> tuple[dict, np.ndarray | None]:
     """A controller with no compiled form (a user's class, a classic learning law) runs through
     the loop on the direct device, unpaced, with the same rig model between it and the plant as
     the engine would put there (rig: default the configuration's), and gets simulate's
-    summary.json and by-trial plots."""
+    summary.json and by-trial plots; returns the summary and the last trial's error (M, 2)."""
     from ..device.direct import DirectDevice      # the loop: only for these controllers
     from ..loop.cycles import run_trials
     from ..sim.rig_model import rig_model
@@ -47,7 +47,7 @@ def run_in_loop(experiment: Experiment, out: Path, *, progress: bool, rig: str |
         figures.add("plot_hf_torque", out / "hf_torque_by_trial.png", {name: summary}, experiment.hf_cutoff_hz)
         if drawing is None:
             figures.draw()
-    return summary
+    return summary, records[-1].error if records else None
 
 
 def run_one(experiment: Experiment, out: Path, *, progress: bool, label: str | None = None,
@@ -60,7 +60,7 @@ def run_one(experiment: Experiment, out: Path, *, progress: bool, label: str | N
     """
     spec = experiment.controller
     if not spec.compiled:
-        return run_in_loop(experiment, out, progress=progress, rig=rig, drawing=drawing, label=label), None
+        return run_in_loop(experiment, out, progress=progress, rig=rig, drawing=drawing, label=label)[0], None
     simulate(experiment, 1, rig=rig)         # compiles (or loads) the kernels: not the run's wall time
     started = time.perf_counter()
     result = simulate(experiment, progress=progress, rig=rig)

@@ -19,6 +19,7 @@ class TrialRecord:
     counters: dict              # the device's counters over the trial, plus rss_kib
     timing: dict                # TrialTiming.summary()
     stale_cycles: int
+    error: np.ndarray           # (M, 2) e = q_d − q over the trial, rad (for a sink that wants it)
 
     @property
     def overruns(self) -> int:
@@ -61,4 +62,4 @@ class TrialFigures:
         while (item := self._queue.get()) is not None:
             (error, z, torque, tau_o, saturated, stale_count), counters, timing = item
             sink(TrialRecord(trial_metrics(error, z, torque, saturated, tau_o, hf_bin), counters, timing.summary(),
-                             stale_count))
+                             stale_count, error))
