@@ -165,3 +165,44 @@ def test_step_applies_the_update_between_trials_to_what_it_was_fed(paper, kind):
         np.testing.assert_allclose(out.tau_fb, np.zeros(2), atol=1e-12)      # on the reference: no feedback
         np.testing.assert_allclose(out.total, out.tau_fb + out.tau_o)
     np.testing.assert_allclose(law.learning_state(5)[2], expected[5])
+
+
+def run_on_the_can_rig_model(experiment, kind: str, trials: int):
+    """The law through the loop on the direct device with the CAN rig model (the drives' delay
+    and quantization): what `simulate` and `compare` run it on."""
+    from scara_hil.device.direct import DirectDevice
+    from scara_hil.loop.cycles import run_trials
+    from scara_hil.sim.rig_model import rig_model
+    variant = replace(experiment, trials=trials).with_controller(kind)
+    records = []
+    result = run_trials(variant, DirectDevice(variant, rig_model(variant, "can")), trials, pace=False,
+                        on_trial=records.append)
+    return result, np.array([r.metrics for r in records])
+
+
+def test_p_type_learning_on_e_grows_as_its_factor_predicts_until_the_soft_limit_stops_it(paper):
+    """On the CAN loop, q lags u by up to 180°: P-type learning on e has |1 − γ e^{jωλ} P| = 1.07
+    at 1 Hz, the trajectory's own frequency, and the error grows from trial to trial until the
+    tracking limit ends the run in the safe stop."""
+    from scara_hil.control.ilc import QDesign
+    from scara_hil.trial.columns import PEAK_TAU, RMS_E
+    model = loop_model(paper, delay=1)
+    law = make_ilc(paper.with_controller("ilc-p"), input_delay=1)
+    with pytest.raises(ValueError, match=r"≥ 1 at 1 Hz"):
+        QDesign(model.frequency_response(), model.harmonics_hz(), 199.0, law.gain_p, law.lead)
+    result, metrics = run_on_the_can_rig_model(paper, "ilc-p", 60)
+    assert result.fault is not None and result.fault.kind == "limit" and len(metrics) < 60
+    growth = metrics[3:, RMS_E] / metrics[2:-1, RMS_E]            # joint 1, trial over trial
+    assert np.median(growth) > 1.05 and np.all(growth > 1.0)
+    assert np.all(metrics[:, PEAK_TAU:PEAK_TAU + 2] <= paper.torque_limit + 1e-9)     # never past the limits
+
+
+def test_the_q_filtered_law_keeps_its_torque_vibration_and_error_flat_over_300_trials(paper):
+    from scara_hil.trial.columns import HF_TAU, RMS_E
+    result, metrics = run_on_the_can_rig_model(paper, "ilc-q", 300)
+    assert result.fault is None and len(metrics) == 300
+    early, late = metrics[20:40], metrics[-20:]
+    for column in (HF_TAU, HF_TAU + 1):
+        assert np.median(late[:, column]) < 1.15 * np.median(early[:, column])
+    for column in (RMS_E, RMS_E + 1):
+        assert np.median(late[:, column]) < 1.5 * np.median(early[:, column])

@@ -69,14 +69,19 @@ def plot_hf_torque(path: Path | None, runs: dict[str, dict], cutoff_hz: float) -
 
 
 def _plot_by_trial(path: Path | None, lines: dict[str, np.ndarray], ylabel: str, title: str) -> Figure:
-    """One (trials, 2) figure per label against the trial number, log scale, one panel per joint."""
+    """One (trials, 2) figure per label against the trial number, log scale, one panel per joint;
+    a "LABEL: τ_o" line dashed, in LABEL's colour."""
     fig = Figure(figsize=(10, 4))
     axes = fig.subplots(1, 2, sharex=True)
+    colours: dict[str, str] = {}
     for label, values in lines.items():
         trials = np.arange(1, len(values) + 1)
-        style = "--" if label.endswith("τ_o") else "-"
+        learned = label.endswith("τ_o")
+        base = label.removesuffix(": τ_o") if learned else label
+        colour = colours.setdefault(base, f"C{len(colours) % 10}")
         for j in range(2):
-            axes[j].semilogy(trials, values[:, j], style, marker=".", label=label)
+            axes[j].semilogy(trials, values[:, j], "--" if learned else "-", marker="" if learned else ".",
+                             color=colour, label=label)
     for j in range(2):
         _title(axes[j], f"joint {j + 1}")
         axes[j].set_xlabel("trial")

@@ -25,7 +25,7 @@ from .output import output_folder
 DEFAULT_CONTROLLERS = ("pd", "learning", "adaptive", "ilc-pd", "ilc-q", "noilc")
 AT_TRIALS = (10, 25)         # and the last: where the table reads each controller
 IMPROVEMENT = 100.0          # "trials to 100×": RMS error this far below PD's on both joints
-GROWTH = 1.5                 # after trial 25, a last trial this far above the best since "grows"
+GROWTH = 1.5                 # the last 10 trials' median this far above trials 21–30's: "grows"
 
 
 def controllers_from(text: str) -> tuple[str, ...]:
@@ -120,10 +120,10 @@ def headlines(summaries: dict[str, dict]) -> dict[str, dict]:
                  "rms_error_rad": {t: rms[t - 1].tolist() for t in at},
                  "torque_hf_rms_nm": {t: hf[t - 1].tolist() for t in at},
                  "peak_torque_nm": rows[-1]["peak_torque_nm"], "saturated_samples": rows[-1]["saturated_samples"]}
-        if n > 25:
-            best = rms[24:].min(axis=0)
-            entry["grows_after_25"] = bool(np.any(rms[-1] > GROWTH * best)
-                                           or np.any(hf[-1] > GROWTH * hf[24]))
+        if n >= 40:         # medians of ten trials: the floor's trial-to-trial noise is not growth
+            early, late = slice(20, 30), slice(n - 10, n)
+            entry["grows_after_25"] = bool(np.any(np.median(rms[late], axis=0) > GROWTH * np.median(rms[early], axis=0))
+                                           or np.any(np.median(hf[late], axis=0) > GROWTH * np.median(hf[early], axis=0)))
         if pd is not None:
             pd_rms = np.array([r["rms_error_rad"] for r in pd["trials"]])
             common = min(n, len(pd_rms))

@@ -1,0 +1,78 @@
+"""`scara-hil compare`: every controller on the same plant, disturbance and seed, in simulation
+and through the drives, and the comparison's figures read from the controllers' own summaries."""
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from scara_hil.cli import main
+from scara_hil.device.direct import DirectDevice
+from scara_hil.loop.cycles import run_trials
+from scara_hil.sim import simulate
+from scara_hil.sim.rig_model import rig_model
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize("rig", ["can", "direct"])
+def test_the_loop_on_the_direct_device_is_the_compiled_engine_for_the_same_rig_model(paper, rig):
+    """Two implementations of the rig between controller and plant (the drives' delay and the
+    wire's quantization): the engine's compiled one, and the direct device's, which the loop
+    runs a classic law or a user's controller through. The paper's controller on both: the same
+    trials, to the last bit."""
+    from dataclasses import replace
+    experiment = replace(paper, trials=3)
+    records = []
+    run_trials(experiment, DirectDevice(experiment, rig_model(experiment, rig)), 3, pace=False,
+               on_trial=records.append)
+    np.testing.assert_array_equal(np.array([r.metrics for r in records]), simulate(experiment, rig=rig).metrics)
+
+
+def test_compare_in_simulation_writes_each_controller_the_table_and_the_figures(tmp_path, capsys):
+    out = tmp_path / "cmp"
+    kinds = ["pd", "learning", "ilc-pd", "noilc"]
+    assert main(["compare", "configs/paper.yaml", "--controllers", ",".join(kinds), "--trials", "3",
+                 "--out", str(out), "--no-progress"]) == 0
+    summaries = {k: json.loads((out / k / "summary.json").read_text()) for k in kinds}
+    assert {k: s["controller"] for k, s in summaries.items()} == {k: k for k in kinds}
+    with open(out / "comparison.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [(r["controller"], int(r["trial"])) for r in rows] == [(k, t) for k in kinds for t in (1, 2, 3)]
+    for row in rows:        # the table is the controllers' own figures
+        trial = summaries[row["controller"]]["trials"][int(row["trial"]) - 1]
+        assert float(row["rms_error_rad_j1"]) == trial["rms_error_rad"][0]
+        assert float(row["torque_hf_rms_nm_j2"]) == trial["torque_hf_rms_nm"][1]
+    headline = json.loads((out / "compare.json").read_text())["controllers"]
+    pd_rms = np.array(summaries["pd"]["trials"][-1]["rms_error_rad"])
+    for kind in kinds:
+        expected = pd_rms / np.array(summaries[kind]["trials"][-1]["rms_error_rad"])
+        np.testing.assert_allclose(headline[kind]["improvement_over_pd"]["3"], expected)
+    assert headline["learning"]["improvement_over_pd"]["3"][0] > 10      # learning beats PD by trial 3
+    for png in ("rms_by_trial.png", "hf_torque_by_trial.png", "error_spectrum.png", "tracking.png"):
+        assert (out / png).read_bytes()[:8] == PNG
+    assert "| noilc |" in capsys.readouterr().out
+
+
+def test_compare_through_the_drives_gives_what_simulation_predicts(tmp_path):
+    """Over the emulated drives (the virtual bus, the emulator on its sync clock), each
+    controller's trials are the simulation's on the CAN rig model: the paper's (compiled there)
+    and a classic law (through the loop there too)."""
+    kinds = ["learning", "ilc-q"]
+    for where, extra in (("bus", ["--rig", "can"]), ("sim", ["--rig-model", "can"])):
+        assert main(["compare", "configs/paper.yaml", "--controllers", ",".join(kinds), "--trials", "2",
+                     "--out", str(tmp_path / where), "--no-progress", *extra]) == 0
+    for kind in kinds:
+        bus, sim = (json.loads((tmp_path / where / kind / "summary.json").read_text()) for where in ("bus", "sim"))
+        assert bus["rig"].startswith("virtual") or "can" in bus["rig"]
+        np.testing.assert_allclose([t["rms_error_rad"] for t in bus["trials"]],
+                                   [t["rms_error_rad"] for t in sim["trials"]], rtol=1e-9)
+    assert (tmp_path / "bus" / "ilc-q" / "trial_0002.mcap").exists()       # the drives' runs are logged
+
+
+@pytest.mark.parametrize("controllers, message", [("pd,nonsense", "--controllers"), ("pd,pd", "distinct")])
+def test_unknown_or_repeated_controllers_are_one_line(tmp_path, capsys, controllers, message):
+    assert main(["compare", "configs/paper.yaml", "--controllers", controllers, "--out", str(tmp_path / "x"),
+                 "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err and not (tmp_path / "x" / "pd").exists()
