@@ -14,7 +14,6 @@ from ..analysis import claims
 from ..analysis.drawing import TRACKING_PLOT, Drawing, lent
 from ..config import ConfigError
 from ..analysis.summary import decay_settings, make_summary, write_summary
-from ..trial.columns import metrics_array
 from .arguments import command_time, experiment_from
 from .output import output_folder
 
@@ -25,21 +24,17 @@ def run_in_loop(experiment: Experiment, out: Path, *, progress: bool, rig: str |
     the loop on the direct device, unpaced, with the same rig model between it and the plant as
     the engine would put there (rig: default the configuration's), and gets simulate's
     summary.json and by-trial plots; returns the summary and the last trial's error (M, 2)."""
-    from ..device.direct import DirectDevice      # the loop: only for these controllers
-    from ..loop.cycles import run_trials
-    from ..sim.rig_model import rig_model
+    from ..sim.through_loop import through_loop      # the loop: only for these controllers
     spec = experiment.controller
-    rig = rig or experiment.rig_model
-    records = []
     started = time.perf_counter()
-    result = run_trials(experiment, DirectDevice(experiment, rig_model(experiment, rig)), experiment.trials,
-                        pace=False, progress=progress, on_trial=records.append)
+    simulation = through_loop(experiment, rig, progress=progress)
     elapsed = time.perf_counter() - started
-    metrics = metrics_array([r.metrics.tolist() for r in records])
+    metrics, rig = simulation.metrics, simulation.rig_model
     summary = make_summary(spec.name, spec.lam, experiment.trajectory.period, metrics, config=experiment.source,
                            rig=f"simulation ({rig} model, through the loop)", rig_model=rig,
                            hf_cutoff_hz=experiment.hf_cutoff_hz, wall_time_s=elapsed,
-                           robot_time_s=len(metrics) * experiment.trajectory.period, stopped_by=result.stopped_by)
+                           robot_time_s=len(metrics) * experiment.trajectory.period,
+                           stopped_by=simulation.fault.stopped_by if simulation.fault else None)
     write_summary(out / "summary.json", summary)
     name = label or spec.name
     with lent(drawing) as figures:
@@ -47,7 +42,7 @@ def run_in_loop(experiment: Experiment, out: Path, *, progress: bool, rig: str |
         figures.add("plot_hf_torque", out / "hf_torque_by_trial.png", {name: summary}, experiment.hf_cutoff_hz)
         if drawing is None:
             figures.draw()
-    return summary, records[-1].error if records else None
+    return summary, simulation.errors[-1] if simulation.errors else None
 
 
 def run_one(experiment: Experiment, out: Path, *, progress: bool, label: str | None = None,

@@ -1,5 +1,5 @@
-"""One point of a study: the configured controller and PD simulated on the same plant, and the
-figures a table row keeps. Points come in chunks (one task of a pool or a Ray cluster), and a
+"""One point of a study: the configured controller (any kind: by the engine or through the loop,
+sim/through_loop.py) and PD simulated on the same plant, and the figures a table row keeps. Points come in chunks (one task of a pool or a Ray cluster), and a
 point that fails becomes a row saying why: it never takes the chunk or the sweep down."""
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ import numpy as np
 from ..trial.columns import RMS_E, trial_rows
 from ..config import Experiment
 from ..sim import simulate
+from ..sim.through_loop import metrics_of
 
 TARGET_IMPROVEMENT = 100.0      # the paper's "two orders of magnitude" over PD
 
@@ -18,7 +19,7 @@ TARGET_IMPROVEMENT = 100.0      # the paper's "two orders of magnitude" over PD
 def evaluate(experiment: Experiment, rig: str | None = None) -> dict:
     """The last trial's figures per joint (`rms_error_rad_j1`, …), the improvement over PD at
     that trial, and the first trial at which it reached TARGET_IMPROVEMENT (None: never)."""
-    learning = simulate(experiment, record=False, rig=rig).metrics
+    learning = metrics_of(experiment, rig)
     pd = simulate(experiment.with_controller("pd"), record=False, rig=rig).metrics
     if not np.all(np.isfinite(learning)):
         raise FloatingPointError("the simulation diverged (non-finite figures)")
