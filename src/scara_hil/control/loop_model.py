@@ -56,10 +56,11 @@ class LoopModel:
         return self.impulse[lag].transpose(0, 2, 1, 3).reshape(2 * m, 2 * m)
 
 
-def loop_model(experiment, delay: int) -> LoopModel:
+def loop_model(experiment, delay: int, arm=None) -> LoopModel:
     """The experiment's PD loop (Γ, a, the sample period) about its reference, from the nominal
-    arm, with `delay` cycles between a command and the drives acting on it."""
-    theta = experiment.nominal.theta()
+    arm (what a controller knows; `arm`: another, e.g. the plant's own, experiment.robot), with
+    `delay` cycles between a command and the drives acting on it."""
+    theta = (arm or experiment.nominal).theta()
     spec, dt = experiment.controller, experiment.sample_period
     table = experiment.trajectory.sampled(dt)
     m = len(table)
