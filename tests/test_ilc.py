@@ -139,12 +139,14 @@ def test_a_q_filter_that_cannot_contract_is_refused_with_its_frequency(paper):
     experiment = replace(paper, controller=replace(paper.controller, ilc=ilc))
     with pytest.raises(ConfigError, match=r"controller\.ilc.*≥ 1 at \d+ Hz"):
         experiment.with_controller("ilc-q")
+    with pytest.raises(ConfigError, match=r"controller\.ilc.*≥ 1 at \d+ Hz.*binomial Q"):
+        replace(experiment, controller=replace(experiment.controller, ilc=replace(ilc, lead=0))).with_controller("rc")
 
 
-@pytest.mark.parametrize("kind", ["ilc-p", "ilc-pd", "ilc-q", "noilc"])
+@pytest.mark.parametrize("kind", ["ilc-p", "ilc-pd", "ilc-q", "noilc", "rc"])
 def test_each_kind_is_built_from_the_configuration(paper, kind):
     law = make_ilc(paper.with_controller(kind), input_delay=1)
-    assert law.lead == (law.design.lead if kind == "ilc-q" else 0 if kind == "noilc" else 2)
+    assert law.lead == (law.design.lead if kind in ("ilc-q", "rc") else 0 if kind == "noilc" else 2)
     if kind == "ilc-p":
         assert not law.gain_d.any()
 
@@ -189,7 +191,8 @@ def test_p_type_learning_on_e_grows_as_its_factor_predicts_until_the_soft_limit_
     model = loop_model(paper, delay=1)
     law = make_ilc(paper.with_controller("ilc-p"), input_delay=1)
     with pytest.raises(ValueError, match=r"≥ 1 at 1 Hz"):
-        QDesign(model.frequency_response(), model.harmonics_hz(), 199.0, law.gain_p, law.lead)
+        QDesign(model.frequency_response(), model.harmonics_hz(), np.ones(len(model.harmonics_hz())), law.gain_p,
+                law.lead)
     result, metrics = run_on_the_can_rig_model(paper, "ilc-p", 60)
     assert result.fault is not None and result.fault.kind == "limit" and len(metrics) < 60
     growth = metrics[3:, RMS_E] / metrics[2:-1, RMS_E]            # joint 1, trial over trial
@@ -206,3 +209,32 @@ def test_the_q_filtered_law_keeps_its_torque_vibration_and_error_flat_over_300_t
         assert np.median(late[:, column]) < 1.15 * np.median(early[:, column])
     for column in (RMS_E, RMS_E + 1):
         assert np.median(late[:, column]) < 1.5 * np.median(early[:, column])
+
+
+def test_repetitive_control_contracts_each_period_by_q_times_its_factor(linear):
+    """Repetitive control learns at every sample of one continuous motion, so it is driven
+    through step() against the linear plant in time (its causal impulse response over the whole
+    history of u): from one period to the next the error at each of the reference's strong
+    harmonics falls by |Q(ω)(1 − γ e^{jωλ}(c + a) P)|, Q = cos²(ω/2) (a transient's leakage between
+    harmonics leaves each period's ratio a few % off: the median over periods is taken)."""
+    from scara_hil.control.ilc import RepetitiveControl
+    experiment, model, reference = linear
+    law = RepetitiveControl(experiment, input_delay=1, taps=1, model=model)
+    m, periods, a = model.samples, 8, experiment.controller.a
+    h = np.stack([model.impulse[:, 0, 0], model.impulse[:, 1, 1]], axis=1)      # causal, decayed in a period
+    r = np.tile(reference, (periods, 1))
+    u, e = np.zeros((periods * m, 2)), np.zeros((periods * m, 2))
+    zero = np.zeros(2)
+    for k in range(periods * m):
+        past = u[max(0, k - m + 1):k][::-1]                  # u(k − 1), u(k − 2), …
+        e[k] = r[k] - np.einsum("ij,ij->j", h[1:len(past) + 1], past)
+        ed = (e[k] - e[k - 1]) / T if k > 0 else zero
+        u[k] = law.step(k, zero - e[k], zero - ed, zero, zero, zero).tau_o
+    spectra = np.abs(np.fft.rfft(e.reshape(periods, m, 2), axis=1))
+    w = 2 * np.pi * np.arange(m // 2 + 1) / m
+    for joint, strong in ((0, (1, 7)), (1, (3,))):
+        p, c = harmonic_factor(model, joint)
+        predicted = np.abs(np.cos(w / 2) ** 2 * (1 - law.gain[joint] * (c + a) * p * np.exp(1j * w * law.lead)))
+        measured = np.median(spectra[3:, :, joint] / spectra[2:-1, :, joint], axis=0)
+        np.testing.assert_allclose(measured[list(strong)], predicted[list(strong)], rtol=0.05)
+        assert predicted[list(strong)].max() < 1

@@ -230,7 +230,8 @@ def _read_ilc(section: Section) -> IlcSpec:
         raise section.error("lead", f"must be auto or an integer 0..20, got {lead!r}")
     spec = IlcSpec(gain_p=pair("gain_p", nonnegative=True), gain_d=pair("gain_d", nonnegative=True),
                    lead=None if lead == "auto" else lead, cutoff_hz=section.number("cutoff_hz", 40.0, positive=True),
-                   gain=pair("gain", positive=True), weight_change=pair("weight_change", positive=True))
+                   gain=pair("gain", positive=True), weight_change=pair("weight_change", positive=True),
+                   taps=section.integer("taps", 1, minimum=1))
     section.finish()
     return spec
 

@@ -2,5 +2,5 @@
 `scara-hil --help` does not load the numerical stack)."""
 
 COMPILED_CONTROLLERS = ("pd", "learning", "adaptive")     # the paper's: the compiled engine runs them
-ILC_CONTROLLERS = ("ilc-p", "ilc-pd", "ilc-q", "noilc")     # the classic learning laws (control/ilc.py)
+ILC_CONTROLLERS = ("ilc-p", "ilc-pd", "ilc-q", "noilc", "rc")   # the classic learning laws (control/ilc.py)
 CONTROLLERS = COMPILED_CONTROLLERS + ILC_CONTROLLERS

@@ -16,7 +16,7 @@ def condition_failure(experiment: ControlProblem) -> tuple[str, str] | None:
     cos q2, so positive definiteness over all q follows from the two ends cos q2 = ±1.
     """
     spec = experiment.controller
-    if spec.kind == "ilc-q":
+    if spec.kind in ("ilc-q", "rc"):
         return _q_design_failure(experiment)
     if spec.kind not in ("learning", "adaptive"):
         return None
@@ -92,14 +92,12 @@ def _adaptive_failure(experiment: ControlProblem, theta, base, margin):
 
 
 def _q_design_failure(experiment: ControlProblem) -> tuple[str, str] | None:
-    """ilc-q's condition, |Q(1 − γ e^{jωλ} P)| < 1 inside Q's band, for the configured or
-    designed gain and lead on the loop's model (control/ilc.py)."""
-    from .ilc import QDesign                # scipy's linear algebra: only for this law
-    from .loop_model import loop_model
-    ilc = experiment.controller.ilc
-    model = loop_model(experiment, experiment.rig_delay)
+    """ilc-q's and rc's condition, |Q(1 − γ e^{jωλ} P)| < 1 wherever Q passes, for the
+    configured or designed gain and lead on the loop's model: the law built as a run builds it
+    (control/ilc.py), refusing."""
+    from .ilc import make_ilc               # scipy's linear algebra: only for these laws
     try:
-        QDesign(model.z_response(experiment.controller.a), model.harmonics_hz(), ilc.cutoff_hz, ilc.gain, ilc.lead)
+        make_ilc(experiment, experiment.rig_delay)
     except ValueError as exc:
         return "controller.ilc", str(exc)
     return None

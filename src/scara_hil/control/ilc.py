@@ -4,13 +4,14 @@ example of one. References: Bristow, Tharayil, Alleyne 2006 (survey); Longman 20
 phase lead); Amann, Owens, Rogers 1996 (norm-optimal).
 
 Each has the paper's PD feedback, τ_fb = Γ z with z = ė + a e, and a learned feedforward u(j),
-one value per sample j of the period, which it changes between trials only, from the whole
-last trial's error e(j) = q_d(j) − q(j):
+one value per sample j of the period, which the ILC laws change between trials only, from the
+whole last trial's error e(j) = q_d(j) − q(j), and repetitive control at every sample:
 
     ilc-p    u⁺ = u + Γp e(· + λ)                                   (Arimoto, P-type)
     ilc-pd   u⁺ = u + Γp e(· + λ) + Γd ė(· + λ)                     (Arimoto, PD-type)
     ilc-q    u⁺ = Q(u + γ z(· + λ)), Q a zero-phase low-pass        (Longman)
     noilc    u⁺ = u + (GᵀG + R)⁻¹ Gᵀ e, R = diag(r) per joint      (Amann, Owens, Rogers)
+    rc       u(k) = Q[u(k − N) + γ z(k − N + λ)], every sample        (repetitive control)
 
 λ is the lead: the first sample a command reaches is 1 + d later (d, the rig's command delay).
 The motion is periodic and continuous (no reset between trials), so e(j + λ) past the trial's
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.linalg
+import scipy.special
 
 from ..model import dynamics
 from .controller import TorqueComponents
@@ -92,9 +94,13 @@ class QFilteredILC(_TrialLearning):
     def __init__(self, experiment, input_delay: int = 0, cutoff_hz: float = 40.0, gain=None, lead=None,
                  model: LoopModel | None = None):
         model = model or loop_model(experiment, input_delay)
-        design = QDesign(model.z_response(experiment.controller.a), model.harmonics_hz(), cutoff_hz, gain, lead)
+        hz = model.harmonics_hz()
+        if not 0 < cutoff_hz < hz[-1]:
+            raise ValueError(f"the Q-filter's cutoff {cutoff_hz:g} Hz must be inside (0, {hz[-1]:g}) Hz")
+        design = QDesign(model.z_response(experiment.controller.a), hz, (hz <= cutoff_hz).astype(float), gain, lead,
+                         f"cutoff {cutoff_hz:g} Hz")
         super().__init__(experiment, input_delay, design.lead)
-        self.design, self.gain, self.keep = design, design.gain, design.keep
+        self.design, self.gain, self.keep = design, design.gain, design.q
 
     def update(self, u, e, ed):
         learned = u + self.gain * self.ahead(ed + self.a * e)
@@ -103,19 +109,18 @@ class QFilteredILC(_TrialLearning):
 
 
 class QDesign:
-    """The Q-filtered law's gain γ, lead λ and worst-case trial-to-trial contraction (the largest
-    singular value of Q(I − e^{jωλ} P(e^{jω}) diag γ) over the harmonics kept), from the
-    response P (m//2 + 1, 2, 2) at the harmonics `hz`; ValueError, with the frequency, where it
-    is 1 or more."""
+    """A Q-filtered law's gain γ, lead λ and worst-case contraction from one period to the next
+    (the largest of |Q| times the largest singular value of I − e^{jωλ} P(e^{jω}) diag γ over the
+    harmonics Q passes), from the response P (m//2 + 1, 2, 2) at the harmonics `hz` and Q's
+    magnitude q there (0..1); gain, lead None: the pair with the smallest worst case. ValueError,
+    with the frequency, where it is 1 or more."""
 
     LEADS = range(0, 21)
     SCALES = np.linspace(0.05, 1.5, 30)       # γ as these multiples of 1/P(0) per joint
 
-    def __init__(self, response: np.ndarray, hz: np.ndarray, cutoff_hz: float, gain=None, lead: int | None = None):
-        if not 0 < cutoff_hz < hz[-1]:
-            raise ValueError(f"the Q-filter's cutoff {cutoff_hz:g} Hz must be inside (0, {hz[-1]:g}) Hz")
-        self.keep = (hz <= cutoff_hz).astype(float)
-        self.hz, self.response = hz, response
+    def __init__(self, response: np.ndarray, hz: np.ndarray, q: np.ndarray, gain=None, lead: int | None = None,
+                 describe: str = ""):
+        self.q, self.hz, self.response = np.asarray(q, float), hz, response
         dc = 1.0 / np.abs(np.diagonal(self.response[0]))
         leads = self.LEADS if lead is None else [int(lead)]
         gains = [s * dc for s in self.SCALES] if gain is None else [np.asarray(gain, float) * np.ones(2)]
@@ -125,18 +130,22 @@ class QDesign:
         self.contraction = float(factors.max())
         if self.contraction >= 1.0:
             at = int(np.argmax(factors >= 1.0))
-            raise ValueError(f"|Q(1 − γ e^(jωλ) P)| = {factors[at]:.3g} ≥ 1 at {self.hz[at]:g} Hz (γ = "
-                             f"{np.round(self.gain, 3).tolist()}, lead {self.lead}, cutoff {cutoff_hz:g} Hz): "
-                             f"the error there would grow from trial to trial")
+            raise ValueError(f"|Q(1 − γ e^(jωλ) P)| = {factors[at]:.3g} ≥ 1 at {self.hz[self.passed][at]:g} Hz "
+                             f"(γ = {np.round(self.gain, 3).tolist()}, lead {self.lead}, {describe}): the error "
+                             f"there would grow from one period to the next")
+
+    @property
+    def passed(self) -> np.ndarray:
+        """The harmonics Q lets through (the others it removes, and the law learns nothing there)."""
+        return self.q > 0
 
     def factors(self, gain: np.ndarray, lead: int) -> np.ndarray:
-        """Per harmonic inside Q's band: the largest singular value of (I − e^{jωλ} P diag γ)."""
-        inside = self.keep > 0
-        n = np.arange(len(self.hz))[inside]
+        """Per harmonic Q passes: |Q| times the largest singular value of (I − e^{jωλ} P diag γ)."""
+        n = np.arange(len(self.hz))[self.passed]
         m = 2 * (len(self.hz) - 1)
         shift = np.exp(2j * np.pi * n * lead / m)[:, None, None]
-        matrices = np.eye(2) - shift * self.response[inside] * gain[None, None, :]
-        return np.linalg.norm(matrices, ord=2, axis=(1, 2))
+        matrices = np.eye(2) - shift * self.response[self.passed] * gain[None, None, :]
+        return self.q[self.passed] * np.linalg.norm(matrices, ord=2, axis=(1, 2))
 
 
 class NormOptimalILC(_TrialLearning):
@@ -160,6 +169,48 @@ class NormOptimalILC(_TrialLearning):
         return u + change.reshape(self.m, 2)
 
 
+class RepetitiveControl(_TrialLearning):
+    """Repetitive control (Tomizuka, Tsao, Chew 1989; Longman 2000): the continuous periodic
+    motion learned every sample, not between trials,
+        u(k) = Σ_i w_i [u(k − N + i) + γ z(k − N + i + λ)],   i = −taps..taps,
+    N the period's samples, w the zero-phase binomial FIR (¼, ½, ¼ for one tap): it looks ahead
+    `taps` samples, which the period's delay allows, and its magnitude cos^{2 taps}(ω/2) lets the
+    highest harmonics go. gain and lead designed as ilc-q's (QDesign), over every harmonic with
+    |Q| as it is; a pair that cannot contract is refused."""
+
+    def __init__(self, experiment, input_delay: int = 0, taps: int = 1, gain=None, lead=None,
+                 model: LoopModel | None = None):
+        model = model or loop_model(experiment, input_delay)
+        m = experiment.samples_per_trial
+        self.weights = np.array([float(scipy.special.comb(2 * taps, taps + i)) for i in range(-taps, taps + 1)])
+        self.weights /= self.weights.sum()
+        omega = 2 * np.pi * np.arange(m // 2 + 1) / m
+        q = np.cos(omega / 2) ** (2 * taps)            # the FIR's (real, zero-phase) response
+        design = QDesign(model.z_response(experiment.controller.a), model.harmonics_hz(), q, gain, lead,
+                         f"binomial Q of {2 * taps + 1} taps")
+        super().__init__(experiment, input_delay, design.lead)
+        self.design, self.gain, self.taps = design, design.gain, taps
+        self.start = self.u.copy()                    # u before the first period: the initial feedforward
+        self.length = m + taps + 1                    # the ring reaches back to k − N − taps
+        self.applied, self.learned_z = np.zeros((self.length, 2)), np.zeros((self.length, 2))
+
+    def step(self, k, q, qd, q_des, qd_des, qdd_des) -> TorqueComponents:
+        e, ed = q_des - q, qd_des - qd
+        z = ed + self.a * e
+        self.learned_z[k % self.length] = z
+        m, learned = self.m, np.zeros(2)
+        for i, w in zip(range(-self.taps, self.taps + 1), self.weights):
+            back, ahead = k - m + i, k - m + i + self.lead
+            past = self.applied[back % self.length] if back >= 0 else self.start[back % m]
+            seen = self.learned_z[ahead % self.length] if ahead >= 0 else 0.0
+            learned += w * (past + self.gain * seen)
+        learned = np.clip(learned, -self.bound, self.bound)
+        self.applied[k % self.length] = learned
+        self.u[k % m] = learned
+        feedback = self.gamma @ z
+        return TorqueComponents(feedback, self.zero, learned, feedback + learned, z)
+
+
 def make_ilc(experiment, input_delay: int = 0) -> _TrialLearning:
     """The law controller.kind names, with controller.ilc's settings (None: auto)."""
     spec, ilc = experiment.controller, experiment.controller.ilc
@@ -171,4 +222,6 @@ def make_ilc(experiment, input_delay: int = 0) -> _TrialLearning:
         return QFilteredILC(experiment, input_delay, ilc.cutoff_hz, ilc.gain, ilc.lead)
     if spec.kind == "noilc":
         return NormOptimalILC(experiment, input_delay, ilc.weight_change)
+    if spec.kind == "rc":
+        return RepetitiveControl(experiment, input_delay, ilc.taps, ilc.gain, ilc.lead)
     raise ValueError(f"no classic learning law is called {spec.kind!r}")

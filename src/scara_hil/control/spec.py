@@ -26,13 +26,14 @@ class IlcSpec:
     gain_d: np.ndarray | None = None        # (2,) ilc-pd: N·m per rad/s; auto: β L
     lead: int | None = None                 # ilc-p, ilc-pd: 1 + the rig's delay; ilc-q: designed
     cutoff_hz: float = 40.0                 # ilc-q: Q keeps the harmonics up to this
-    gain: np.ndarray | None = None          # (2,) ilc-q's γ, N·m per rad; auto: designed
+    gain: np.ndarray | None = None          # (2,) ilc-q's and rc's γ, N·m per rad/s of z; auto: designed
+    taps: int = 1                           # rc: its binomial Q's half-width (1: ¼, ½, ¼)
     weight_change: np.ndarray | None = None  # (2,) noilc's r, rad² per (N·m)²; auto: P(0)² / 4
 
 
 @dataclass(frozen=True)
 class ControllerSpec:
-    kind: str                    # pd | learning | adaptive | ilc-p | ilc-pd | ilc-q | noilc
+    kind: str                    # pd | learning | adaptive | ilc-p | ilc-pd | ilc-q | noilc | rc
     a: float                     # z = ė + a e
     L: np.ndarray                # (2, 2) learning gain
     beta: float
