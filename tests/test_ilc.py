@@ -183,14 +183,14 @@ def run_on_the_can_rig_model(experiment, kind: str, trials: int):
 
 
 def test_p_type_learning_on_e_grows_as_its_factor_predicts_until_the_soft_limit_stops_it(paper):
-    """On the CAN loop, q lags u by up to 180°: P-type learning on e has |1 − γ e^{jωλ} P| = 1.07
-    at 1 Hz, the trajectory's own frequency, and the error grows from trial to trial until the
-    tracking limit ends the run in the safe stop."""
+    """On the CAN loop, q lags u by up to 180°: P-type learning on e has |1 − γ e^{jωλ} P| ≥ 1
+    from 1 Hz on (1.07 there, the trajectory's own frequency), and the error grows from trial to
+    trial until the tracking limit ends the run in the safe stop."""
     from scara_hil.control.ilc import QDesign
     from scara_hil.trial.columns import PEAK_TAU, RMS_E
     model = loop_model(paper, delay=1)
     law = make_ilc(paper.with_controller("ilc-p"), input_delay=1)
-    with pytest.raises(ValueError, match=r"≥ 1 at 1 Hz"):
+    with pytest.raises(ValueError, match=r"≥ 1 from 1 Hz"):
         QDesign(model.frequency_response(), model.harmonics_hz(), np.ones(len(model.harmonics_hz())), law.gain_p,
                 law.lead)
     result, metrics = run_on_the_can_rig_model(paper, "ilc-p", 60)

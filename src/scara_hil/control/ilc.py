@@ -129,10 +129,11 @@ class QDesign:
         factors = self.factors(self.gain, self.lead)
         self.contraction = float(factors.max())
         if self.contraction >= 1.0:
-            at = int(np.argmax(factors >= 1.0))
-            raise ValueError(f"|Q(1 − γ e^(jωλ) P)| = {factors[at]:.3g} ≥ 1 at {self.hz[self.passed][at]:g} Hz "
-                             f"(γ = {np.round(self.gain, 3).tolist()}, lead {self.lead}, {describe}): the error "
-                             f"there would grow from one period to the next")
+            hz = self.hz[self.passed]
+            worst, first = int(np.argmax(factors)), int(np.argmax(factors >= 1.0))
+            raise ValueError(f"|Q(1 − γ e^(jωλ) P)| = {factors[worst]:.3f} ≥ 1 at {hz[worst]:g} Hz (≥ 1 from "
+                             f"{hz[first]:g} Hz; γ = {np.round(self.gain, 3).tolist()}, lead {self.lead}, {describe}): "
+                             f"the error there would grow from one period to the next")
 
     @property
     def passed(self) -> np.ndarray:
