@@ -32,7 +32,8 @@ trajectory:
   amplitude: [0.5235987755982988, -0.5235987755982988]   # ±π/6 rad
 
 controller:
-  kind: learning             # pd | learning (Proposition 1) | adaptive (Proposition 2)
+  kind: learning             # pd | learning (Proposition 1) | adaptive (Proposition 2), or a classic
+                             # learning law: ilc-p | ilc-pd | ilc-q | noilc | rc (docs/ilc.md; controller.ilc)
   a: 3.0                     # z = ė + a e
   L: [40.0, 20.0]            # diag(40, 20)
   beta: 0.6                  # Γ = β (I + L) = diag(24.6, 12.6)
