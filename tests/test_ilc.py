@@ -238,3 +238,21 @@ def test_repetitive_control_contracts_each_period_by_q_times_its_factor(linear):
         measured = np.median(spectra[3:, :, joint] / spectra[2:-1, :, joint], axis=0)
         np.testing.assert_allclose(measured[list(strong)], predicted[list(strong)], rtol=0.05)
         assert predicted[list(strong)].max() < 1
+
+
+def test_the_lifted_model_along_a_reference_that_stands_still_is_the_loops_circulant_one(paper):
+    """Two derivations of G: linearised sample by sample along the reference (derivatives of the
+    inverse dynamics), and the constant-configuration loop's impulse response made circulant. On a
+    reference at rest at one configuration they are the same matrix."""
+    from types import SimpleNamespace
+    from scara_hil.control.loop_model import lifted_along_reference
+    m = paper.samples_per_trial
+    still = np.zeros((m, 3, 2))
+    still[:, 0] = [0.3, -0.6]
+    resting = SimpleNamespace(trajectory=SimpleNamespace(sampled=lambda dt: still, period=paper.trajectory.period),
+                              nominal=paper.nominal, controller=paper.controller, sample_period=paper.sample_period)
+    along = lifted_along_reference(resting, delay=1)
+    circulant = loop_model(resting, delay=1).lifted()
+    np.testing.assert_allclose(along, circulant, atol=1e-9 * np.abs(circulant).max())
+    moving = lifted_along_reference(paper, delay=1)          # and the paper's moving reference is not
+    assert 1e-4 < np.linalg.norm(moving - loop_model(paper, delay=1).lifted()) / np.linalg.norm(moving) < 0.05

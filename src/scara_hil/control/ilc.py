@@ -26,7 +26,7 @@ import scipy.special
 
 from ..model import dynamics
 from .controller import TorqueComponents
-from .loop_model import LoopModel, loop_model
+from .loop_model import LoopModel, lifted_along_reference, loop_model
 
 
 class _TrialLearning:
@@ -151,17 +151,17 @@ class QDesign:
 
 class NormOptimalILC(_TrialLearning):
     """Each trial's change minimises ‖e⁺‖² + Σ r ‖Δu‖² over the lifted model of the trial
-    (G, the loop's model): Δu = (GᵀG + R)⁻¹ Gᵀ e, one solve per trial with the factor kept.
+    (G: the loop linearised about the reference at every sample, loop_model.py; or `model`'s
+    own, circulant): Δu = (GᵀG + R)⁻¹ Gᵀ e, one solve per trial with the factor kept.
     weight_change r per joint, None: a quarter of P(0)², so that the error's mean falls to a
     fifth each trial. The predicted error's norm never grows from trial to trial."""
 
     def __init__(self, experiment, input_delay: int = 0, weight_change=None, model: LoopModel | None = None):
         super().__init__(experiment, input_delay, lead=0)     # G holds the delay: no lead of its own
-        model = model or loop_model(experiment, input_delay)
-        dc = np.abs(np.diagonal(model.frequency_response()[0]))
+        dc = np.abs(np.diagonal((model or loop_model(experiment, input_delay)).frequency_response()[0]))
         r = 0.25 * dc ** 2 if weight_change is None else np.asarray(weight_change, float) * np.ones(2)
         self.weight_change = r
-        self.g = model.lifted()
+        self.g = model.lifted() if model is not None else lifted_along_reference(experiment, input_delay)
         normal = self.g.T @ self.g + np.diag(np.tile(r, self.m))
         self._factor = scipy.linalg.cho_factor(normal)
 

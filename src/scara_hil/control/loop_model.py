@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
-from ..model.dynamics import inertia
+from ..model.dynamics import inertia, inverse_dynamics
 
 FOLDS = 8       # periods the impulse response is followed for (it has decayed long before)
 
@@ -61,20 +61,12 @@ def loop_model(experiment, delay: int, arm=None) -> LoopModel:
     arm (what a controller knows; `arm`: another, e.g. the plant's own, experiment.robot), with
     `delay` cycles between a command and the drives acting on it."""
     theta = (arm or experiment.nominal).theta()
-    spec, dt = experiment.controller, experiment.sample_period
+    dt = experiment.sample_period
     table = experiment.trajectory.sampled(dt)
     m = len(table)
     d = inertia(theta, table[:, 0].mean(axis=0))
-    a_cont = np.zeros((4, 4))
-    a_cont[:2, 2:] = np.eye(2)
-    a_cont[2:, 2:] = -np.linalg.solve(d, np.diag(theta[6:8]))
-    b_cont = np.zeros((4, 2))
-    b_cont[2:] = np.linalg.inv(d)
-    augmented = np.zeros((6, 6))          # exact zero-order hold: expm of [[A, B], [0, 0]] T
-    augmented[:4, :4], augmented[:4, 4:] = a_cont, b_cont
-    held = expm(augmented * dt)
-    phi, gamma = held[:4, :4], held[:4, 4:]
-    feedback = -np.asarray(spec.Gamma, float) @ np.hstack([spec.a * np.eye(2), np.eye(2)])   # τ_fb = −Γ(a δq + δq̇)
+    phi, gamma = _held(d, np.zeros((2, 2)), np.diag(theta[6:8]), dt)
+    feedback = _feedback(experiment.controller)
     impulse, velocity = np.zeros((FOLDS * m, 2, 2)), np.zeros((FOLDS * m, 2, 2))
     for joint in range(2):
         x = np.zeros(4)
@@ -85,3 +77,65 @@ def loop_model(experiment, delay: int, arm=None) -> LoopModel:
             x = phi @ x + gamma @ (commands[j - delay] if j >= delay else np.zeros(2))
     fold = lambda r: r.reshape(FOLDS, m, 2, 2).sum(axis=0)
     return LoopModel(fold(impulse), fold(velocity), experiment.trajectory.period, delay)
+
+
+def lifted_along_reference(experiment, delay: int, arm=None) -> np.ndarray:
+    """G (2M, 2M): the period's q (samples × joints, flattened) for its u, with the arm
+    linearised about the reference at every sample: D(q_d), and the inverse dynamics'
+    derivatives in q and q̇ there (Coulomb friction left out: its sign has none), each sample
+    discretised under the zero-order hold, with the loop's PD and the command delay. Column i
+    follows a unit u at sample i over FOLDS periods, folded into the period (u repeats with it)."""
+    theta = (arm or experiment.nominal).theta()
+    smooth = theta.copy()
+    smooth[8:10] = 0.0
+    dt = experiment.sample_period
+    table = experiment.trajectory.sampled(dt)
+    m = len(table)
+    held = [_held(inertia(smooth, q), *_stiffness_and_damping(smooth, q, qd, qdd), dt) for q, qd, qdd in table]
+    feedback = _feedback(experiment.controller)
+    inputs = 2 * m
+    x = np.zeros((4, inputs))
+    commands = np.zeros((delay + 1, 2, inputs))           # a ring of the last delay + 1 commands
+    lifted = np.zeros((m, 2, inputs))
+    unit = np.zeros((2, inputs))
+    for t in range(FOLDS * m):
+        j = t % m
+        lifted[j] += x[:2]
+        command = feedback @ x
+        if t < m:                                          # column (t, b) gets its unit now
+            command[0, 2 * t] += 1.0
+            command[1, 2 * t + 1] += 1.0
+        commands[t % (delay + 1)] = command
+        applied = commands[(t - delay) % (delay + 1)] if t >= delay else unit
+        phi, gamma = held[j]
+        x = phi @ x + gamma @ applied
+    return lifted.reshape(2 * m, inputs)
+
+
+def _held(d: np.ndarray, stiffness: np.ndarray, damping: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(Φ, Γ) of D δq̈ + C δq̇ + K δq = δτ over dt under the zero-order hold: expm of
+    [[A, B], [0, 0]] dt, exact."""
+    inverse = np.linalg.inv(d)
+    augmented = np.zeros((6, 6))
+    augmented[:2, 2:4] = np.eye(2)
+    augmented[2:4, :2] = -inverse @ stiffness
+    augmented[2:4, 2:4] = -inverse @ damping
+    augmented[2:4, 4:] = inverse
+    held = expm(augmented * dt)
+    return held[:4, :4], held[:4, 4:]
+
+
+def _feedback(spec) -> np.ndarray:
+    """τ_fb = Γ z = −Γ(a δq + δq̇) for a deviation δx = (δq, δq̇) from the reference."""
+    return -np.asarray(spec.Gamma, float) @ np.hstack([spec.a * np.eye(2), np.eye(2)])
+
+
+def _stiffness_and_damping(theta, q, qd, qdd, step: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+    """∂τ/∂q and ∂τ/∂q̇ of the inverse dynamics at (q, q̇, q̈), by central differences."""
+    stiffness, damping = np.zeros((2, 2)), np.zeros((2, 2))
+    for c in range(2):
+        h = np.zeros(2)
+        h[c] = step
+        stiffness[:, c] = (inverse_dynamics(theta, q + h, qd, qdd) - inverse_dynamics(theta, q - h, qd, qdd)) / (2 * step)
+        damping[:, c] = (inverse_dynamics(theta, q, qd + h, qdd) - inverse_dynamics(theta, q, qd - h, qdd)) / (2 * step)
+    return stiffness, damping
