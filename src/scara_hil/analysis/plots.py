@@ -87,9 +87,14 @@ def _plot_by_trial(path: Path | None, lines: dict[str, np.ndarray], ylabel: str,
         axes[j].set_xlabel("trial")
         axes[j].set_ylabel(ylabel)
         axes[j].grid(alpha=0.3, which="both")
-    axes[0].legend(fontsize=8)
+    if len(lines) > 6:          # many runs (compare): the legend beside the panels, not over them
+        fig.set_size_inches(12.5, 4)
+        fig.legend(*axes[0].get_legend_handles_labels(), loc="center right", fontsize=8)
+        _margins(fig, right=2.3)
+    else:
+        axes[0].legend(fontsize=8)
+        _margins(fig)
     fig.suptitle(title)
-    _margins(fig)
     return _saved(fig, path)
 
 
