@@ -75,9 +75,10 @@ def harmonic_factor(model: LoopModel, joint: int) -> tuple[np.ndarray, np.ndarra
 HARMONICS = [1, 3, 7, 25]       # the reference's own: the only ones with error to measure
 
 
-def test_pd_type_contracts_each_harmonic_by_its_closed_form_factor(linear):
+@pytest.mark.parametrize("gain_d", [[0.0, 0.0], [1.0, 0.5]], ids=["P-type", "PD-type"])
+def test_p_and_pd_type_contract_each_harmonic_by_their_closed_form_factor(linear, gain_d):
     experiment, model, reference = linear
-    law = ArimotoILC(experiment, input_delay=1, gain_p=[40.0, 20.0], gain_d=[1.0, 0.5], lead=2)
+    law = ArimotoILC(experiment, input_delay=1, gain_p=[40.0, 20.0], gain_d=gain_d, lead=2)
     errors = drive(law, model, reference, 6)
     m = model.samples
     for joint in range(2):
@@ -200,10 +201,12 @@ def test_p_type_learning_on_e_grows_as_its_factor_predicts_until_the_soft_limit_
     assert np.all(metrics[:, PEAK_TAU:PEAK_TAU + 2] <= paper.torque_limit + 1e-9)     # never past the limits
 
 
-def test_the_q_filtered_law_keeps_its_torque_vibration_and_error_flat_over_300_trials(paper):
+def test_the_q_filtered_law_keeps_its_torque_vibration_and_error_flat_over_1000_trials(paper):
+    """Where P-type learning on e runs away (above), the Q-filtered law on the same CAN rig model
+    keeps its torque above 20 Hz and its error where they were after trial 20, 1000 trials on."""
     from scara_hil.trial.columns import HF_TAU, RMS_E
-    result, metrics = run_on_the_can_rig_model(paper, "ilc-q", 300)
-    assert result.fault is None and len(metrics) == 300
+    result, metrics = run_on_the_can_rig_model(paper, "ilc-q", 1000)
+    assert result.fault is None and len(metrics) == 1000
     early, late = metrics[20:40], metrics[-20:]
     for column in (HF_TAU, HF_TAU + 1):
         assert np.median(late[:, column]) < 1.15 * np.median(early[:, column])
