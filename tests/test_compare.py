@@ -76,3 +76,20 @@ def test_unknown_or_repeated_controllers_are_one_line(tmp_path, capsys, controll
                  "--no-progress"]) == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err and not (tmp_path / "x" / "pd").exists()
+
+
+def test_ctrl_c_in_a_simulation_through_the_loop_stops_the_command_not_only_its_run(paper, monkeypatch):
+    """The loop turns Ctrl-C into its safe stop; a simulation through it has no run to report,
+    so the interrupt is the caller's again: compare or a sweep does not go on to the next one."""
+    from dataclasses import replace
+    from scara_hil.control.ilc import ArimotoILC
+    from scara_hil.sim.through_loop import through_loop
+    step = ArimotoILC.step
+
+    def interrupted(self, k, *args):
+        if k == 50:
+            raise KeyboardInterrupt
+        return step(self, k, *args)
+    monkeypatch.setattr(ArimotoILC, "step", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        through_loop(replace(paper, trials=2).with_controller("ilc-pd"))

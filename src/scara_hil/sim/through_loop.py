@@ -24,13 +24,16 @@ class LoopSimulation:
 
 def through_loop(experiment: Experiment, rig: str | None = None, *, progress: bool = False) -> LoopSimulation:
     """experiment.trials trials of its controller on the direct device with rig model `rig`
-    (default: the configuration's)."""
+    (default: the configuration's). Ctrl-C, which the loop turns into its safe stop, is the
+    caller's again: a simulation has no run to report, and the command stops, not its next run."""
     from ..device.direct import DirectDevice
     from ..loop.cycles import run_trials
     rig = rig or experiment.rig_model
     records = []
     result = run_trials(experiment, DirectDevice(experiment, rig_model(experiment, rig)), experiment.trials,
                         pace=False, progress=progress, on_trial=records.append)
+    if result.fault is not None and result.fault.kind in ("interrupt", "sigterm"):
+        raise KeyboardInterrupt
     return LoopSimulation(metrics_array([r.metrics.tolist() for r in records]), [r.error for r in records],
                           result.fault, rig)
 
