@@ -65,6 +65,8 @@ def _one(experiment: Experiment, out: Path, rig_model: str | None, rig: str | No
         from ..log import read_trial, trial_files
         from .run import run_and_report
         summary = run_and_report(experiment, out, rig=rig, pace=False, log=True, figures=drawing)
+        if (summary.get("stopped_by") or "").startswith(("interrupt:", "sigterm:")):
+            raise KeyboardInterrupt         # the run stopped safely and is logged; the comparison stops too
         files = trial_files(out)
         return summary, (read_trial(files[-1]).values("/error", "e") if files else None)
     from .simulate import run_in_loop, run_one
