@@ -93,3 +93,11 @@ def test_ctrl_c_in_a_simulation_through_the_loop_stops_the_command_not_only_its_
     monkeypatch.setattr(ArimotoILC, "step", interrupted)
     with pytest.raises(KeyboardInterrupt):
         through_loop(replace(paper, trials=2).with_controller("ilc-pd"))
+
+
+def test_an_experiment_may_list_a_classic_law_among_its_runs(write_config, tmp_path, capsys):
+    config = write_config({"runs": [{"name": "pd", "controller": "pd"}, {"name": "q", "controller": "ilc-q"}]})
+    assert main(["experiment", str(config), "--trials", "2", "--out", str(tmp_path / "exp"), "--no-progress"]) == 0
+    report = (tmp_path / "exp" / "report.md").read_text()
+    assert "| q | ilc-q |" in report and "q: RMS error at trial 2 is" in report
+    assert json.loads((tmp_path / "exp" / "q" / "summary.json").read_text())["controller"] == "ilc-q"

@@ -152,7 +152,7 @@ def report_text(experiment: Experiment, summaries: dict[str, dict]) -> str:
     for name, s in summaries.items():
         first, last = s["trials"][0], s["trials"][-1]
         lines.append(f"| {name} | {s['controller']} | {s['lambda']:.4f} | {s['alpha']:.3f} | "
-                     f"{s['boundary_layer']:.3g} | {_gains_text(s.get('learning_decay'))} | "
+                     f"{_number(s.get('boundary_layer'))} | {_gains_text(s.get('learning_decay'))} | "
                      f"{_pair(first['rms_error_rad'])} | {_pair(last['rms_error_rad'])} | "
                      f"{_pair(last['max_abs_z'])} | {_pair(last['peak_torque_nm'], '.1f')} | "
                      f"{_pair(last['torque_hf_rms_nm'])} | {_pair(last['tau_o_hf_rms_nm'])} | "
@@ -179,6 +179,11 @@ def report_text(experiment: Experiment, summaries: dict[str, dict]) -> str:
               f"figure6_learning_trial{experiment.trials}.png, figure7_lambda.png, rms_by_trial.png; "
               "each run's folder has its summary.json and plots.", ""]
     return "\n".join(lines)
+
+
+def _number(value) -> str:
+    """A figure a run may not have (a classic learning law has no boundary layer): "–" then."""
+    return "–" if value is None else f"{value:.3g}"
 
 
 def _pair(values, fmt: str = ".3g") -> str:
