@@ -30,7 +30,8 @@ from .loop_model import LoopModel, lifted_along_reference, loop_model
 
 
 class _TrialLearning:
-    """PD feedback plus a feedforward learned between trials; `update` is the law's."""
+    """PD feedback plus a feedforward learned between trials: `update` is each law's, applied
+    as a trial ends (repetitive control, which learns every sample, has its own step)."""
 
     def __init__(self, experiment, input_delay: int = 0, lead: int | None = None):
         spec = experiment.controller
@@ -70,7 +71,7 @@ class _TrialLearning:
 
 class ArimotoILC(_TrialLearning):
     """P-type (gain_d 0) or PD-type learning. Defaults: the paper's own rule without its
-    forgetting and robust term, β̄L z = β̄L(ė + a e): gain_p = a β̄L, gain_d = β̄L (diagonal)."""
+    forgetting and robust term, β L z = β L(ė + a e): gain_p = a β L, gain_d = β L (diagonal)."""
 
     def __init__(self, experiment, input_delay: int = 0, gain_p=None, gain_d=None, lead=None):
         super().__init__(experiment, input_delay, lead)
@@ -87,9 +88,9 @@ class QFilteredILC(_TrialLearning):
     """u⁺ = Q(u + γ z(· + λ)): Q keeps the harmonics of 1/δ up to cutoff_hz (zero phase, exact
     over the circular period). It learns from z = ė + a e, as the paper's rule does, not from e:
     past the PD loop's ~1 Hz the arm's q lags u by up to 180°, which no lead compensates over a
-    band, and q̇ + a q by up to 90°. gain (per joint) and lead "auto": chosen from the loop's
+    band, and q̇ + a q by up to 90°. gain (per joint) and lead, None: chosen from the loop's
     frequency response P (u to z) for the smallest worst-case contraction inside Q's band
-    (QDesign; None: auto); a gain and lead for which |Q(1 − γ e^{jωλ} P)| ≥ 1 there are refused."""
+    (QDesign); a gain and lead for which |Q(1 − γ e^{jωλ} P)| ≥ 1 there are refused."""
 
     def __init__(self, experiment, input_delay: int = 0, cutoff_hz: float = 40.0, gain=None, lead=None,
                  model: LoopModel | None = None):
