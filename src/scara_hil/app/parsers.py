@@ -145,10 +145,11 @@ def _compare_arguments(cmp: argparse.ArgumentParser) -> None:
                      help=f"which, in order, among {', '.join(CONTROLLERS)} (default: pd,learning,adaptive,ilc-pd,"
                           f"ilc-q,noilc)")
     cmp.add_argument("--trials", type=int, help="default: the configuration's")
-    cmp.add_argument("--rig-model", choices=("can", "direct"), help="in simulation, as simulate's; default: the "
-                                                                    "configuration's")
-    cmp.add_argument("--rig", choices=("can",), help="through the drives on the configuration's bus instead, "
-                                                    "unpaced (virtual: emulated in-process)")
+    where = cmp.add_mutually_exclusive_group()
+    where.add_argument("--rig-model", choices=("can", "direct"), help="in simulation, as simulate's; default: the "
+                                                                     "configuration's")
+    where.add_argument("--rig", choices=("can",), help="through the drives on the configuration's bus instead, "
+                                                      "unpaced (virtual: emulated in-process)")
     cmp.add_argument("--out", type=Path, help="default: logs/compare (or -2, -3, … when taken)")
     cmp.add_argument("--overwrite", action="store_true", help="replace a comparison already in --out")
     cmp.add_argument("--no-progress", action="store_true", help=NO_PROGRESS_HELP)
