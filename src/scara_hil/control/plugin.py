@@ -9,7 +9,9 @@ It is built as Class(experiment, input_delay=d, **params): `experiment` is the v
 configuration (trajectory, sample period, nominal model, the paper's gains), `d` the cycles
 the rig holds a command back (CAN drives: 1). `run` calls it every cycle through the same
 limits, watchdogs and fault path as the paper's controller; `simulate` runs it through the same
-loop on the direct rig (Python speed, not the compiled engine). examples/p_type_learning.py is one.
+loop on the direct rig, with the rig model's delay and quantization (Python speed, not the
+compiled engine: sim/through_loop.py). examples/p_type_learning.py is one; so is each of the
+classic learning laws (control/ilc.py).
 """
 from __future__ import annotations
 
