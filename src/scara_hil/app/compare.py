@@ -22,7 +22,6 @@ from ..trial.columns import METRIC_COLUMNS
 from .arguments import command_time, experiment_from
 from .output import output_folder
 
-DEFAULT_CONTROLLERS = ("pd", "learning", "adaptive", "ilc-pd", "ilc-q", "noilc")
 AT_TRIALS = (10, 25)         # and the last: where the table reads each controller
 IMPROVEMENT = 100.0          # "trials to 100×": RMS error this far below PD's on both joints
 GROWTH = 1.5                 # the last 10 trials' median this far above trials 21–30's: "grows"

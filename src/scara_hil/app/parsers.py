@@ -7,7 +7,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..config.names import CONTROLLERS
+from ..config.names import COMPARED, CONTROLLERS
 
 CONFIG_HELP = "a configuration file (YAML), e.g. configs/paper.yaml"
 NO_PROGRESS_HELP = "no progress bar (for logs and CI)"
@@ -141,9 +141,8 @@ def _identify_arguments(ide: argparse.ArgumentParser) -> None:
 
 def _compare_arguments(cmp: argparse.ArgumentParser) -> None:
     cmp.add_argument("config", type=Path, help=CONFIG_HELP)
-    cmp.add_argument("--controllers", default="pd,learning,adaptive,ilc-pd,ilc-q,noilc", metavar="KIND,KIND,...",
-                     help=f"which, in order, among {', '.join(CONTROLLERS)} (default: pd,learning,adaptive,ilc-pd,"
-                          f"ilc-q,noilc)")
+    cmp.add_argument("--controllers", default=",".join(COMPARED), metavar="KIND,KIND,...",
+                     help=f"which, in order, among {', '.join(CONTROLLERS)} (default: {','.join(COMPARED)})")
     cmp.add_argument("--trials", type=int, help="default: the configuration's")
     where = cmp.add_mutually_exclusive_group()
     where.add_argument("--rig-model", choices=("can", "direct"), help="in simulation, as simulate's; default: the "

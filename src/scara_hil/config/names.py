@@ -4,3 +4,4 @@
 COMPILED_CONTROLLERS = ("pd", "learning", "adaptive")     # the paper's: the compiled engine runs them
 ILC_CONTROLLERS = ("ilc-p", "ilc-pd", "ilc-q", "noilc", "rc")   # the classic learning laws (control/ilc.py)
 CONTROLLERS = COMPILED_CONTROLLERS + ILC_CONTROLLERS
+COMPARED = ("pd", "learning", "adaptive", "ilc-pd", "ilc-q", "noilc")     # what `compare` runs by default
