@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import multiprocessing
 import os
+import signal
 from collections.abc import Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
@@ -56,11 +57,14 @@ def ray_cluster(address: str) -> Iterator[int]:
         import ray
     except ModuleNotFoundError:
         raise SystemExit("scara-hil sweep --ray needs Ray: pip install 'scara-hil[study]'") from None
+    handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGTERM, signal.SIGINT)}
     ray.init(address=address, log_to_driver=False, logging_level="warning")
     try:
         yield int(ray.cluster_resources().get("CPU", 1))
     finally:
         ray.shutdown()
+        for sig, handler in handlers.items():       # ray.init's own are left behind by shutdown
+            signal.signal(sig, handler)
 
 
 def on_ray(config: ReadConfiguration, work: list[Chunk], rig: str | None) -> Iterator[list[dict]]:
