@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from scara_hil.config import ConfigError
+from scara_hil.config.names import ILC_CONTROLLERS
 from scara_hil.control.ilc import ArimotoILC, NormOptimalILC, QFilteredILC, make_ilc
 from scara_hil.control.loop_model import LoopModel, loop_model
 
@@ -144,7 +145,7 @@ def test_a_q_filter_that_cannot_contract_is_refused_with_its_frequency(paper):
         replace(experiment, controller=replace(experiment.controller, ilc=replace(ilc, lead=0))).with_controller("rc")
 
 
-@pytest.mark.parametrize("kind", ["ilc-p", "ilc-pd", "ilc-q", "noilc", "rc"])
+@pytest.mark.parametrize("kind", ILC_CONTROLLERS)       # every classic kind the command line offers
 def test_each_kind_is_built_from_the_configuration(paper, kind):
     law = make_ilc(paper.with_controller(kind), input_delay=1)
     assert law.lead == (law.design.lead if kind in ("ilc-q", "rc") else 0 if kind == "noilc" else 2)
@@ -259,3 +260,11 @@ def test_the_lifted_model_along_a_reference_that_stands_still_is_the_loops_circu
     np.testing.assert_allclose(along, circulant, atol=1e-9 * np.abs(circulant).max())
     moving = lifted_along_reference(paper, delay=1)          # and the paper's moving reference is not
     assert 1e-4 < np.linalg.norm(moving - loop_model(paper, delay=1).lifted()) / np.linalg.norm(moving) < 0.05
+
+
+def test_the_command_line_offers_the_kinds_the_controllers_are():
+    """config/names.py names them without imports (for --help); control/ is where they are."""
+    from scara_hil.config.names import COMPILED_CONTROLLERS
+    from scara_hil.control.controller import MODES
+    from scara_hil.control.spec import COMPILED_KINDS
+    assert COMPILED_CONTROLLERS == COMPILED_KINDS == tuple(MODES)

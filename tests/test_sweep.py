@@ -23,7 +23,7 @@ from scara_hil.config.yaml_reader import read_configuration
 from scara_hil.sim import simulate
 from scara_hil.trial.columns import RMS_E
 from scara_hil.study import executors, grid, report
-from scara_hil.study.evaluate import TARGET_IMPROVEMENT
+from scara_hil.analysis.claims import TARGET_IMPROVEMENT
 from tests.conftest import PAPER, ROOT
 
 

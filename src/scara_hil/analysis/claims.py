@@ -11,6 +11,19 @@ from ..trial.columns import HF_TAU, RMS_E
 from .summary import max_z_by_trial, rms_by_trial
 
 
+TARGET_IMPROVEMENT = 100.0      # the paper's "two orders of magnitude" over PD
+
+
+def trials_to(improvement_by_trial: np.ndarray, target: float = TARGET_IMPROVEMENT) -> tuple[list, int | None]:
+    """From (trials, 2) improvements over PD: per joint the first trial (1, 2, …) at `target` or
+    beyond (None: never), and the later of the two (None if either never), "trials to 100×"."""
+    firsts = []
+    for j in range(improvement_by_trial.shape[1]):
+        hits = np.nonzero(improvement_by_trial[:, j] >= target)[0]
+        firsts.append(int(hits[0]) + 1 if len(hits) else None)
+    return firsts, None if None in firsts else max(firsts)
+
+
 def improvement(reference: dict, run: dict, trial: int = -1) -> np.ndarray:
     """Per joint: reference RMS error / run RMS error at a trial (default: the last)."""
     return rms_by_trial(reference)[trial] / rms_by_trial(run)[trial]

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from ..analysis.claims import TARGET_IMPROVEMENT, trials_to
 from ..analysis.drawing import Drawing
 from ..config import Experiment
 from ..config.names import CONTROLLERS
@@ -23,7 +24,6 @@ from .arguments import command_time, experiment_from
 from .output import output_folder
 
 AT_TRIALS = (10, 25)         # and the last: where the table reads each controller
-IMPROVEMENT = 100.0          # "trials to 100×": RMS error this far below PD's on both joints
 GROWTH = 1.5                 # the last 10 trials' median this far above trials 21–30's: "grows"
 
 
@@ -40,7 +40,7 @@ def compare(experiment: Experiment, kinds: tuple[str, ...], out: Path, *, rig_mo
             rig: str | None = None, progress: bool = False, drawing: Drawing) -> dict[str, dict]:
     """Each controller of `kinds` on the experiment, in out/KIND; then the comparison beside
     them. rig None: simulation with `rig_model` (default the configuration's); "can": through
-    the drives. Returns compare.json's content."""
+    the drives. Returns each controller's headline figures (compare.json's "controllers")."""
     summaries, last_errors = {}, {}
     variants = {kind: experiment.with_controller(kind) for kind in kinds}     # every refusal before any run
     for kind in tqdm(kinds, desc="compare", unit="controller", disable=not progress):
@@ -49,10 +49,9 @@ def compare(experiment: Experiment, kinds: tuple[str, ...], out: Path, *, rig_mo
     for name, args in figures.items():
         drawing.add(name, out / args[0], *args[1:])
     _write_table(out / "comparison.csv", summaries)
-    headline = headlines(summaries)
-    (out / "compare.json").write_text(json.dumps({"rig": _rig_text(experiment, rig_model, rig),
-                                                  "controllers": headline}, indent=1))
-    (out / "comparison.md").write_text(report(experiment, headline, _rig_text(experiment, rig_model, rig)))
+    headline, where = headlines(summaries), _rig_text(experiment, rig_model, rig)
+    (out / "compare.json").write_text(json.dumps({"rig": where, "controllers": headline}, indent=1))
+    (out / "comparison.md").write_text(report(experiment, headline, where))
     drawing.draw()
     return headline
 
@@ -130,8 +129,7 @@ def headlines(summaries: dict[str, dict]) -> dict[str, dict]:
             common = min(n, len(pd_rms))
             ratio = pd_rms[:common] / rms[:common]
             entry["improvement_over_pd"] = {t: ratio[t - 1].tolist() for t in at if t <= common}
-            reached = np.nonzero(np.all(ratio >= IMPROVEMENT, axis=1))[0]
-            entry["trials_to_100x"] = int(reached[0] + 1) if len(reached) else None
+            entry["trials_to_100x"] = trials_to(ratio)[1]      # as a sweep's table counts it
         out[kind] = entry
     return out
 
@@ -145,7 +143,7 @@ def report(experiment: Experiment, headline: dict[str, dict], rig: str) -> str:
     lines = [f"# Controllers compared: {experiment.source}", "", f"{rig}; {last} trials; the same plant, "
              f"disturbance and seed for each. Improvement = PD's RMS error / the controller's (joint 1, joint 2).", "",
              "| controller | " + " | ".join(f"RMS e at {t} (rad)" for t in at) + " | "
-             + " | ".join(f"× PD at {t}" for t in at) + f" | trials to {IMPROVEMENT:g}× | HF τ at "
+             + " | ".join(f"× PD at {t}" for t in at) + f" | trials to {TARGET_IMPROVEMENT:g}× | HF τ at "
              + " / ".join(str(t) for t in at) + " (N·m) | grows after 25 | stopped by |",
              "|" + "---|" * (5 + 2 * len(at))]
     for kind, h in headline.items():

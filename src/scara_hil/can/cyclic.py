@@ -93,6 +93,7 @@ class CyclicExchange:
         self._arrived: set[int] = set()
         self._waiting = False
         self._sync = can.Message(arbitration_id=cob_id.SYNC, data=b"", is_extended_id=False)
+        self._frames = (*(command for command, *_ in self._commands), self._sync)     # a host-sent SYNC's cycle
 
     def tpdo_layouts(self) -> list[tuple[int, object]]:
         """(COB-ID, layout) of every TPDO a cycle waits for."""
@@ -142,18 +143,17 @@ class CyclicExchange:
         for values in self._values:
             values.clear()
         self._waiting = True
-        commands = []       # the same Message objects every cycle: every bus copies a frame as it sends it
+        # the same Message objects every cycle: every bus copies a frame as it sends it
         for (command, pack_into, controlword_first), torque, word in zip(self._commands, torque_wire, words):
             if controlword_first:
                 pack_into(command.data, 0, word, torque)
             else:
                 pack_into(command.data, 0, torque, word)
-            commands.append(command)
         if self.sync_period is not None:
-            return self._cycle_on_periodic_sync(commands)
+            return self._cycle_on_periodic_sync()
         # Every drive's command, or no SYNC: a drive must not apply a stale target as if current.
         sent = True
-        for msg in (*commands, self._sync):
+        for msg in self._frames:
             if not self._send(msg):
                 sent = False
                 break
@@ -165,10 +165,10 @@ class CyclicExchange:
             complete = False
         return self._collect(complete, sent_at)
 
-    def _cycle_on_periodic_sync(self, commands) -> Feedback:
+    def _cycle_on_periodic_sync(self) -> Feedback:
         if self._sync_task is None:
             self._sync_task = self.bus.send_periodic(self._sync, self.sync_period)
-        sent = all(self._send(msg) for msg in commands)
+        sent = all(self._send(msg) for msg, *_ in self._commands)
         sent_at = time.time()
         if not sent:
             self.counters.tx_lost_cycles += 1

@@ -64,19 +64,9 @@ def loop_model(experiment, delay: int, arm=None) -> LoopModel:
     dt = experiment.sample_period
     table = experiment.trajectory.sampled(dt)
     m = len(table)
-    d = inertia(theta, table[:, 0].mean(axis=0))
-    phi, gamma = _held(d, np.zeros((2, 2)), np.diag(theta[6:8]), dt)
-    feedback = _feedback(experiment.controller)
-    impulse, velocity = np.zeros((FOLDS * m, 2, 2)), np.zeros((FOLDS * m, 2, 2))
-    for joint in range(2):
-        x = np.zeros(4)
-        commands = np.zeros((FOLDS * m + delay + 1, 2))
-        for j in range(FOLDS * m):
-            impulse[j, :, joint], velocity[j, :, joint] = x[:2], x[2:]
-            commands[j] = feedback @ x + (np.eye(2)[joint] if j == 0 else 0.0)
-            x = phi @ x + gamma @ (commands[j - delay] if j >= delay else np.zeros(2))
-    fold = lambda r: r.reshape(FOLDS, m, 2, 2).sum(axis=0)
-    return LoopModel(fold(impulse), fold(velocity), experiment.trajectory.period, delay)
+    held = _held(inertia(theta, table[:, 0].mean(axis=0)), np.zeros((2, 2)), np.diag(theta[6:8]), dt)
+    response = _folded_response([held] * m, _feedback(experiment.controller), delay, m, starts=1)
+    return LoopModel(response[:, :2], response[:, 2:], experiment.trajectory.period, delay)
 
 
 def lifted_along_reference(experiment, delay: int, arm=None) -> np.ndarray:
@@ -92,24 +82,32 @@ def lifted_along_reference(experiment, delay: int, arm=None) -> np.ndarray:
     table = experiment.trajectory.sampled(dt)
     m = len(table)
     held = [_held(inertia(smooth, q), *_stiffness_and_damping(smooth, q, qd, qdd), dt) for q, qd, qdd in table]
-    feedback = _feedback(experiment.controller)
-    inputs = 2 * m
+    response = _folded_response(held, _feedback(experiment.controller), delay, m, starts=m)
+    return response[:, :2].reshape(2 * m, 2 * m)
+
+
+def _folded_response(held: list, feedback: np.ndarray, delay: int, m: int, starts: int) -> np.ndarray:
+    """The closed loop's state (m, 4, 2 starts): column (s, b) follows a unit u on joint b at
+    sample s of the first period over FOLDS periods, folded into the period (u repeats with it).
+    held[j]: (Φ, Γ) at sample j of the period; τ = feedback δx + u, acting `delay` samples on."""
+    inputs = 2 * starts
     x = np.zeros((4, inputs))
     commands = np.zeros((delay + 1, 2, inputs))           # a ring of the last delay + 1 commands
-    lifted = np.zeros((m, 2, inputs))
-    unit = np.zeros((2, inputs))
+    folded = np.zeros((m, 4, inputs))
     for t in range(FOLDS * m):
         j = t % m
-        lifted[j] += x[:2]
+        folded[j] += x
         command = feedback @ x
-        if t < m:                                          # column (t, b) gets its unit now
+        if t < starts:                                     # column (t, b) gets its unit now
             command[0, 2 * t] += 1.0
             command[1, 2 * t + 1] += 1.0
         commands[t % (delay + 1)] = command
-        applied = commands[(t - delay) % (delay + 1)] if t >= delay else unit
         phi, gamma = held[j]
-        x = phi @ x + gamma @ applied
-    return lifted.reshape(2 * m, inputs)
+        if t >= delay:
+            x = phi @ x + gamma @ commands[(t - delay) % (delay + 1)]
+        else:
+            x = phi @ x
+    return folded
 
 
 def _held(d: np.ndarray, stiffness: np.ndarray, damping: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:

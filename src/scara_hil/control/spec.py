@@ -19,6 +19,9 @@ class CustomController:
     params: dict
 
 
+COMPILED_KINDS = ("pd", "learning", "adaptive")     # the kinds the compiled engine (and law.py) runs
+
+
 @dataclass(frozen=True)
 class IlcSpec:
     """controller.ilc: the classic learning laws' settings (control/ilc.py); None is auto."""
@@ -61,7 +64,7 @@ class ControllerSpec:
     def compiled(self) -> bool:
         """The paper's controllers: the compiled engine simulates them; the rest run through the
         loop's Python (a user's class, the classic learning laws)."""
-        return self.custom is None and self.kind in ("pd", "learning", "adaptive")
+        return self.custom is None and self.kind in COMPILED_KINDS
 
     @property
     def name(self) -> str:

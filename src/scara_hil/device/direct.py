@@ -16,8 +16,11 @@ class DirectDevice(Device):
     name = "direct"
 
     def __init__(self, plant: Plant, rig=None):
-        self.plant, self.rig = plant, rig
+        self.plant = plant
         self.input_delay = rig.delay if rig is not None else 0
+        # per quantity, the joints' increments where any is nonzero (None: exact), as the engine rounds
+        self._steps = {name: (steps if rig is not None and np.any((steps := getattr(rig, name)) > 0) else None)
+                       for name in ("torque_step", "position_step", "velocity_step")}
 
     def open(self) -> None:
         """A fresh plant at the configuration's initial state."""
@@ -41,9 +44,9 @@ class DirectDevice(Device):
                           np.asarray(tau, float), self.physics.k * self.physics.dt)
 
     def _quantized(self, x: np.ndarray, step: str) -> np.ndarray:
-        """x in whole increments of the rig's step (per joint; 0: exact), as the engine rounds."""
-        steps = None if self.rig is None else getattr(self.rig, step)
-        if steps is None or not np.any(steps > 0):
+        """x in whole increments of the rig's step (per joint; 0: exact)."""
+        steps = self._steps[step]
+        if steps is None:
             return x.copy()
         return np.where(steps > 0, np.round(x / np.where(steps > 0, steps, 1.0)) * steps, x)
 

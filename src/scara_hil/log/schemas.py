@@ -9,8 +9,8 @@ std_msgs/String (once per file). The rest keep our own schemas; only they are re
 
 The records are NamedTuples, one definition for the loop and the writer; the loop builds them
 as plain tuples (cycle_row, timing_row, frame_row) that `unpack` turns into them, and `encode`
-turns each into its channels' messages off the cycle. Every record carries the cycle number k (the sample index since the
-run's start; trial = k // M + 1) and its wall-clock time in ns.
+turns each into its channels' messages off the cycle. Every record carries the cycle number k
+(the sample index since the run's start; trial = k // M + 1) and its wall-clock time in ns.
 """
 from __future__ import annotations
 
@@ -130,8 +130,8 @@ _CYCLE_ARRAYS = tuple(name for name in CycleRecord._fields if name not in _CYCLE
 
 def cycle_row(cycle: int, t_ns: int, state, desired: np.ndarray, step, command: np.ndarray, saturated: bool,
               learning: tuple) -> tuple:
-    """A cycle's record from the loop's parts: the device's JointState, the reference
-    (3, 2): q_d, q̇_d, q̈_d), the controller's step, the command sent and (d̂0, θ̂, τ_o memory);
+    """A cycle's record from the loop's parts: the device's JointState, the reference (3, 2:
+    q_d, q̇_d, q̈_d), the controller's step, the command sent and (d̂0, θ̂, τ_o memory);
     `unpack` gives it back as a CycleRecord. The loop's own arrays are float64; what comes from
     a controller (perhaps a user's) is made so."""
     d0_hat, theta_hat, tau_o_memory = learning

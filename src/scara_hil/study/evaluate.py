@@ -1,6 +1,7 @@
 """One point of a study: the configured controller (any kind: by the engine or through the loop,
-sim/through_loop.py) and PD simulated on the same plant, and the figures a table row keeps. Points come in chunks (one task of a pool or a Ray cluster), and a
-point that fails becomes a row saying why: it never takes the chunk or the sweep down."""
+sim/through_loop.py) and PD simulated on the same plant, and the figures a table row keeps.
+Points come in chunks (one task of a pool or a Ray cluster), and a point that fails becomes a
+row saying why: it never takes the chunk or the sweep down."""
 from __future__ import annotations
 
 import time
@@ -8,17 +9,17 @@ import traceback
 
 import numpy as np
 
+from ..analysis.claims import trials_to
 from ..trial.columns import RMS_E, trial_rows
 from ..config import Experiment
 from ..sim import simulate
 from ..sim.through_loop import metrics_of
 
-TARGET_IMPROVEMENT = 100.0      # the paper's "two orders of magnitude" over PD
 
 
 def evaluate(experiment: Experiment, rig: str | None = None) -> dict:
     """The last trial's figures per joint (`rms_error_rad_j1`, …), the improvement over PD at
-    that trial, and the first trial at which it reached TARGET_IMPROVEMENT (None: never)."""
+    that trial, and the trials to TARGET_IMPROVEMENT (analysis/claims.trials_to)."""
     learning = metrics_of(experiment, rig)
     pd = simulate(experiment.with_controller("pd"), record=False, rig=rig).metrics
     if not np.all(np.isfinite(learning)):
@@ -30,13 +31,11 @@ def evaluate(experiment: Experiment, rig: str | None = None) -> dict:
             row.update({f"{name}_j{j + 1}": v for j, v in enumerate(value)})
         elif name != "index":
             row[name] = value
-    reached = []
+    reached, both = trials_to(improvement)
     for j in range(2):
-        hits = np.nonzero(improvement[:, j] >= TARGET_IMPROVEMENT)[0]
-        reached.append(int(hits[0]) + 1 if len(hits) else None)
         row[f"improvement_j{j + 1}"] = float(improvement[-1, j])
         row[f"trials_to_100x_j{j + 1}"] = reached[j]
-    row["trials_to_100x"] = None if None in reached else max(reached)
+    row["trials_to_100x"] = both
     row["trials"] = len(learning)
     return row
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from .evaluate import TARGET_IMPROVEMENT
+from ..analysis.claims import TARGET_IMPROVEMENT
 from .report import AT_TARGET, at_last_trial, is_number, label, key_values
 
 

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .evaluate import TARGET_IMPROVEMENT
+from ..analysis.claims import TARGET_IMPROVEMENT
 
 if TYPE_CHECKING:
     from ..analysis.drawing import Drawing
