@@ -6,7 +6,8 @@ that answer each SYNC at once in the sending thread, so nothing is waited for:
 - wire: CyclicExchange.cycle, two RPDOs and SYNC encoded and sent, four TPDOs decoded to SI;
 - state: the rest of CanDevice.exchange (the CiA 402 state checks, the state predictor);
 - controller: the controller step, the torque guard and the stale-command hold;
-- checks: the stale policy, the soft limits, the device's watchdogs, the cycle's timing record;
+- checks: the sample's entry in the trial's records (its figures' data), the stale policy, the
+  soft limits, the device's watchdogs, the cycle's timing record;
 - log: the cycle's records built as the loop and the frame tap build them (schemas' rows),
   pickled as the writer thread sends them.
 canopen's path: a RemoteNode per drive from the same EDS with the same PDO maps, per cycle
@@ -68,7 +69,7 @@ def loopback_exchange(drives, timeout: float) -> tuple[CyclicExchange, LoopbackD
 
 
 class _HostLoop:
-    """The loop's cycle (_Cycles._cycle and _finish) over loopback drives, each phase timed."""
+    """The loop's trial cycle (_Cycles.trial_sample) over loopback drives, each phase timed."""
 
     def __init__(self, experiment: Experiment, device):
         self.device = device
@@ -78,8 +79,9 @@ class _HostLoop:
         self.cycles = _Cycles(experiment, device, self.controller, False, None, _EventLog(device, None))
         self.cycles.start()
         state = device.exchange(np.zeros(2))
-        self.desired = np.array([state.q, np.zeros(2), np.zeros(2)])   # on the spot: the limits hold
         self.m = experiment.samples_per_trial
+        self.desired = np.array([state.q, np.zeros(2), np.zeros(2)])   # on the spot: the limits hold
+        self.cycles.table = np.repeat(self.desired[None], self.m, axis=0)
         self.k = 0
         wire = self.exchange.cycle
         self.wire_s = 0.0
@@ -101,9 +103,7 @@ class _HostLoop:
                 for drive in device.drives:
                     device.network.notify(cob_id.heartbeat(drive.node_id), bytearray([5]), time.time())
             started = time.perf_counter()
-            state, step, saturated = loop._cycle(k, self.desired, self.controller, j, timing)
-            after_control = time.perf_counter()
-            loop._finish(k, j, state, self.desired, step, saturated, self.controller, timing)
+            state, step, saturated = loop.trial_sample(k, j, timing)
             after_checks = time.perf_counter()
             records = [schemas.cycle_row(k, 0, state, self.desired, step, loop.tau, saturated,
                                          self.controller.learning_state(j)),
@@ -116,7 +116,7 @@ class _HostLoop:
             out["wire"].append(self.wire_s)
             out["state"].append(exchange - self.wire_s)
             out["controller"].append(loop.t_control - loop.t_exchange)
-            out["checks"].append(after_checks - after_control)
+            out["checks"].append(after_checks - loop.t_control)
             out["log"].append(ended - after_checks)
             out["whole"].append(ended - started)
             self.k += 1

@@ -197,16 +197,12 @@ class _Cycles:
         self.hold = StaleCommandHold()
 
     def run(self, trials: int, result: RunResult, figures: TrialFigures, bar: tqdm) -> None:
-        m, table = self.m, self.table
+        m = self.m
         before = self.device.counters()
         timing, spare_timing = self._timing(m), self._timing(m)
         for k in range(trials * m):
             j = k % m
-            state, out, saturated = self._cycle(k, table[j], self.controller, j, timing)
-            if k == 0 and result.approach is not None:       # the move's last command → trial 1's first
-                result.approach["handover_step_nm"] = np.abs(self.tau - self.handed_over).tolist()
-            self.buffer.record(j, table[j][0] - state.q, out.z, self.tau, out.tau_o, saturated, state.stale)
-            self._finish(k, j, state, table[j], out, saturated, self.controller, timing)
+            self.trial_sample(k, j, timing, result)
             result.cycles = k + 1
             if j == m - 1:      # hand the trial's records over; figures are computed off the cycle
                 after = self.device.counters()
@@ -217,6 +213,19 @@ class _Cycles:
                 bar.update()
                 if self.experiment.safety.rt_gc_freeze:      # in this cycle's slack
                     realtime.collect_garbage()
+
+    def trial_sample(self, k: int, j: int, timing: TrialTiming, result: RunResult | None = None) -> tuple:
+        """Cycle k, sample j of its trial, as every trial cycle runs (and `bench` times it): the
+        cycle, its entry in the trial's records, the checks and the log; (state, step, saturated).
+        On a run's first sample, `result` gets the step from the approach's last command."""
+        desired = self.table[j]
+        state, out, saturated = self._cycle(k, desired, self.controller, j, timing)
+        if k == 0 and result is not None and result.approach is not None:   # the move's last command → trial 1's first
+            result.approach["handover_step_nm"] = np.abs(self.tau - self.handed_over).tolist()
+        error = desired[0] - state.q
+        self.buffer.record(j, error, out.z, self.tau, out.tau_o, saturated, state.stale)
+        self._finish(k, j, state, desired, error, out, saturated, self.controller, timing)
+        return state, out, saturated
 
     def move(self, move: Move, first_cycle: int) -> dict:
         """A Move through the same cycle (limits, watchdogs, log) as a trial; its figures."""
@@ -230,7 +239,7 @@ class _Cycles:
         for i, desired in enumerate(move.table):
             k = first_cycle + i
             state, out, saturated = self._cycle(k, desired, controller, 0, timing)
-            self._finish(k, 0, state, desired, out, saturated, controller, timing)
+            self._finish(k, 0, state, desired, desired[0] - state.q, out, saturated, controller, timing)
             peak_torque = np.maximum(peak_torque, np.abs(self.tau))
             if not state.stale:
                 peak_velocity = np.maximum(peak_velocity, np.abs(state.qd))
@@ -265,9 +274,11 @@ class _Cycles:
         self.t_control = time.perf_counter()
         return state, out, saturated
 
-    def _finish(self, k: int, j: int, state, desired, out, saturated: bool, controller, timing: TrialTiming) -> None:
-        """Watchdogs and limits, the cycle's log records, its timing and the overrun policy."""
-        self._check(state, desired[0] - state.q)
+    def _finish(self, k: int, j: int, state, desired, error: np.ndarray, out, saturated: bool, controller,
+                timing: TrialTiming) -> None:
+        """Watchdogs and limits (error: q_d − q), the cycle's log records, its timing and the
+        overrun policy."""
+        self._check(state, error)
         t_checks = time.perf_counter()
         log, woke = self.log, self.woke
         t_ns = self.epoch_ns + int(woke * 1e9)
