@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from scara_hil.cli import main
+from scara_hil.config import load_experiment
 from scara_hil.device.direct import DirectDevice
 from scara_hil.loop.cycles import run_trials
 from scara_hil.sim import simulate
@@ -49,7 +50,7 @@ def test_compare_in_simulation_writes_each_controller_the_table_and_the_figures(
         expected = pd_rms / np.array(summaries[kind]["trials"][-1]["rms_error_rad"])
         np.testing.assert_allclose(headline[kind]["improvement_over_pd"]["3"], expected)
     assert headline["learning"]["improvement_over_pd"]["3"][0] > 10      # learning beats PD by trial 3
-    for png in ("rms_by_trial.png", "hf_torque_by_trial.png", "error_spectrum.png", "tracking.png"):
+    for png in ("rms_by_trial.png", "hf_torque_by_trial.png", "error_spectrum.png", "error_last_trial.png"):
         assert (out / png).read_bytes()[:8] == PNG
     assert "| noilc |" in capsys.readouterr().out
 
@@ -101,3 +102,34 @@ def test_an_experiment_may_list_a_classic_law_among_its_runs(write_config, tmp_p
     report = (tmp_path / "exp" / "report.md").read_text()
     assert "| q | ilc-q |" in report and "q: RMS error at trial 2 is" in report
     assert json.loads((tmp_path / "exp" / "q" / "summary.json").read_text())["controller"] == "ilc-q"
+
+
+def test_the_error_figure_draws_each_controllers_last_trial_on_its_own_scale(tmp_path, monkeypatch):
+    """error_last_trial.png: a row per controller, its q_d − q in degrees over the last trial. The
+    curves' RMS is the summary's figure for that trial, and each row has its own scale: PD's
+    error is orders of magnitude above the learning's and would flatten it on a shared axis."""
+    from scara_hil.analysis import plots
+    drawn = []
+    draw = plots.plot_errors
+    monkeypatch.setattr(plots, "plot_errors", lambda *args: drawn.append(draw(*args)) or drawn[-1])
+    monkeypatch.setattr("os.cpu_count", lambda: 1)        # the figures drawn in this process
+    out = tmp_path / "cmp"
+    assert main(["compare", "configs/paper.yaml", "--controllers", "pd,learning", "--trials", "10",
+                 "--out", str(out), "--no-progress"]) == 0
+    assert (out / "error_last_trial.png").read_bytes()[:8] == PNG
+    [figure] = drawn
+    rows = np.reshape(figure.axes, (-1, 2))
+    # the summary's RMS is of the error as the encoders measure it, the figure's of the plant's:
+    # the two differ by less than one increment
+    increment = rig_model(load_experiment("configs/paper.yaml"), "can").position_step
+    spans = []
+    for row, kind in zip(rows, ("pd", "learning")):
+        rms = json.loads((out / kind / "summary.json").read_text())["trials"][-1]["rms_error_rad"]
+        for j, ax in enumerate(row):
+            [line] = ax.get_lines()
+            e = np.radians(line.get_ydata())
+            assert abs(np.sqrt(np.mean(e ** 2)) - rms[j]) < increment[j]
+            assert ax.get_title().startswith(f"joint {j + 1}, {kind}, trial 10")
+            spans.append(np.ptp(ax.get_ylim()))
+    pd_spans, learning_spans = np.array(spans[:2]), np.array(spans[2:])
+    assert np.all(pd_spans > 20 * learning_spans)           # by trial 10 the learning is 68-583x below PD

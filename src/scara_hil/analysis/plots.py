@@ -53,6 +53,27 @@ def plot_tracking(path: Path | None, trials: dict[str, tuple], title: str) -> Fi
     return _saved(fig, path)
 
 
+def plot_errors(path: Path | None, t, errors: dict[str, np.ndarray], title: str) -> Figure:
+    """Tracking error q_d − q over one trial, in degrees: a row per label (label → (n, 2) in rad),
+    each on its own scale, so that a learning law's thousandths of a degree show beside PD's
+    degrees; a column per joint; each label in the colour it has in the by-trial figures."""
+    fig = Figure(figsize=(10, 0.6 + 2.2 * len(errors)))
+    axes = fig.subplots(len(errors), 2, sharex=True, squeeze=False)
+    for i, (row, (label, error)) in enumerate(zip(axes, errors.items())):
+        for j, ax in enumerate(row):
+            e = np.degrees(error[:, j])
+            ax.plot(t, e, lw=1, color=f"C{i % 10}")
+            _title(ax, f"joint {j + 1}, {label}: RMS {np.sqrt(np.mean(e * e)):.3g}, max {np.max(np.abs(e)):.3g} deg",
+                   fontsize=10)
+            ax.set_ylabel(f"e{j + 1} (deg)")
+            ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("time in trial (s)")
+    fig.suptitle(title)
+    _margins(fig, hspace=0.35)
+    return _saved(fig, path)
+
+
 def plot_rms(path: Path | None, runs: dict[str, dict], title: str = "RMS error by trial") -> Figure:
     """RMS error against trial number, one line per run, log scale (joint 1 and joint 2)."""
     return _plot_by_trial(path, {label: np.degrees(S.rms_by_trial(s)) for label, s in runs.items()},

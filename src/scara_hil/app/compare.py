@@ -77,7 +77,6 @@ def _one(experiment: Experiment, out: Path, rig_model: str | None, rig: str | No
 def _figures(experiment: Experiment, summaries: dict, last_errors: dict) -> dict[str, tuple]:
     """The comparison's figures: plot name → (file, its arguments)."""
     t = np.arange(experiment.samples_per_trial) * experiment.sample_period
-    q_d = experiment.trajectory.sampled(experiment.sample_period)[:, 0]
     errors = {kind: e for kind, e in last_errors.items() if e is not None and len(e) == len(t)}
     figures = {"plot_rms": ("rms_by_trial.png", summaries, "RMS error by trial, each controller"),
                "plot_hf_torque": ("hf_torque_by_trial.png", summaries, experiment.hf_cutoff_hz)}
@@ -86,9 +85,9 @@ def _figures(experiment: Experiment, summaries: dict, last_errors: dict) -> dict
         figures["plot_error_spectrum"] = ("error_spectrum.png", experiment.sample_period,
                                           {f"{kind} (trial {last[kind]})": e for kind, e in errors.items()},
                                           "error spectrum of each controller's last trial")
-        figures["plot_tracking"] = ("tracking.png", {f"{kind}, trial {last[kind]}": (t, q_d, q_d - e)
-                                                    for kind, e in errors.items()},
-                                    "reference and measured position, each controller's last trial")
+        figures["plot_errors"] = ("error_last_trial.png", t, {f"{kind}, trial {last[kind]}": e
+                                                              for kind, e in errors.items()},
+                                  "tracking error q_d − q over each controller's last trial")
     return figures
 
 
@@ -154,7 +153,7 @@ def report(experiment: Experiment, headline: dict[str, dict], rig: str) -> str:
                      + " / ".join(pair(h["torque_hf_rms_nm"].get(t), ".2f") for t in at) + " | "
                      + {True: "yes", False: "no", None: "–"}[h.get("grows_after_25")] + " | "
                      + f"{h['stopped_by'] or ''} |")
-    lines += ["", "Figures: rms_by_trial.png, hf_torque_by_trial.png, error_spectrum.png, tracking.png; each "
+    lines += ["", "Figures: rms_by_trial.png, hf_torque_by_trial.png, error_spectrum.png, error_last_trial.png; each "
               "controller's folder has its summary.json and plots; comparison.csv has every trial.", ""]
     return "\n".join(lines)
 
