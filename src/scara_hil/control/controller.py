@@ -96,18 +96,18 @@ class Controller:
         self.kind = experiment.controller.kind
         self.gains = gains_for(experiment, input_delay)
         self.memory = LearningMemory(experiment, self.gains)
-        self._out = np.zeros((4, 2))
+        self._out = np.zeros((5, 2))          # the torques' rows, then z's (law.Z)
         self._gains = tuple(self.gains)        # what law.controller_step_from_python takes
 
     def step(self, k: int, q, qd, q_des, qd_des, qdd_des) -> TorqueComponents:
         """Torque for sample k from the measured state (q, q̇) and the desired (q_d, q̇_d, q̈_d)."""
         m = self.memory
-        z = law.controller_step_from_python(self._gains, k, np.asarray(q, float), np.asarray(qd, float),
-                                            np.asarray(q_des, float), np.asarray(qd_des, float),
-                                            np.asarray(qdd_des, float), m.tau_o, m.d0_hat, m.theta_hat,
-                                            m.ye_buffer, self._out)
+        law.controller_step_from_python(self._gains, k, np.asarray(q, float), np.asarray(qd, float),
+                                        np.asarray(q_des, float), np.asarray(qd_des, float),
+                                        np.asarray(qdd_des, float), m.tau_o, m.d0_hat, m.theta_hat,
+                                        m.ye_buffer, self._out)
         out = self._out.copy()
-        return TorqueComponents(out[0], out[1], out[2], out[3], z)
+        return TorqueComponents(out[law.TAU_FB], out[law.TAU_CE], out[law.TAU_O], out[law.TAU_TOTAL], out[law.Z])
 
     def learning_state(self, j: int) -> tuple[float, np.ndarray, np.ndarray]:
         """Slot j's d̂0⁺, θ̂⁺ and τ_o⁺, as views: the log copies them into its row at once."""

@@ -40,6 +40,7 @@ Gains = namedtuple("Gains", [
 
 # Rows of the components array returned by a step.
 TAU_FB, TAU_CE, TAU_O, TAU_TOTAL = 0, 1, 2, 3
+Z = 4       # controller_step_from_python's out: z after the torques
 
 
 @njit(cache=True)
@@ -180,5 +181,8 @@ def controller_step(g, k, q, qd, q_des, qd_des, qdd_des, tau_o, d0_hat, theta_ha
 def controller_step_from_python(gains, k, q, qd, q_des, qd_des, qdd_des, tau_o, d0_hat, theta_hat, ye_buffer, out):
     """controller_step for a caller in Python, `gains` as a plain tuple of Gains' fields: numba
     types a plain tuple's arguments in C but a namedtuple's field by field in Python, ~2 µs of
-    the ~5 µs a call from Python cost (compiled callers pass the Gains themselves)."""
-    return controller_step(Gains(*gains), k, q, qd, q_des, qd_des, qdd_des, tau_o, d0_hat, theta_hat, ye_buffer, out)
+    the ~5 µs a call from Python cost (compiled callers pass the Gains themselves). z goes into
+    out's row Z, after the torques': a returned array is boxed anew each call (~0.7 µs)."""
+    z = controller_step(Gains(*gains), k, q, qd, q_des, qd_des, qdd_des, tau_o, d0_hat, theta_hat, ye_buffer,
+                        out[:Z])
+    copy_into(out[Z], z)
