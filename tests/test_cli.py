@@ -237,3 +237,17 @@ def test_an_unpaced_run_on_a_plant_that_keeps_the_wall_clock_is_refused_before_a
     err = capsys.readouterr().err
     assert "--no-pacing: the emulated drives' plant keeps the wall clock (bus.emulator.clock: realtime" in err
     assert not (tmp_path / "run").exists()
+
+
+def test_a_simulation_its_limits_stop_says_so_and_exits_as_a_stopped_run(tmp_path, capsys):
+    """A classic law simulates through the loop, whose tracking limit stops it as it stops a run:
+    the command says after how many whole trials and why, and exits 3, as `run` does; one stopped
+    in its first trial has no last trial to quote and still writes its summary."""
+    config = tmp_path / "tight.yaml"
+    config.write_text("extends: paper\nsafety:\n  soft_limits:\n    tracking_error: 0.01\n")
+    assert main(["simulate", str(config), "--controller", "ilc-q", "--trials", "2", "--out", str(tmp_path / "s"),
+                 "--no-progress"]) == 3
+    err = capsys.readouterr().err
+    assert "ilc-q stopped after 0 whole trials: limit: tracking error" in err and "Traceback" not in err
+    summary = json.loads((tmp_path / "s" / "summary.json").read_text())
+    assert summary["trials"] == [] and summary["stopped_by"].startswith("limit:")

@@ -133,3 +133,46 @@ def test_the_error_figure_draws_each_controllers_last_trial_on_its_own_scale(tmp
             spans.append(np.ptp(ax.get_ylim()))
     pd_spans, learning_spans = np.array(spans[:2]), np.array(spans[2:])
     assert np.all(pd_spans > 20 * learning_spans)           # by trial 10 the learning is 68-583x below PD
+
+
+def test_a_controller_stopped_in_its_first_trial_is_a_row_of_the_comparison_not_its_end(tmp_path, capsys):
+    """A tracking limit that the first trial of a classic law (through the loop, with the loop's
+    limits) already crosses: that law's row says what stopped it, and the comparison, its table
+    and figures are still made for the others."""
+    config = tmp_path / "tight.yaml"
+    config.write_text("extends: paper\nsafety:\n  soft_limits:\n    tracking_error: 0.01\n")
+    out = tmp_path / "cmp"
+    assert main(["compare", str(config), "--controllers", "pd,ilc-q", "--trials", "2", "--out", str(out),
+                 "--no-progress"]) == 0
+    headline = json.loads((out / "compare.json").read_text())["controllers"]
+    assert headline["ilc-q"]["trials"] == 0 and headline["ilc-q"]["stopped_by"].startswith("limit: tracking error")
+    assert headline["pd"]["trials"] == 2
+    for png in ("rms_by_trial.png", "hf_torque_by_trial.png", "error_spectrum.png", "error_last_trial.png"):
+        assert (out / png).read_bytes()[:8] == PNG
+    assert "| ilc-q | – |" in capsys.readouterr().out
+
+
+def test_the_table_shows_an_improvement_below_ten_with_its_digits(paper):
+    """× PD: whole numbers from 10×, and below it the digits: 0.4 is a law 2.5× worse than PD."""
+    from scara_hil.app.compare import report
+    headline = {"pd": {"trials": 10, "stopped_by": None, "rms_error_rad": {10: [0.1, 0.1]},
+                       "torque_hf_rms_nm": {10: [0.1, 0.1]}, "improvement_over_pd": {10: [1.0, 1.0]}},
+                "x": {"trials": 10, "stopped_by": None, "rms_error_rad": {10: [0.25, 0.0002]},
+                      "torque_hf_rms_nm": {10: [0.1, 0.1]}, "improvement_over_pd": {10: [0.4, 583.2]}}}
+    assert "| x | 0.25, 0.0002 | 0.4, 583 |" in report(paper, headline, "simulation")
+
+
+def test_the_conditions_are_those_of_the_rig_the_command_runs_on(tmp_path, capsys):
+    """A Q-filter lead that contracts on the direct rig (the file's rig model) and not with the
+    CAN drives' one-cycle delay: `compare --rig-model can` refuses it before any controller runs,
+    naming the rig, where it used to run PD and then end in a traceback."""
+    config = tmp_path / "lead1.yaml"
+    config.write_text("extends: paper\nsimulation:\n  rig_model: direct\ncontroller:\n  ilc:\n    lead: 1\n")
+    out = tmp_path / "cmp"
+    assert main(["compare", str(config), "--controllers", "pd,ilc-q", "--trials", "1", "--out", str(out / "direct"),
+                 "--no-progress"]) == 0
+    assert main(["compare", str(config), "--controllers", "pd,ilc-q", "--trials", "1", "--rig-model", "can",
+                 "--out", str(out / "can"), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "controller.ilc" in err and "on the can rig" in err and "Traceback" not in err
+    assert not (out / "can").exists()

@@ -194,7 +194,7 @@ def test_p_type_learning_on_e_grows_as_its_factor_predicts_until_the_soft_limit_
     law = make_ilc(paper.with_controller("ilc-p"), input_delay=1)
     with pytest.raises(ValueError, match=r"≥ 1 from 1 Hz"):
         QDesign(model.frequency_response(), model.harmonics_hz(), np.ones(len(model.harmonics_hz())), law.gain_p,
-                law.lead)
+                law.lead, samples=model.samples)
     result, metrics = run_on_the_can_rig_model(paper, "ilc-p", 60)
     assert result.fault is not None and result.fault.kind == "limit" and len(metrics) < 60
     growth = metrics[3:, RMS_E] / metrics[2:-1, RMS_E]            # joint 1, trial over trial
@@ -268,3 +268,16 @@ def test_the_command_line_offers_the_kinds_the_controllers_are():
     from scara_hil.control.controller import MODES
     from scara_hil.control.spec import COMPILED_KINDS
     assert COMPILED_CONTROLLERS == COMPILED_KINDS == tuple(MODES)
+
+
+@pytest.mark.parametrize("samples", [125, 126])
+def test_the_design_s_lead_phase_holds_for_a_period_of_odd_samples_too(samples):
+    """A plant that is a pure delay of 20 samples, learned with lead 20 and γ = 1.9: the lead
+    cancels the delay at every harmonic, so |1 − γ| = 0.9 exactly, for an odd period (a 0.5 s
+    period at 4 ms: 125 samples) as for an even one. The rfft's length alone gives 124 for 125."""
+    from scara_hil.control.ilc import QDesign
+    n = np.arange(samples // 2 + 1)
+    delay = np.exp(-2j * np.pi * n * 20 / samples)
+    response = delay[:, None, None] * np.eye(2)[None]
+    design = QDesign(response, n / 0.5, np.ones(len(n)), 1.9, 20, samples=samples)
+    np.testing.assert_allclose(design.factors(design.gain, 20), 0.9, rtol=1e-12)

@@ -53,13 +53,15 @@ def plot_tracking(path: Path | None, trials: dict[str, tuple], title: str) -> Fi
     return _saved(fig, path)
 
 
-def plot_errors(path: Path | None, t, errors: dict[str, np.ndarray], title: str) -> Figure:
-    """Tracking error q_d − q over one trial, in degrees: a row per label (label → (n, 2) in rad),
-    each on its own scale, so that a learning law's thousandths of a degree show beside PD's
-    degrees; a column per joint; each label in the colour it has in the by-trial figures."""
-    fig = Figure(figsize=(10, 0.6 + 2.2 * len(errors)))
-    axes = fig.subplots(len(errors), 2, sharex=True, squeeze=False)
-    for i, (row, (label, error)) in enumerate(zip(axes, errors.items())):
+def plot_errors(path: Path | None, t, errors: dict[str, np.ndarray | None], title: str) -> Figure:
+    """Tracking error q_d − q over one trial, in degrees: a row per label (label → (n, 2) in rad;
+    None: no trial to show, no row), each on its own scale, so that a learning law's thousandths
+    of a degree show beside PD's degrees; a column per joint; each label in the colour its
+    position gives it in the by-trial figures."""
+    shown = [(i, label, error) for i, (label, error) in enumerate(errors.items()) if error is not None]
+    fig = Figure(figsize=(10, 0.6 + 2.2 * len(shown)))
+    axes = fig.subplots(len(shown), 2, sharex=True, squeeze=False)
+    for row, (i, label, error) in zip(axes, shown):
         for j, ax in enumerate(row):
             e = np.degrees(error[:, j])
             ax.plot(t, e, lw=1, color=f"C{i % 10}")
@@ -96,6 +98,9 @@ def _plot_by_trial(path: Path | None, lines: dict[str, np.ndarray], ylabel: str,
     axes = fig.subplots(1, 2, sharex=True)
     colours: dict[str, str] = {}
     for label, values in lines.items():
+        if len(values) == 0:        # a run stopped in its first trial: its colour is kept, no line
+            colours.setdefault(label.removesuffix(": τ_o"), f"C{len(colours) % 10}")
+            continue
         trials = np.arange(1, len(values) + 1)
         learned = label.endswith("τ_o")
         base = label.removesuffix(": τ_o") if learned else label
@@ -108,7 +113,11 @@ def _plot_by_trial(path: Path | None, lines: dict[str, np.ndarray], ylabel: str,
         axes[j].set_xlabel("trial")
         axes[j].set_ylabel(ylabel)
         axes[j].grid(alpha=0.3, which="both")
-    if len(lines) > 6:          # many runs (compare): the legend beside the panels, not over them
+        if not axes[j].get_lines():
+            axes[j].text(0.5, 0.5, "no trial finished", transform=axes[j].transAxes, ha="center")
+    if not axes[0].get_lines():
+        _margins(fig)
+    elif len(lines) > 6:          # many runs (compare): the legend beside the panels, not over them
         fig.set_size_inches(12.5, 4)
         fig.legend(*axes[0].get_legend_handles_labels(), loc="center right", fontsize=8)
         _margins(fig, right=2.3)
@@ -184,12 +193,16 @@ def plot_spectrum(path: Path | None, sample_period: float, torque, tau_o, cutoff
     return _saved(fig, path)
 
 
-def plot_error_spectrum(path: Path | None, sample_period: float, errors: dict[str, np.ndarray], title: str) -> Figure:
-    """Amplitude spectrum of one trial's error per label ((M, 2) e in rad, drawn in degrees),
-    per joint: which harmonics of the period each controller has learned away, and which not."""
+def plot_error_spectrum(path: Path | None, sample_period: float, errors: dict[str, np.ndarray | None],
+                        title: str) -> Figure:
+    """Amplitude spectrum of one trial's error per label ((M, 2) e in rad, drawn in degrees;
+    None: none, its colour kept), per joint: which harmonics of the period each controller has
+    learned away, and which not."""
     fig = Figure(figsize=(10, 4))
     axes = fig.subplots(1, 2, sharex=True)
     for i, (label, error) in enumerate(errors.items()):
+        if error is None:
+            continue
         n = len(error)
         freq = np.fft.rfftfreq(n, sample_period)
         for j in range(2):

@@ -82,11 +82,14 @@ def _figures(experiment: Experiment, summaries: dict, last_errors: dict) -> dict
                "plot_hf_torque": ("hf_torque_by_trial.png", summaries, experiment.hf_cutoff_hz)}
     if errors:
         last = {kind: len(summaries[kind]["trials"]) for kind in errors}
+        # every controller, None where it has no whole trial: each keeps the colour its place gives it
         figures["plot_error_spectrum"] = ("error_spectrum.png", experiment.sample_period,
-                                          {f"{kind} (trial {last[kind]})": e for kind, e in errors.items()},
+                                          {f"{kind} (trial {last[kind]})" if kind in errors else kind:
+                                           errors.get(kind) for kind in summaries},
                                           "error spectrum of each controller's last trial")
-        figures["plot_errors"] = ("error_last_trial.png", t, {f"{kind}, trial {last[kind]}": e
-                                                              for kind, e in errors.items()},
+        figures["plot_errors"] = ("error_last_trial.png", t,
+                                  {f"{kind}, trial {last[kind]}" if kind in errors else kind: errors.get(kind)
+                                   for kind in summaries},
                                   "tracking error q_d − q over each controller's last trial")
     return figures
 
@@ -114,6 +117,10 @@ def headlines(summaries: dict[str, dict]) -> dict[str, dict]:
         rms = np.array([r["rms_error_rad"] for r in rows])
         hf = np.array([r["torque_hf_rms_nm"] for r in rows])
         n = len(rows)
+        if n == 0:          # stopped in its first trial: its stop is all there is to compare
+            out[kind] = {"trials": 0, "stopped_by": summary.get("stopped_by"), "rms_error_rad": {},
+                         "torque_hf_rms_nm": {}}
+            continue
         at = sorted({t for t in AT_TRIALS if t <= n} | {n})
         entry = {"trials": n, "stopped_by": summary.get("stopped_by"),
                  "rms_error_rad": {t: rms[t - 1].tolist() for t in at},
@@ -123,7 +130,7 @@ def headlines(summaries: dict[str, dict]) -> dict[str, dict]:
             early, late = slice(20, 30), slice(n - 10, n)
             entry["grows_after_25"] = bool(np.any(np.median(rms[late], axis=0) > GROWTH * np.median(rms[early], axis=0))
                                            or np.any(np.median(hf[late], axis=0) > GROWTH * np.median(hf[early], axis=0)))
-        if pd is not None:
+        if pd is not None and pd["trials"]:
             pd_rms = np.array([r["rms_error_rad"] for r in pd["trials"]])
             common = min(n, len(pd_rms))
             ratio = pd_rms[:common] / rms[:common]
@@ -137,7 +144,10 @@ def report(experiment: Experiment, headline: dict[str, dict], rig: str) -> str:
     """comparison.md: one line per controller."""
     def pair(values, fmt=".3g"):
         return "–" if values is None else ", ".join(format(float(v), fmt) for v in values)
-    last = max(h["trials"] for h in headline.values())
+
+    def times(values):      # whole numbers from 10×; below, a worse-than-PD 0.4 is not "0"
+        return "–" if values is None else ", ".join(format(v, ".0f" if v >= 10 else ".2g") for v in map(float, values))
+    last = max(1, max(h["trials"] for h in headline.values()))
     at = [t for t in AT_TRIALS if t < last] + [last]
     lines = [f"# Controllers compared: {experiment.source}", "", f"{rig}; {last} trials; the same plant, "
              f"disturbance and seed for each. Improvement = PD's RMS error / the controller's (joint 1, joint 2).", "",
@@ -148,7 +158,7 @@ def report(experiment: Experiment, headline: dict[str, dict], rig: str) -> str:
     for kind, h in headline.items():
         better = h.get("improvement_over_pd", {})
         lines.append(f"| {kind} | " + " | ".join(pair(h["rms_error_rad"].get(t)) for t in at) + " | "
-                     + " | ".join(pair(better.get(t), ".0f") for t in at) + " | "
+                     + " | ".join(times(better.get(t)) for t in at) + " | "
                      + f"{h.get('trials_to_100x') or '–'} | "
                      + " / ".join(pair(h["torque_hf_rms_nm"].get(t), ".2f") for t in at) + " | "
                      + {True: "yes", False: "no", None: "–"}[h.get("grows_after_25")] + " | "

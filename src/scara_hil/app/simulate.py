@@ -1,6 +1,7 @@
 """`scara-hil experiment`: every run of the configuration, the paper's figures, and a report."""
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
 
@@ -13,6 +14,7 @@ from ..sim import simulate
 from ..analysis import claims
 from ..analysis.drawing import TRACKING_PLOT, Drawing, lent
 from ..config import ConfigError
+from ..errors import RIG
 from ..analysis.summary import decay_settings, make_summary, write_summary
 from .arguments import command_time, experiment_from
 from .output import output_folder
@@ -201,13 +203,19 @@ def simulate_command(args, drawing: Drawing) -> int:
     summary, _ = run_one(experiment, out, progress=not args.no_progress, plot_trials=tuple(args.plot_trial),
                          rig=args.rig_model, drawing=drawing)
     drawing.draw()
-    last = summary["trials"][-1]
-    print(f"{spec.name}, λ = {spec.lam:g}, {summary['rig_model']} rig model: {len(summary['trials'])} trials "
-          f"({summary['robot_time_s']:g} s of robot time) simulated in {summary['wall_time_s']:.3f} s "
-          f"({summary['robot_time_s'] / summary['wall_time_s']:.0f}× real time), {command_time(args)} for the command; "
-          f"last trial RMS error {last['rms_error_rad'][0]:.3g}, {last['rms_error_rad'][1]:.3g} rad, torque above "
-          f"{experiment.hf_cutoff_hz:g} Hz {last['torque_hf_rms_nm'][0]:.3g}, {last['torque_hf_rms_nm'][1]:.3g} N·m "
-          f"-> {out}/summary.json")
+    trials = summary["trials"]
+    if trials:
+        last = trials[-1]
+        print(f"{spec.name}, λ = {spec.lam:g}, {summary['rig_model']} rig model: {len(trials)} trials "
+              f"({summary['robot_time_s']:g} s of robot time) simulated in {summary['wall_time_s']:.3f} s "
+              f"({summary['robot_time_s'] / summary['wall_time_s']:.0f}× real time), {command_time(args)} for the "
+              f"command; last trial RMS error {last['rms_error_rad'][0]:.3g}, {last['rms_error_rad'][1]:.3g} rad, "
+              f"torque above {experiment.hf_cutoff_hz:g} Hz {last['torque_hf_rms_nm'][0]:.3g}, "
+              f"{last['torque_hf_rms_nm'][1]:.3g} N·m -> {out}/summary.json")
+    if summary.get("stopped_by"):       # through the loop, its limits stop a simulation as they stop a run
+        print(f"scara-hil: {spec.name} stopped after {len(trials)} whole trials: {summary['stopped_by']} "
+              f"-> {out}/summary.json", file=sys.stderr)
+        return RIG
     return 0
 
 

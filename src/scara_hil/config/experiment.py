@@ -83,6 +83,14 @@ class Experiment:
         """The same experiment on its plant with `changes` (bus, safety, sample_period, …)."""
         return replace(self, plant=replace(self.plant, **changes))
 
+    def on_rig(self, kind: str) -> "Experiment":
+        """The experiment as a command runs it on the `kind` rig (can | direct: --rig,
+        --rig-model): the rig model simulated, and the delay the conditions are checked at, are
+        that rig's, not the configuration's."""
+        experiment = self.with_plant(rig_model=kind)
+        _check_conditions(experiment)
+        return experiment
+
     def for_run(self, run: RunSpec) -> "Experiment":
         """The experiment as one of its `runs:` entries runs it (ε auto for the run's λ unless it has its own)."""
         return self.with_controller(run.kind, run.lam, "auto" if run.boundary_layer is None else run.boundary_layer)

@@ -98,6 +98,6 @@ def _q_design_failure(experiment: ControlProblem) -> tuple[str, str] | None:
     from .ilc import make_ilc               # scipy's linear algebra: only for these laws
     try:
         make_ilc(experiment, experiment.rig_delay)
-    except ValueError as exc:
-        return "controller.ilc", str(exc)
+    except ValueError as exc:       # the rig named: a command's --rig-model may not be the file's
+        return "controller.ilc", f"{exc} (on the {experiment.rig_model} rig: commands delayed {experiment.rig_delay} cycle(s))"
     return None

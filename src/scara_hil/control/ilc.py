@@ -99,7 +99,7 @@ class QFilteredILC(_TrialLearning):
         if not 0 < cutoff_hz < hz[-1]:
             raise ValueError(f"the Q-filter's cutoff {cutoff_hz:g} Hz must be inside (0, {hz[-1]:g}) Hz")
         design = QDesign(model.z_response(experiment.controller.a), hz, (hz <= cutoff_hz).astype(float), gain, lead,
-                         f"cutoff {cutoff_hz:g} Hz")
+                         f"cutoff {cutoff_hz:g} Hz", samples=model.samples)
         super().__init__(experiment, input_delay, design.lead)
         self.design, self.gain, self.keep = design, design.gain, design.q
 
@@ -112,16 +112,17 @@ class QFilteredILC(_TrialLearning):
 class QDesign:
     """A Q-filtered law's gain γ, lead λ and worst-case contraction from one period to the next
     (the largest of |Q| times the largest singular value of I − e^{jωλ} P(e^{jω}) diag γ over the
-    harmonics Q passes), from the response P (m//2 + 1, 2, 2) at the harmonics `hz` and Q's
-    magnitude q there (0..1); gain, lead None: the pair with the smallest worst case. ValueError,
-    with the frequency, where it is 1 or more."""
+    harmonics Q passes), from the response P (m//2 + 1, 2, 2) at the harmonics `hz` of a period
+    of `samples` (m: odd or even, the lead's phase needs it) and Q's magnitude q there (0..1);
+    gain, lead None: the pair with the smallest worst case. ValueError, with the frequency, where
+    it is 1 or more."""
 
     LEADS = range(0, 21)
     SCALES = np.linspace(0.05, 1.5, 30)       # γ as these multiples of 1/P(0) per joint
 
     def __init__(self, response: np.ndarray, hz: np.ndarray, q: np.ndarray, gain=None, lead: int | None = None,
-                 describe: str = ""):
-        self.q, self.hz, self.response = np.asarray(q, float), hz, response
+                 describe: str = "", *, samples: int):
+        self.q, self.hz, self.response, self.samples = np.asarray(q, float), hz, response, samples
         dc = 1.0 / np.abs(np.diagonal(self.response[0]))
         leads = self.LEADS if lead is None else [int(lead)]
         gains = [s * dc for s in self.SCALES] if gain is None else [np.asarray(gain, float) * np.ones(2)]
@@ -144,8 +145,7 @@ class QDesign:
     def factors(self, gain: np.ndarray, lead: int) -> np.ndarray:
         """Per harmonic Q passes: |Q| times the largest singular value of (I − e^{jωλ} P diag γ)."""
         n = np.arange(len(self.hz))[self.passed]
-        m = 2 * (len(self.hz) - 1)
-        shift = np.exp(2j * np.pi * n * lead / m)[:, None, None]
+        shift = np.exp(2j * np.pi * n * lead / self.samples)[:, None, None]
         matrices = np.eye(2) - shift * self.response[self.passed] * gain[None, None, :]
         return self.q[self.passed] * np.linalg.norm(matrices, ord=2, axis=(1, 2))
 
@@ -189,7 +189,7 @@ class RepetitiveControl(_TrialLearning):
         omega = 2 * np.pi * np.arange(m // 2 + 1) / m
         q = np.cos(omega / 2) ** (2 * taps)            # the FIR's (real, zero-phase) response
         design = QDesign(model.z_response(experiment.controller.a), model.harmonics_hz(), q, gain, lead,
-                         f"binomial Q of {2 * taps + 1} taps")
+                         f"binomial Q of {2 * taps + 1} taps", samples=m)
         super().__init__(experiment, input_delay, design.lead)
         self.design, self.gain, self.taps = design, design.gain, taps
         self.start = self.u.copy()                    # u before the first period: the initial feedforward
