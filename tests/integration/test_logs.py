@@ -176,6 +176,25 @@ def test_simulate_a_direct_run_and_its_replay_agree(paper, tmp_path):
             assert again[key] == ran[key]
 
 
+def test_an_unpaced_runs_replay_counts_no_overrun_as_the_run_counted_none(paper, tmp_path, monkeypatch):
+    """An unpaced cycle has no deadline: one far longer than a period is slack below zero, not
+    an overrun. The replay of the logs says what the run said, where it used to count it as one."""
+    import time
+    from scara_hil.control.controller import Controller
+    step = Controller.step
+
+    def one_slow_cycle(self, k, *args):
+        if k == 100:
+            time.sleep(4 * paper.sample_period)     # past any deadline a paced cycle would have had
+        return step(self, k, *args)
+    monkeypatch.setattr(Controller, "step", one_slow_cycle)
+    run = run_and_report(replace(paper, trials=1), tmp_path, rig="direct", pace=False)
+    replayed = replay(tmp_path).summary
+    [ran], [again] = run["trials"], replayed["trials"]
+    assert ran["timing"]["work_us"]["max"] > 1e6 * paper.sample_period      # the slow cycle: past a period
+    assert ran["overruns"] == again["overruns"] == 0 and again["timing"] == ran["timing"]
+
+
 def cli(*args):
     return subprocess.run([sys.executable, "-m", "scara_hil.cli", *map(str, args)], capture_output=True,
                           text=True, timeout=120)

@@ -136,7 +136,9 @@ def trial_figures(log: TrialLog) -> tuple[np.ndarray, dict]:
     stale = log.values("/joint_state", "stale").astype(bool)
     hf_bin = first_hf_bin(hf_cutoff(log.metadata), log.samples_per_trial, float(log.metadata["sample_period"]))
     metrics = trial_metrics(error, z, torque, saturated, tau_o, hf_bin) if len(error) else np.zeros(N_METRICS)
-    timing = TrialTiming(max(1, len(log.messages["/timing"])), float(log.metadata["sample_period"]))
+    # an unpaced run's cycles had no deadline, and none was an overrun (a log from before the key: paced)
+    timing = TrialTiming(max(1, len(log.messages["/timing"])), float(log.metadata["sample_period"]),
+                         deadlines=log.metadata.get("paced", "true") == "true")
     for m in log.messages["/timing"]:
         timing.record(m["latency_us"] / 1e6, m["interval_us"] / 1e6,
                       (m["exchange_us"] / 1e6, m["control_us"] / 1e6, m["checks_us"] / 1e6, m["log_us"] / 1e6),

@@ -61,7 +61,7 @@ def _run_and_report(experiment: Experiment, out: Path, figures: Drawing, *, rig:
     with contextlib.ExitStack() as stack:
         device, _emulator = stack.enter_context(open_rig(experiment, rig, experiment.trials, echo_own_frames=log))
         gains = gains_for(experiment, device.input_delay)
-        run_log = stack.enter_context(_run_log(experiment, out, rig_name, gains, device, live)) if log else None
+        run_log = stack.enter_context(_run_log(experiment, out, rig_name, gains, device, live, pace)) if log else None
         if run_log is not None:
             device.record_frames(FrameTap(run_log))
             if doctor and doctor["overridden"]:
@@ -111,9 +111,10 @@ def _run_and_report(experiment: Experiment, out: Path, figures: Drawing, *, rig:
     return summary
 
 
-def _run_log(experiment: Experiment, out: Path, rig_name: str, gains, device, live: LiveServer | None) -> RunLog:
+def _run_log(experiment: Experiment, out: Path, rig_name: str, gains, device, live: LiveServer | None,
+             paced: bool) -> RunLog:
     """The run's trial logs, each file carrying the run's metadata, configuration files and URDF."""
-    metadata = run_metadata(experiment, out.name, rig_name, gains, device.input_delay)
+    metadata = run_metadata(experiment, out.name, rig_name, gains, device.input_delay, paced)
     configs = {path.name: path.read_bytes() for path in config_files(experiment.source)}
     arm = experiment.robot
     return RunLog(out, experiment.samples_per_trial, metadata, configs, planned_trials=experiment.trials,

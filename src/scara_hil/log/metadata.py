@@ -5,9 +5,11 @@ import json
 from pathlib import Path
 
 
-def run_metadata(experiment, run_id: str, rig: str, gains, input_delay: int | None = None) -> dict[str, str]:
+def run_metadata(experiment, run_id: str, rig: str, gains, input_delay: int | None = None,
+                 paced: bool | None = None) -> dict[str, str]:
     """What a reader needs to interpret a trial without the configuration at hand (input_delay:
-    the cycles the rig holds a command back, for `identify`)."""
+    the cycles the rig holds a command back, for `identify`; paced: whether its cycles had
+    deadlines, for replay's overruns)."""
     from importlib import metadata as importlib_metadata
 
     spec = experiment.controller
@@ -28,6 +30,7 @@ def run_metadata(experiment, run_id: str, rig: str, gains, input_delay: int | No
         "config": experiment.source, "hf_cutoff_hz": repr(float(experiment.hf_cutoff_hz)),
         "learning_filter_hz": repr(float(spec.learning_filter_hz)),
         **({"input_delay": str(input_delay)} if input_delay is not None else {}),
+        **({"paced": json.dumps(paced)} if paced is not None else {}),
     }
 
 
