@@ -254,3 +254,15 @@ def test_the_same_study_on_a_local_ray_cluster_gives_the_same_table(study_config
         subprocess.run([str(ray), "stop", "--force"], capture_output=True, timeout=120, env=env)
     assert sweep(study_config, tmp_path / "local", *grid_args, "--workers", "2") == 0
     assert without_seconds(rows(tmp_path / "ray")) == without_seconds(rows(tmp_path / "local"))
+
+
+def test_trials_is_given_as_to_the_other_commands(study_config, tmp_path, capsys):
+    """`--trials N` runs every point for N trials, as simulate's does; with --grid trials=... as
+    well, or below 1, it is one line."""
+    out = tmp_path / "study"
+    assert sweep(study_config, out, "--grid", "controller.beta=0.05,0.2", "--trials", "2") == 0
+    assert [r["trials"] for r in rows(out)] == ["2", "2"]
+    for extra in (["--grid", "trials=3", "--trials", "2"], ["--trials", "0"]):
+        assert sweep(study_config, tmp_path / "refused", *extra) == 2
+        assert "--trials" in capsys.readouterr().err
+    assert not (tmp_path / "refused").exists()

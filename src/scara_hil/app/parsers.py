@@ -117,6 +117,7 @@ def _sweep_arguments(swp: argparse.ArgumentParser) -> None:
                      help="a key drawn uniformly from [LOW, HIGH] at each of --samples draws (per grid point)")
     swp.add_argument("--samples", type=int, default=0, metavar="N", help="random draws of the --sample keys")
     swp.add_argument("--seed", type=int, default=0, help="seed of the random draws")
+    swp.add_argument("--trials", type=int, metavar="N", help="trials at every point (default: the configuration's)")
     swp.add_argument("--rig-model", choices=("can", "direct"), help="as simulate's; default: the configuration's")
     swp.add_argument("--ray", metavar="ADDRESS", help="run the points as Ray tasks on the cluster at ADDRESS "
                                                       "(host:port, or auto); default: all local cores")

@@ -16,6 +16,7 @@ from ..analysis.drawing import Drawing, lent
 from ..config import ConfigError, config_files, load_experiment
 from ..config.bundled import bundled_config
 from ..config.yaml_reader import load_yaml, read_configuration
+from ..errors import UsageError
 from ..study import executors, grid, report
 from ..study.store import Results
 from .output import study_folder
@@ -137,10 +138,21 @@ def _cpu_count() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
+def _trials_grid(args) -> list[str]:
+    """--trials N: the key `trials` at N for every point, as the other commands take it."""
+    if args.trials is None:
+        return []
+    if args.trials < 1:
+        raise UsageError(f"--trials must be at least 1, got {args.trials}")
+    if any(g.partition("=")[0].strip() == "trials" for g in args.grid):
+        raise UsageError("--trials and --grid trials=...: give one")
+    return [f"trials={args.trials}"]
+
+
 def command(args, drawing: Drawing) -> int:
     """`scara-hil sweep`."""
     config = args.config if args.config.is_file() else bundled_config(str(args.config)) or args.config
-    points = study_points(config, args.grid, args.sample, args.samples, args.seed)
+    points = study_points(config, args.grid + _trials_grid(args), args.sample, args.samples, args.seed)
     out = study_folder(args.out or Path("logs/sweep"))
     result = sweep(config, points, out, rig=args.rig_model, ray=args.ray, workers=args.workers, chunk=args.chunk,
                    retry_failed=args.retry_failed, progress=not args.no_progress, drawing=drawing)
