@@ -50,6 +50,23 @@ def test_a_folder_of_somebody_elses_files_is_refused_even_with_overwrite(tmp_pat
     assert _files(out) == {"notes.txt": b"lab book"}
 
 
+@pytest.mark.parametrize("command", [["simulate", "configs/paper.yaml", "--trials", "1", "--out"],
+                                     ["replay", "RUN", "--report"]])
+def test_overwrite_never_clears_a_folder_of_the_users_own_files_named_like_ours(run_folder, tmp_path, capsys,
+                                                                                command):
+    """A folder of the user's own YAML files is not an earlier result, although scara-hil also
+    writes .yaml files: --overwrite replaces only a folder scara-hil wrote (its marker, or an
+    earlier run's files), and this one is refused, every file kept."""
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "my-rig.yaml").write_text("bus: {interface: socketcan}\n")
+    (mine / "park.yaml").write_text("approach: {park: [0, 0]}\n")
+    before = _files(mine)
+    args = [str(run_folder) if a == "RUN" else a for a in command]
+    assert main([*args, str(mine), "--overwrite", "--no-progress"]) == 2
+    assert "not a scara-hil result" in capsys.readouterr().err and _files(mine) == before
+
+
 def test_a_csv_export_is_not_written_over_unless_asked(run_folder, tmp_path, capsys):
     csv = tmp_path / "csv"
     assert main(["replay", str(run_folder), "--csv", str(csv), "--no-progress"]) == 0

@@ -15,11 +15,24 @@ RUN_MARKS = ("summary.json", TRIAL_ROWS, "report.md", "trial_*.mcap", "trial_*.m
 # exports, the configuration copied beside a run): what --overwrite clears.
 WRITTEN = ("*.mcap", "*.mcap.part", "*.json", "*.jsonl", "*.png", "*.md", "*.csv", "*.parquet", "*.yaml",
            "*.log")
+# What --overwrite takes for an earlier result of ours: a run's marks, or what each other output
+# writes first (experiment's report, compare's table, a CSV export's units, two runs compared).
+# A file's name alone does not make it ours: a folder of the user's own YAML files is no result.
+RESULT_MARKS = (*RUN_MARKS, "compare.json", "units.csv", "compare_rms_by_trial.png")
 
 
 def held_by(folder: Path, marks: tuple[str, ...] = RUN_MARKS) -> list[str]:
     """The files in `folder` that belong to an earlier run (empty: nothing to lose)."""
     return sorted({p.name for mark in marks for p in folder.glob(mark)}) if folder.is_dir() else []
+
+
+def _a_result(folder: Path) -> bool:
+    """An earlier result of ours: its marks, or only folders that are (compare's, stopped before
+    its table)."""
+    if held_by(folder, RESULT_MARKS):
+        return True
+    entries = [folder / name for name in _entries(folder)]
+    return bool(entries) and all(p.is_dir() and _a_result(p) for p in entries)
 
 
 def _entries(folder: Path) -> list[str]:
@@ -73,6 +86,9 @@ def output_folder(chosen: Path | None, default: Path, overwrite: bool) -> Path:
         what = "a run" if held_by(folder) else "an earlier result"
         raise LogError(f"{folder} already holds {what} ({_listed(held)}); give another folder, or --overwrite "
                        f"to replace it")
+    if held and not _a_result(folder):
+        raise LogError(f"{folder} holds files that are not a scara-hil result ({_listed(held)}); --overwrite "
+                       f"replaces only a folder scara-hil wrote: give an empty or new folder")
     missing = next((p for p in reversed([folder, *folder.parents]) if not p.exists()), None)
     try:
         folder.mkdir(parents=True, exist_ok=True)
