@@ -13,6 +13,7 @@ import can
 
 from scara_hil.config import ConfigError, load_plant
 from scara_hil.config.fault_injection import KINDS, FaultSpec, FaultSpecError
+from scara_hil.model.trajectory import TrajectoryError
 from scara_hil.scheduling import TIMER_SLACK_NS, setup, timer_slack
 
 from .arm import ArmEmulator
@@ -45,11 +46,17 @@ def main(argv=None) -> int:
                         format="%(asctime)s firmware-sim %(message)s")
     try:
         plant = load_plant(args.config)
-        if args.period:
+        if args.period is not None:
+            if not args.period > 0:
+                raise TrajectoryError(f"must be positive, got {args.period:g}")
+            plant.trajectory.samples_per_period(args.period)      # whole samples per period, or refused
             plant = replace(plant, sample_period=args.period)
         faults = list(plant.bus.emulator.faults) + [FaultSpec.parse(f) for f in args.inject]
     except ConfigError as exc:
         print(f"firmware-sim: configuration refused: {exc}", file=sys.stderr)
+        return 2
+    except TrajectoryError as exc:
+        print(f"firmware-sim: --period refused: {exc}", file=sys.stderr)
         return 2
     except (FaultSpecError, ValueError) as exc:
         print(f"firmware-sim: --inject refused: {exc}", file=sys.stderr)

@@ -251,3 +251,54 @@ def test_a_simulation_its_limits_stop_says_so_and_exits_as_a_stopped_run(tmp_pat
     assert "ilc-q stopped after 0 whole trials: limit: tracking error" in err and "Traceback" not in err
     summary = json.loads((tmp_path / "s" / "summary.json").read_text())
     assert summary["trials"] == [] and summary["stopped_by"].startswith("limit:")
+
+
+@pytest.mark.parametrize("args, says", [
+    (["run", "paper", "--trials", "1", "--no-pacing", "--park"], "approach.park"),
+    (["drive-info", str(ROOT / "drivers" / "scara_joint_drive.eds"), "--node", "200"], "1..127"),
+])
+def test_plainly_wrong_input_is_one_line_before_anything_runs(tmp_path, capsys, args, says):
+    """Found by trying the README as a new user: each of these was a traceback, or (--park with
+    no pose to park at) a safe stop after the drives had started, with a log left behind."""
+    assert main([*args, "--no-progress", "--out", str(tmp_path / "out")] if args[0] != "drive-info" else args) == 2
+    err = capsys.readouterr().err
+    assert says in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()
+
+
+def test_firmware_sim_refuses_a_period_that_does_not_divide_the_trajectorys(capsys):
+    from firmware_sim.cli import main as firmware_sim
+    for period in ("-1", "0", "0.003"):
+        assert firmware_sim(["configs/paper.yaml", "--period", period]) == 2
+        assert "--period refused" in capsys.readouterr().err
+
+
+def test_dbc_keeps_an_existing_file_unless_asked(tmp_path, capsys):
+    out = tmp_path / "new" / "scara.dbc"           # its folder made, as an output folder is
+    assert main(["dbc", "paper", "--out", str(out)]) == 0
+    out.write_text("earlier")
+    assert main(["dbc", "paper", "--out", str(out)]) == 2
+    assert "exists" in capsys.readouterr().err and out.read_text() == "earlier"
+    assert main(["dbc", "paper", "--out", str(out), "--overwrite"]) == 0 and "BO_ " in out.read_text()
+
+
+def test_a_command_that_asks_for_more_memory_than_there_is_is_one_line(tmp_path, capsys, monkeypatch):
+    """`simulate --trials 100000000` asked numpy for 596 GiB of records: a traceback. Provoked
+    here with an allocation no address space holds, so that no kernel's overcommit policy lets
+    it through."""
+    import numpy as np
+    from scara_hil.sim import simulator
+
+    class Numpy:
+        def __getattr__(self, name):
+            return getattr(np, name)
+
+        @staticmethod
+        def zeros(shape, *args, **kwargs):
+            if np.prod(shape) > 10**7:      # as the records of 10^8 trials: more than any address space
+                return np.zeros((2 ** 58,))
+            return np.zeros(shape, *args, **kwargs)
+    monkeypatch.setattr(simulator, "np", Numpy())
+    assert main(["simulate", "paper", "--trials", "100000", "--no-progress", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "not enough memory for what was asked: Unable to allocate" in err and "Traceback" not in err

@@ -124,3 +124,21 @@ def test_a_moves_file_exports_and_says_it_is_not_a_trial(tmp_path, capsys):
     assert header.startswith("segment,trial,cycle,") and first.startswith("approach,,-")
     assert main(["replay", str(run / "approach.mcap"), "--report", str(tmp_path / "report")]) == 2
     assert "give the run folder" in capsys.readouterr().err
+
+
+def test_a_candump_into_a_new_folder_and_the_identifys_cutoff(run_folder, tmp_path, capsys):
+    """replay makes the folder a --candump file goes into, as it makes --csv's and --report's;
+    identify refuses a cutoff outside (0, half the sample rate) in one line, where scipy's
+    filter design raised."""
+    dump = tmp_path / "new" / "frames.log"
+    assert main(["replay", str(run_folder), "--candump", str(dump), "--no-progress"]) == 0 and dump.is_file()
+    for cutoff in ("-5", "300"):
+        assert main(["identify", str(run_folder), "--cutoff", cutoff, "--out", str(tmp_path / "i.yaml")]) == 2
+        err = capsys.readouterr().err
+        assert "must lie inside (0, 200) Hz" in err and "Traceback" not in err
+
+
+def test_a_runs_summary_is_simulates_plus(run_folder):
+    """README: run's summary.json is simulate's plus the rig's figures: the rig model included."""
+    summary = json.loads((run_folder / "summary.json").read_text())
+    assert summary["rig_model"] == "direct" and summary["simulation_reference"] is not None

@@ -64,6 +64,8 @@ def refusal(exc: BaseException) -> tuple[int, str] | None:
     the operating system's and python-can's own errors, by what they were about."""
     if isinstance(exc, ScaraHilError):
         return exc.exit_status, exc.said()
+    if isinstance(exc, MemoryError):        # e.g. --trials far beyond what the machine can record
+        return REFUSED, f"not enough memory for what was asked: {exc or 'an allocation failed'}"
     if isinstance(exc, OSError) and exc.filename is not None:      # a file or folder, not the bus
         return REFUSED, f"cannot write {exc.filename}: {exc.strerror}"
     import can                                                     # loaded by then if a bus was used

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import UsageError
 from ..log import LogError, read_trial, trial_files
 from .drawing import Drawing
 from ..model import dynamics
@@ -94,6 +95,9 @@ def identify(run: Path, *, cutoff_hz: float = 20.0, input_delay: int | None = No
     Y = np.array([dynamics.regressor(q_mid[k], qd_mid[k], qd_mid[k], qdd[k]) for k in range(len(qdd))])
     # Both sides through the same filter: the regressor's columns (Coulomb's sign steps as the
     # torque's do) and the torque, so that filtering changes neither the equation nor its timing.
+    if not 0 < cutoff_hz < 0.5 / period:
+        raise UsageError(f"the cutoff {cutoff_hz:g} Hz must lie inside (0, {0.5 / period:g}) Hz: half the run's "
+                         f"sample rate")
     b, a = scipy.signal.butter(4, cutoff_hz, fs=1.0 / period)
     Yf, tauf = (scipy.signal.filtfilt(b, a, x, axis=0) for x in (Y, applied))
     usable = ~(stale[:-1] | stale[1:])

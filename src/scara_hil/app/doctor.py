@@ -23,6 +23,7 @@ from ..analysis.drawing import Drawing
 from ..config import ConfigError
 from ..errors import NOT_READY, DeviceFault, Fault
 from .arguments import experiment_from
+from .output import output_file
 
 MIN_TXQUEUELEN = 100       # frames: a few cycles' worth of RPDOs and SYNCs, with room for SDO
 SYS_NET = Path("/sys/class/net")
@@ -277,10 +278,11 @@ def dbc_command(args, drawing: Drawing) -> int:
     from ..can.dbc import cyclic_database
 
     experiment = experiment_from(args)
+    out = output_file(args.out, args.overwrite) if args.out else None      # refused before the drives start
     scalings = drive_scalings(experiment) if args.units_from_drives else None
     text = cyclic_database(experiment.bus.drives, scalings).as_dbc_string()
-    if args.out:
-        args.out.write_text(text)
+    if out:
+        out.write_text(text)
         print(f"wrote {args.out}")
     else:
         print(text)

@@ -37,6 +37,8 @@ def command(args, drawing) -> int:
     """`scara-hil drive-info`."""
     if (args.interface is None) != (args.channel is None):
         raise UsageError("--interface and --channel go together: the bus the live drive is on")
+    if not 1 <= args.node <= 127:
+        raise UsageError(f"--node {args.node}: a CANopen node id is 1..127")
     lines = drive_info(args.file, args.node)
     if args.interface is not None:
         lines += ["", *live(args.file, args.node, args.interface, args.channel)]

@@ -107,7 +107,7 @@ def output_folder(chosen: Path | None, default: Path, overwrite: bool) -> Path:
 
 def output_file(path: Path, overwrite: bool) -> Path:
     """A file to write, checked before anything runs: an existing file is kept unless
-    `overwrite`, and its folder must exist and take files."""
+    `overwrite`, and its folder (made if missing, as an output folder is) must take files."""
     path = Path(path)
     if path.is_dir():
         raise LogError(f"{path} is a folder; give a file name")
@@ -115,6 +115,7 @@ def output_file(path: Path, overwrite: bool) -> Path:
         raise LogError(f"{path} exists; give another name, or --overwrite to replace it")
     folder = path.parent
     try:
+        folder.mkdir(parents=True, exist_ok=True)
         probe = folder / ".write-probe"
         probe.write_bytes(b"")
         probe.unlink()

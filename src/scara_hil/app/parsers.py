@@ -94,6 +94,7 @@ def _doctor_arguments(doc: argparse.ArgumentParser) -> None:
 def _dbc_arguments(dbc: argparse.ArgumentParser) -> None:
     dbc.add_argument("config", type=Path, help=CONFIG_HELP)
     dbc.add_argument("--out", type=Path, help="default: print it")
+    dbc.add_argument("--overwrite", action="store_true", help="replace an existing file at --out (refused otherwise)")
     dbc.add_argument("--units-from-drives", action="store_true", help="start the drives (as doctor does) and "
                      "scale the signals to joint units from what they report; default: wire units")
 

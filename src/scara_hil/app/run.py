@@ -19,7 +19,7 @@ from ..analysis.summary import TRIAL_ROWS, decay_settings, make_summary, read_tr
 from ..trial.columns import metrics_from_rows, trial_rows
 from ..config import config_files
 from ..control.controller import gains_for
-from ..config import Experiment
+from ..config import ConfigError, Experiment
 from ..log import FrameTap, LogError, RunLog, run_metadata
 from ..viz.urdf import experiment_urdf
 from ..rig import drives_running, open_rig
@@ -85,6 +85,7 @@ def _run_and_report(experiment: Experiment, out: Path, figures: Drawing, *, rig:
     metrics = metrics_from_rows(rows)
     summary = make_summary(spec.name, spec.lam, experiment.trajectory.period, metrics,
                            config=experiment.source, rig=rig_name, boundary_layer=gains.epsilon,
+                           rig_model="direct" if rig == "direct" else "can",     # what simulate models it by
                            learning_filter_hz=spec.learning_filter_hz,
                            learning_decay=decay_settings(gains.decay_after, gains.decay_floor),
                            hf_cutoff_hz=experiment.hf_cutoff_hz, wall_time_s=time.perf_counter() - started,
@@ -179,6 +180,9 @@ def _rig_name(experiment: Experiment, rig: str) -> str:
 def command(args, drawing: Drawing) -> int:
     """`scara-hil run`: on a rig not virtual, doctor's checks first."""
     experiment = experiment_from(args).with_controller(args.controller, args.lam)
+    if args.park and experiment.approach.park is None:      # refused before any drive starts
+        raise ConfigError(experiment.source, "approach.park", "--park needs the pose to park at (approach: "
+                                                              "{park: [q1, q2]}, rad)")
     if args.rig == "direct":
         return _run(args, experiment, drawing)
     emulated = experiment.bus.emulator
