@@ -78,22 +78,49 @@ def test_an_arm_already_at_the_start_gets_no_approach(rig):
     assert result.fault is None and result.approach is None
 
 
+CONVERGED = 15        # trials after which the learning ends on the trajectory, within the approach's tolerances
+
+
 def test_the_approach_and_the_park_are_logged_in_their_own_files(rig, tmp_path):
+    """After learned trials the park starts where the arm is: no torque step at the handover
+    and nowhere near the torque limit (with the arm off the trajectory it asked for twice it)."""
+    exp = geared([0.3, -0.4], park=np.array([0.2, 0.4]))
+    r = rig(exp)
+    metadata = run_metadata(r.experiment, "approach-test", "can", gains_for(r.experiment, 1))
+    with RunLog(tmp_path, exp.samples_per_trial, metadata, planned_trials=CONVERGED) as log:
+        result = run_trials(r.experiment, r.device, CONVERGED, pace=False, log=log, park=True)
+    assert result.fault is None
+    assert np.all(np.abs(result.park["final_error_rad"]) <= exp.approach.tolerance)
+    assert np.allclose(r.emulator.physics.state[:2], [0.2, 0.4], atol=exp.approach.tolerance)
+    approach, trial, last, park = (read_trial(tmp_path / name) for name in
+                                   ("approach.mcap", "trial_0001.mcap", f"trial_{CONVERGED:04d}.mcap", "park.mcap"))
+    m = exp.samples_per_trial
+    assert len(approach.messages["/joint_state"]) == round(result.approach["duration_s"] / exp.sample_period)
+    assert [msg["cycle"] for msg in trial.messages["/joint_state"]] == list(range(m))
+    assert park.messages["/joint_state"][0]["cycle"] == CONVERGED * m and park.metadata["segment"] == "park"
+    kinds = [e["kind"] for e in approach.messages["/events"]]
+    assert "approach" in kinds
+    handed_over = last.values("/torque", "command").reshape(-1, 2)[-1]
+    parking = park.values("/torque", "command").reshape(-1, 2)
+    assert np.all(np.abs(parking[0] - handed_over) <= 0.1 * exp.torque_limit)
+    assert np.all(np.abs(parking).max(axis=0) < 0.25 * exp.torque_limit)
+
+
+def test_no_park_after_a_trial_that_ended_off_the_trajectory(rig, tmp_path):
+    """One unlearned trial ends 0.05 rad off the trajectory, and the park is planned from the
+    trajectory: its PD would meet that error at full stiffness (twice the torque limit asked, the
+    limit sent for five cycles). No park, then: the run ends as one without a park does, and the
+    result and the log say why."""
     exp = geared([0.3, -0.4], park=np.array([0.2, 0.4]))
     r = rig(exp)
     metadata = run_metadata(r.experiment, "approach-test", "can", gains_for(r.experiment, 1))
     with RunLog(tmp_path, exp.samples_per_trial, metadata, planned_trials=1) as log:
         result = run_trials(r.experiment, r.device, 1, pace=False, log=log, park=True)
-    assert result.fault is None
-    assert np.all(np.abs(result.park["final_error_rad"]) <= exp.approach.tolerance)
-    assert np.allclose(r.emulator.physics.state[:2], [0.2, 0.4], atol=exp.approach.tolerance)
-    approach, trial, park = (read_trial(tmp_path / name) for name in ("approach.mcap", "trial_0001.mcap", "park.mcap"))
-    m = exp.samples_per_trial
-    assert len(approach.messages["/joint_state"]) == round(result.approach["duration_s"] / exp.sample_period)
-    assert [msg["cycle"] for msg in trial.messages["/joint_state"]] == list(range(m))
-    assert park.messages["/joint_state"][0]["cycle"] == m and park.metadata["segment"] == "park"
-    kinds = [e["kind"] for e in approach.messages["/events"]]
-    assert "approach" in kinds
+    assert result.fault is None and "off the trajectory" in result.park["skipped"]
+    assert not (tmp_path / "park.mcap").exists()
+    events = [e for e in read_trial(tmp_path / "trial_0001.mcap").messages["/events"] if e["kind"] == "park"]
+    assert events and events[0]["message"].startswith("no park:")
+    assert all(d.applied_torque == 0 for d in r.emulator.drives)          # disarmed, as at any run's end
 
 
 def test_a_move_the_limits_forbid_is_refused_before_anything_is_enabled(rig):

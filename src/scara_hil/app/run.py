@@ -243,6 +243,8 @@ def _run(args, experiment: Experiment, drawing: Drawing) -> int:
               f"{last['rms_error_rad'][0]:.3g}, {last['rms_error_rad'][1]:.3g} rad (simulation: {predicted}); frames sent "
               f"{sum(t['frames_sent'] for t in trials)}, received {sum(t['frames_received'] for t in trials)}, "
               f"stale cycles {sum(t['stale_cycles'] for t in trials)} -> {out}/summary.json")
+    if (summary.get("park") or {}).get("skipped"):
+        print(f"scara-hil run: no park: {summary['park']['skipped']}", file=sys.stderr)
     if summary["stopped_by"]:
         print(f"scara-hil: run stopped safely (zero torque, quick stop, drives disabled) after "
               f"{summary['cycles']} cycles: {summary['stopped_by']}", file=sys.stderr)

@@ -101,7 +101,7 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
                     result.approach = cycles.move(approach, APPROACH_CYCLES + 1 - approach.cycles)
                 cycles.run(trials, result, figures, bar)
                 if parking is not None:
-                    result.park = cycles.move(parking, trials * m)
+                    result.park = cycles.park(parking, trials * m)
         except (Fault, KeyboardInterrupt, realtime.Terminated) as stop:
             result.fault = _as_fault(stop)
         finally:
@@ -223,9 +223,27 @@ class _Cycles:
         if k == 0 and result is not None and result.approach is not None:   # the move's last command → trial 1's first
             result.approach["handover_step_nm"] = np.abs(self.tau - self.handed_over).tolist()
         error = desired[0] - state.q
+        self.last = state
         self.buffer.record(j, error, out.z, self.tau, out.tau_o, saturated, state.stale)
         self._finish(k, j, state, desired, error, out, saturated, self.controller, timing)
         return state, out, saturated
+
+    def park(self, move: Move, first_cycle: int) -> dict:
+        """The park, planned from the trajectory's start, if the last trial ended on the
+        trajectory (within the approach's tolerances). From anywhere else the move's PD meets the
+        arm's remaining error at its full stiffness: 0.05 rad after one unconverged trial asked
+        for twice the torque limit. Then there is no move, and the run ends as one without a park
+        does; the summary and the log say why."""
+        last = self.table[self.m - 1]
+        if on_goal(self.experiment, self.last.q, self.last.qd, last):
+            return self.move(move, first_cycle)
+        reason = (f"the last trial ended {np.round(np.abs(last[0] - self.last.q), 4).tolist()} rad and "
+                  f"{np.round(np.abs(last[1] - self.last.qd), 3).tolist()} rad/s off the trajectory "
+                  f"(approach.tolerance {self.experiment.approach.tolerance:g} rad, velocity_tolerance "
+                  f"{self.experiment.approach.velocity_tolerance:g} rad/s): the park, planned from the trajectory, "
+                  f"would start with a torque step")
+        self.events.note("park", f"no park: {reason}")
+        return {"skipped": reason}
 
     def move(self, move: Move, first_cycle: int) -> dict:
         """A Move through the same cycle (limits, watchdogs, log) as a trial; its figures."""
