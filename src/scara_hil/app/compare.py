@@ -81,15 +81,13 @@ def _figures(experiment: Experiment, summaries: dict, last_errors: dict) -> dict
     figures = {"plot_rms": ("rms_by_trial.png", summaries, "RMS error by trial, each controller"),
                "plot_hf_torque": ("hf_torque_by_trial.png", summaries, experiment.hf_cutoff_hz)}
     if errors:
-        last = {kind: len(summaries[kind]["trials"]) for kind in errors}
-        # every controller, None where it has no whole trial: each keeps the colour its place gives it
+        def labelled(form: str) -> dict:    # every controller, None where it has no whole trial: each
+            return {form.format(kind=kind, trial=len(summaries[kind]["trials"])) if kind in errors else kind:
+                    errors.get(kind) for kind in summaries}     # keeps the colour its place gives it
         figures["plot_error_spectrum"] = ("error_spectrum.png", experiment.sample_period,
-                                          {f"{kind} (trial {last[kind]})" if kind in errors else kind:
-                                           errors.get(kind) for kind in summaries},
+                                          labelled("{kind} (trial {trial})"),
                                           "error spectrum of each controller's last trial")
-        figures["plot_errors"] = ("error_last_trial.png", t,
-                                  {f"{kind}, trial {last[kind]}" if kind in errors else kind: errors.get(kind)
-                                   for kind in summaries},
+        figures["plot_errors"] = ("error_last_trial.png", t, labelled("{kind}, trial {trial}"),
                                   "tracking error q_d − q over each controller's last trial")
     return figures
 

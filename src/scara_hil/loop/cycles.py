@@ -22,7 +22,7 @@ from ..trial.timing import TrialTiming
 from ..config import Experiment
 from ..control import Controller
 from ..control.plugin import make_controller
-from ..device import Device
+from ..device import Device, JointState
 from ..log import RunLog
 from ..log.schemas import APPROACH_CYCLES, cycle_row, timing_row
 from ..errors import Fault
@@ -99,9 +99,9 @@ def run_trials(experiment: Experiment, device: Device, trials: int, *, pace: boo
                 cycles.start()
                 if approach is not None:
                     result.approach = cycles.move(approach, APPROACH_CYCLES + 1 - approach.cycles)
-                cycles.run(trials, result, figures, bar)
+                last = cycles.run(trials, result, figures, bar)
                 if parking is not None:
-                    result.park = cycles.park(parking, trials * m)
+                    result.park = cycles.park(parking, trials * m, last)
         except (Fault, KeyboardInterrupt, realtime.Terminated) as stop:
             result.fault = _as_fault(stop)
         finally:
@@ -196,13 +196,15 @@ class _Cycles:
         self.tau = np.zeros(2)
         self.hold = StaleCommandHold()
 
-    def run(self, trials: int, result: RunResult, figures: TrialFigures, bar: tqdm) -> None:
+    def run(self, trials: int, result: RunResult, figures: TrialFigures, bar: tqdm) -> JointState | None:
+        """The trials' cycles; the last one's state (None: no trial)."""
         m = self.m
         before = self.device.counters()
         timing, spare_timing = self._timing(m), self._timing(m)
+        state = None
         for k in range(trials * m):
             j = k % m
-            self.trial_sample(k, j, timing, result)
+            state, _, _ = self.trial_sample(k, j, timing, result)
             result.cycles = k + 1
             if j == m - 1:      # hand the trial's records over; figures are computed off the cycle
                 after = self.device.counters()
@@ -213,6 +215,7 @@ class _Cycles:
                 bar.update()
                 if self.experiment.safety.rt_gc_freeze:      # in this cycle's slack
                     realtime.collect_garbage()
+        return state
 
     def trial_sample(self, k: int, j: int, timing: TrialTiming, result: RunResult | None = None) -> tuple:
         """Cycle k, sample j of its trial, as every trial cycle runs (and `bench` times it): the
@@ -223,22 +226,22 @@ class _Cycles:
         if k == 0 and result is not None and result.approach is not None:   # the move's last command → trial 1's first
             result.approach["handover_step_nm"] = np.abs(self.tau - self.handed_over).tolist()
         error = desired[0] - state.q
-        self.last = state
         self.buffer.record(j, error, out.z, self.tau, out.tau_o, saturated, state.stale)
         self._finish(k, j, state, desired, error, out, saturated, self.controller, timing)
         return state, out, saturated
 
-    def park(self, move: Move, first_cycle: int) -> dict:
+    def park(self, move: Move, first_cycle: int, state: JointState | None) -> dict:
         """The park, planned from the trajectory's start, if the last trial ended on the
         trajectory (within the approach's tolerances). From anywhere else the move's PD meets the
         arm's remaining error at its full stiffness: 0.05 rad after one unconverged trial asked
         for twice the torque limit. Then there is no move, and the run ends as one without a park
-        does; the summary and the log say why."""
+        does; the summary and the log say why. state: the last trial's last (None: no trial ran,
+        the arm is where the approach left it, the trajectory's start)."""
         last = self.table[self.m - 1]
-        if on_goal(self.experiment, self.last.q, self.last.qd, last):
+        if state is None or on_goal(self.experiment, state.q, state.qd, last):
             return self.move(move, first_cycle)
-        reason = (f"the last trial ended {np.round(np.abs(last[0] - self.last.q), 4).tolist()} rad and "
-                  f"{np.round(np.abs(last[1] - self.last.qd), 3).tolist()} rad/s off the trajectory "
+        reason = (f"the last trial ended {np.round(np.abs(last[0] - state.q), 4).tolist()} rad and "
+                  f"{np.round(np.abs(last[1] - state.qd), 3).tolist()} rad/s off the trajectory "
                   f"(approach.tolerance {self.experiment.approach.tolerance:g} rad, velocity_tolerance "
                   f"{self.experiment.approach.velocity_tolerance:g} rad/s): the park, planned from the trajectory, "
                   f"would start with a torque step")
